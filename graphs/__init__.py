@@ -1,0 +1,1 @@
+"""Ready YAML graphs shipped with ebdt."""

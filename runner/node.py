@@ -1,0 +1,303 @@
+"""The node API: plain typed functions registered under dotted names.
+
+A node is an ordinary function; its signature is its interface::
+
+    @node("evaluate.truth", version=1)
+    def evaluate_truth(
+        result: Frames[Vertices],              # input port (positional parameter)
+        truth: Frames[Vertices],
+        *,
+        align: Annotated[bool, "remove the best translation first"] = True,  # parameter
+    ) -> Metrics:                              # output port "out"
+        ...
+
+- Positional parameters are **input ports**, typed by their annotation.
+- Keyword-only parameters are **parameters**: ``Annotated[type, "one-line doc"]`` with a
+  default (no default = required in the graph). A keyword-only ``frame: int`` (no
+  ``Annotated``) is not a parameter: the runner passes the frame number.
+- The return annotation is the output port ``out``; several outputs are declared with
+  ``outputs={"name": Type, ...}`` and returned as a dict.
+- A node with any input annotated ``Frame[T]`` is **per-frame**: it is mapped over the
+  frames of those ports (each a ``Frames[T]`` in the graph); other inputs are broadcast;
+  each output ``T`` is collected into ``Frames[T]``.
+- ``setup=`` (per-frame nodes only) splits one-time work from per-frame work, as in
+  ``DeformationTransfer(source, target).transfer(frame)``: the setup function's ports and
+  parameters join the node's; it runs once per worker process (memoized in-process under
+  the node's key, never pickled to disk) and its result is passed as the frame
+  function's first argument.
+- ``sink=True`` marks a node that writes files (its parameters of type ``OutputPath``);
+  it returns a ``dict`` of what it wrote.
+
+Decorating registers the function and returns it unchanged, so every algorithm stays
+testable with numpy arrays alone, without a graph or a cache.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import inspect
+import os
+import pkgutil
+import typing
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Annotated, Any, get_args, get_origin
+
+from .types import Frame, Frames, type_name
+
+REQUIRED = inspect.Parameter.empty
+"""Default of a parameter that the graph must set."""
+
+FRAME_ARGUMENT = "frame"
+"""Name of the keyword-only argument through which a per-frame node gets its frame number."""
+
+
+class NodeDefinitionError(TypeError):
+    """A node function's signature does not follow the node API."""
+
+
+class UnknownNodeError(KeyError):
+    """No node is registered under the requested name."""
+
+    def __init__(self, name: str, suggestions: list[str]) -> None:
+        alternatives = " or ".join(repr(s) for s in suggestions)
+        hint = f" (did you mean {alternatives}?)" if suggestions else ""
+        super().__init__(f"unknown node {name!r}{hint}")
+        self.name, self.suggestions = name, suggestions
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+@dataclass(frozen=True)
+class Port:
+    """An input or output of a node: its name and its (graph-level) port type."""
+
+    name: str
+    type: Any
+    mapped: bool = False  # a per-frame input: Frames[T] in the graph, one T in the call
+
+    @property
+    def type_name(self) -> str:
+        return type_name(self.type)
+
+
+@dataclass(frozen=True)
+class Param:
+    """A parameter of a node: type, default (``REQUIRED`` if none) and one-line doc."""
+
+    name: str
+    type: Any
+    default: Any
+    doc: str
+
+    @property
+    def required(self) -> bool:
+        return self.default is REQUIRED
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """Everything the runner knows about a registered node."""
+
+    name: str
+    version: int
+    function: Callable[..., Any]
+    inputs: dict[str, Port]
+    outputs: dict[str, Port]
+    params: dict[str, Param]
+    setup: Callable[..., Any] | None = None
+    sink: bool = False
+    doc: str = ""
+    setup_inputs: tuple[str, ...] = ()
+    setup_params: tuple[str, ...] = ()
+    wants_frame: bool = False
+    modules: tuple[str, ...] = field(default=())
+
+    @property
+    def per_frame(self) -> bool:
+        return any(p.mapped for p in self.inputs.values())
+
+    @property
+    def mapped_inputs(self) -> list[str]:
+        return [n for n, p in self.inputs.items() if p.mapped]
+
+    def run_whole(self, inputs: Mapping[str, Any], params: Mapping[str, Any]) -> dict[str, Any]:
+        """Call a whole node; returns {output name: value}."""
+        return self._as_outputs(self.function(**inputs, **params))
+
+    def prepare(self, inputs: Mapping[str, Any], params: Mapping[str, Any]) -> Any:
+        """Run the setup of a per-frame node (``None`` when it has none)."""
+        if self.setup is None:
+            return None
+        return self.setup(
+            **{n: inputs[n] for n in self.setup_inputs},
+            **{n: params[n] for n in self.setup_params},
+        )
+
+    def run_frame(
+        self, state: Any, inputs: Mapping[str, Any], params: Mapping[str, Any], frame: int
+    ) -> dict[str, Any]:
+        """Call a per-frame node for one frame; mapped inputs are single frame values."""
+        own_inputs = {n: v for n, v in inputs.items() if n not in self.setup_inputs}
+        own_params = {n: v for n, v in params.items() if n not in self.setup_params}
+        if self.wants_frame:
+            own_params[FRAME_ARGUMENT] = frame
+        args = (state,) if self.setup is not None else ()
+        return self._as_outputs(self.function(*args, **own_inputs, **own_params))
+
+    def _as_outputs(self, result: Any) -> dict[str, Any]:
+        if list(self.outputs) == ["out"]:
+            return {"out": result}
+        if not isinstance(result, Mapping) or set(result) != set(self.outputs):
+            got = sorted(result) if isinstance(result, Mapping) else type(result).__name__
+            raise TypeError(
+                f"node {self.name} must return a dict with {sorted(self.outputs)}, got {got}"
+            )
+        return dict(result)
+
+
+_REGISTRY: dict[str, NodeSpec] = {}
+
+
+def node(
+    name: str,
+    *,
+    version: int = 1,
+    outputs: Mapping[str, Any] | None = None,
+    setup: Callable[..., Any] | None = None,
+    sink: bool = False,
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Register ``function`` as node ``name`` (dotted: ``stage.variant``); see module doc."""
+
+    def register(function: Callable[..., Any]) -> Callable[..., Any]:
+        spec = _build_spec(name, version, function, outputs, setup, sink)
+        previous = _REGISTRY.get(name)
+        if previous is not None and previous.function.__qualname__ != function.__qualname__:
+            raise NodeDefinitionError(f"node {name!r} is registered twice")
+        _REGISTRY[name] = spec
+        return function
+
+    return register
+
+
+def get(name: str) -> NodeSpec:
+    """The node registered as ``name``; ``UnknownNodeError`` with suggestions otherwise."""
+    discover()
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        close = difflib.get_close_matches(name, list(_REGISTRY), n=3, cutoff=0.5)
+        raise UnknownNodeError(name, close) from None
+
+
+def registry() -> dict[str, NodeSpec]:
+    """Every registered node by name (after discovering the node packages)."""
+    discover()
+    return dict(sorted(_REGISTRY.items()))
+
+
+_DISCOVERED = False
+
+
+def discover() -> None:
+    """Import every module of ``ebdt.nodes`` and of ``$EBDT_PLUGINS`` (comma-separated)."""
+    global _DISCOVERED
+    if _DISCOVERED:
+        return
+    _DISCOVERED = True
+    packages = ["ebdt.nodes"] + [p for p in os.environ.get("EBDT_PLUGINS", "").split(",") if p]
+    for package_name in packages:
+        package = importlib.import_module(package_name)
+        for info in pkgutil.iter_modules(getattr(package, "__path__", []), package_name + "."):
+            importlib.import_module(info.name)
+
+
+def _build_spec(
+    name: str,
+    version: int,
+    function: Callable[..., Any],
+    outputs: Mapping[str, Any] | None,
+    setup: Callable[..., Any] | None,
+    sink: bool,
+) -> NodeSpec:
+    if "." not in name:
+        raise NodeDefinitionError(f"node name {name!r} must be dotted: stage.variant")
+    inputs: dict[str, Port] = {}
+    params: dict[str, Param] = {}
+    setup_inputs: tuple[str, ...] = ()
+    setup_params: tuple[str, ...] = ()
+    if setup is not None:
+        s_inputs, s_params, _ = _signature(name, setup, skip_first=False)
+        if any(p.mapped for p in s_inputs.values()):
+            raise NodeDefinitionError(f"{name}: setup inputs cannot be Frame[...]")
+        inputs.update(s_inputs)
+        params.update(s_params)
+        setup_inputs, setup_params = tuple(s_inputs), tuple(s_params)
+    f_inputs, f_params, wants_frame = _signature(name, function, skip_first=setup is not None)
+    for clash in (f_inputs.keys() & inputs.keys()) | (f_params.keys() & params.keys()):
+        raise NodeDefinitionError(f"{name}: {clash!r} is declared by both setup and frame function")
+    inputs.update(f_inputs)
+    params.update(f_params)
+    per_frame = any(p.mapped for p in inputs.values())
+    if setup is not None and not per_frame:
+        raise NodeDefinitionError(f"{name}: setup= is for per-frame nodes (a Frame[...] input)")
+
+    if outputs is None:
+        returned = typing.get_type_hints(function, include_extras=True).get("return", Any)
+        outputs = {"out": returned}
+    out_ports = {
+        n: Port(n, Frames[t] if per_frame else t)
+        for n, t in outputs.items()  # type: ignore[valid-type]
+    }
+    doc = inspect.getdoc(function) or ""
+    modules = tuple(dict.fromkeys(f.__module__ for f in (function, setup) if f is not None))
+    return NodeSpec(
+        name=name,
+        version=version,
+        function=function,
+        inputs=inputs,
+        outputs=out_ports,
+        params=params,
+        setup=setup,
+        sink=sink,
+        doc=doc.split("\n\n")[0].replace("\n", " "),
+        setup_inputs=setup_inputs,
+        setup_params=setup_params,
+        wants_frame=wants_frame,
+        modules=modules,
+    )
+
+
+def _signature(
+    name: str, function: Callable[..., Any], *, skip_first: bool
+) -> tuple[dict[str, Port], dict[str, Param], bool]:
+    hints = typing.get_type_hints(function, include_extras=True)
+    inputs: dict[str, Port] = {}
+    params: dict[str, Param] = {}
+    wants_frame = False
+    parameters = list(inspect.signature(function).parameters.values())
+    if skip_first:
+        parameters = parameters[1:]
+    for p in parameters:
+        annotation = hints.get(p.name, Any)
+        if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD):
+            mapped = get_origin(annotation) is Frame
+            port_type = Frames[get_args(annotation)[0]] if mapped else annotation  # type: ignore[misc]
+            inputs[p.name] = Port(p.name, port_type, mapped=mapped)
+        elif p.kind is p.KEYWORD_ONLY:
+            if p.name == FRAME_ARGUMENT and get_origin(annotation) is not Annotated:
+                wants_frame = True
+                continue
+            if get_origin(annotation) is not Annotated or not isinstance(
+                get_args(annotation)[1], str
+            ):
+                raise NodeDefinitionError(
+                    f"{name}: parameter {p.name!r} needs Annotated[type, 'one-line doc']"
+                )
+            value_type, doc = get_args(annotation)[0], get_args(annotation)[1]
+            params[p.name] = Param(p.name, value_type, p.default, doc)
+        else:
+            raise NodeDefinitionError(f"{name}: *args/**kwargs are not allowed in nodes")
+    return inputs, params, wants_frame
