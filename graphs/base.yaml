@@ -1,0 +1,28 @@
+# Deformation transfer from files: a source reference mesh, a source animation (one
+# file per frame) and a target reference mesh. Set the paths on the command line, e.g.
+#   ebdt run dt --set load_source_ref.params.path=cat-reference.obj \
+#               --set load_source.params.pattern='cat-*.obj' \
+#               --set load_target.params.path=lion-reference.obj --out lion
+# or use `ebdt transfer`, which does exactly that.
+nodes:
+  load_source_ref:
+    node: io.load_mesh
+  load_source:
+    node: io.load_frames
+  load_target:
+    node: io.load_mesh
+  correspondence:
+    node: correspondence.identity      # same connectivity; correspondence.markers otherwise
+    inputs: {source: load_source_ref, target: load_target}
+  transfer:
+    node: transfer.sumner
+    params: {anchor: centroid}
+    inputs:
+      source_ref: load_source_ref
+      source: load_source
+      target: load_target
+      correspondence: correspondence.correspondence
+  write:
+    node: io.write_frames
+    params: {folder: "${OUT}", format: obj}
+    inputs: {frames: transfer, mesh: load_target}
