@@ -1,0 +1,431 @@
+"""Deformation transfer (Sumner & Popović 2004), the baseline ``[9]`` of the seed (§4).
+
+Two parts, as in the paper: the one-time work depends only on the target reference and
+the correspondence (assemble the normal matrix, factorize it); the per-frame work is the
+source's deformation gradients (seed Eq. 1), a right-hand side and one back-substitution.
+
+``GradientSystem`` is the shared least-squares system "find target vertices whose
+per-face gradients match given 3×3 matrices"; ``DeformationTransfer`` feeds it the source's
+gradients through the correspondence, and ``ebdt.nodes.reconstruct.GradientSolver`` feeds
+it refined gradients (seed Eq. 9).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from collections.abc import Callable
+from typing import Annotated
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ebdt.nodes.geometry import bbox_diagonal, components, frames, inverse_frames
+from ebdt.nodes.geometry import require_vertices as _require_vertices
+from ebdt.nodes.types import Correspondence, Mesh, MeshError, Vertices
+from ebdt.runner.node import node
+from ebdt.runner.types import Frame
+
+Solve = Callable[[np.ndarray], np.ndarray]
+
+
+class CorrespondenceError(ValueError):
+    """Correspondence pairs are malformed or do not fit the meshes."""
+
+
+class UnconstrainedVertexError(MeshError):
+    """Some target vertices lie in no face that the least-squares system constrains."""
+
+
+# --------------------------------------------------------------------------------------
+# Sparse factorization of the SPD normal matrix: one-time work.
+# --------------------------------------------------------------------------------------
+
+SOLVERS = ("auto", "cholespy", "splu")
+"""Factorization back-ends: ``cholespy`` (CHOLMOD-based sparse Cholesky, pip wheel) or
+scipy's SuperLU; ``auto`` takes cholespy when it is installed."""
+
+
+def factorize(A: sp.spmatrix, solver: str = "auto") -> Solve:
+    """Factorize a sparse symmetric positive-definite matrix once.
+
+    Parameters
+    ----------
+    A : (N, N) sparse, symmetric positive definite
+    solver : {"auto", "cholespy", "splu"}
+
+    Returns
+    -------
+    callable (N,) or (N, k) float64 -> same shape
+        One back-substitution per call.
+    """
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown solver {solver!r}; choose one of {SOLVERS}")
+    if solver == "auto":
+        solver = "cholespy" if importlib.util.find_spec("cholespy") else "splu"
+    A = sp.csr_matrix(A)
+    if solver == "cholespy":
+        from cholespy import CholeskySolverD, MatrixType
+
+        A.sort_indices()
+        factor = CholeskySolverD(
+            A.shape[0],
+            A.indptr.astype(np.int32),
+            A.indices.astype(np.int32),
+            A.data.astype(np.float64),
+            MatrixType.CSR,
+        )
+
+        def solve_cholespy(b: np.ndarray) -> np.ndarray:
+            b = np.ascontiguousarray(b, dtype=np.float64)
+            x = np.zeros_like(b)
+            factor.solve(b, x)
+            return x
+
+        return solve_cholespy
+    lu = spla.splu(
+        sp.csc_matrix(A),
+        permc_spec="MMD_AT_PLUS_A",
+        diag_pivot_thresh=0.0,
+        options={"SymmetricMode": True},
+    )
+    return lu.solve
+
+
+# --------------------------------------------------------------------------------------
+# The shared system: per-face gradients of the target as a linear function of vertices.
+# --------------------------------------------------------------------------------------
+
+
+def gradient_operator(V_ref: np.ndarray, F: np.ndarray, where: str = "") -> sp.csr_matrix:
+    """The linear map x -> T_f(x) of Sumner's formulation, with 4th vertices as unknowns.
+
+    For face f with unknown corners x1, x2, x3 and unknown 4th vertex x4,
+    T_f(x) = [x2 − x1, x3 − x1, x4 − x1] V_f(ref)^−1 (Sumner & Popović 2004, Eq. 4;
+    seed Eq. 1). Row r of T_f involves only coordinate r of the unknowns, so with
+    X (N, 3) the unknown positions (the V mesh vertices, then one 4th vertex per face),
+    T_f[r, c] = (A X)[3 f + c, r] for the (3F, N) sparse matrix A returned here; the three
+    coordinate columns share A.
+
+    Parameters
+    ----------
+    V_ref : (V, 3) float64
+        Reference vertex positions; no degenerate face among ``F``.
+    F : (F, 3) int64
+    where : str
+        Name of the mesh for error messages.
+
+    Returns
+    -------
+    (3F, V + F) scipy.sparse.csr_matrix, units 1 / vertex unit.
+    """
+    inverse = inverse_frames(V_ref, F, where)  # (F, 3, 3) V_f(ref)^-1
+    count, vertex_count = len(F), len(V_ref)
+    # T[r, c] = sum_k (x_{k+1} - x_1)[r] inv[k, c]: coefficient of x_{k+1} is inv[k, c],
+    # coefficient of x_1 is -sum_k inv[k, c].
+    coefficients = np.empty((count, 3, 4))
+    coefficients[:, :, 1:] = inverse.transpose(0, 2, 1)
+    coefficients[:, :, 0] = -inverse.sum(axis=1)
+    unknowns = np.column_stack([F, vertex_count + np.arange(count)])  # (F, 4)
+    rows = np.broadcast_to(np.arange(3 * count).reshape(count, 3, 1), (count, 3, 4))
+    cols = np.broadcast_to(unknowns[:, None, :], (count, 3, 4))
+    return sp.csr_matrix(
+        (coefficients.ravel(), (rows.ravel(), cols.ravel())),
+        shape=(3 * count, vertex_count + count),
+    )
+
+
+class GradientSystem:
+    """min over x of Σ_f w_f ||T_f(x) − C_f||²_F for one mesh, factorized once.
+
+    Unknowns are the mesh vertices and the 4th vertex of every face with w_f > 0 (Sumner's
+    formulation); faces with w_f = 0 drop out together with their 4th vertex. The
+    objective is invariant under translation, so one vertex per connected component is
+    pinned (its column removed) and the result is translated afterwards (``solve``).
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The target reference: V_f(ref) of every constrained face must be invertible.
+    weights : (F,) float64 ≥ 0, optional
+        Per-face weights w_f (default 1).
+    solver : {"auto", "cholespy", "splu"}
+        Factorization back-end (``factorize``).
+
+    Raises
+    ------
+    DegenerateFaceError
+        A constrained face of ``mesh`` has zero area (named by index).
+    UnconstrainedVertexError
+        A vertex lies in no face with w_f > 0, so the system would be singular.
+    """
+
+    def __init__(
+        self, mesh: Mesh, weights: np.ndarray | None = None, *, solver: str = "auto"
+    ) -> None:
+        V_ref, F = mesh.vertices, mesh.faces
+        weights = np.ones(len(F)) if weights is None else np.asarray(weights, dtype=np.float64)
+        if weights.shape != (len(F),) or (weights < 0).any() or not np.isfinite(weights).all():
+            raise ValueError(f"face weights must be ({len(F)},) finite and ≥ 0")
+        self.mesh = mesh
+        self.faces = np.flatnonzero(weights > 0)
+        """(C,) int64 indices of the constrained faces, the rows of ``solve``'s targets."""
+        n = len(V_ref)
+        touched = np.zeros(n, dtype=bool)
+        touched[F[self.faces].ravel()] = True
+        if not touched.all():
+            loose = np.flatnonzero(~touched)
+            shown = ", ".join(map(str, loose[:10])) + (" ..." if len(loose) > 10 else "")
+            raise UnconstrainedVertexError(
+                f"{len(loose)} vertices of {mesh.name or 'the target'} lie in no constrained "
+                f"face (unreferenced, or only in faces without correspondence): {shown}"
+            )
+        # 1. the gradient operator of the constrained faces (Sumner & Popovic 2004 Eq. 4)
+        A = gradient_operator(V_ref, F[self.faces], mesh.name)
+        # 2. pin the first vertex of every connected component (translation is free)
+        self.component_count, self.labels = components(F[self.faces], n)
+        pinned = np.unique(self.labels, return_index=True)[1]
+        self._free = np.setdiff1d(np.arange(A.shape[1]), pinned)
+        A_free = A[:, self._free].tocsc()
+        # 3. weighted normal equations, factorized once: (A^T W A) x = A^T W C
+        row_weights = sp.diags(np.repeat(weights[self.faces], 3))
+        self._AtW = (A_free.T @ row_weights).tocsr()
+        self._solve = factorize((self._AtW @ A_free).tocsr(), solver)
+        self.unknowns = A.shape[1]
+        self._reference_centroids = self.component_centroids(V_ref)
+
+    def component_centroids(self, X: np.ndarray) -> np.ndarray:
+        """Vertex mean of each connected component, (K, 3), for X (V, 3)."""
+        sums = np.zeros((self.component_count, 3))
+        np.add.at(sums, self.labels, X)
+        return sums / np.bincount(self.labels, minlength=self.component_count)[:, None]
+
+    def solve(self, targets: np.ndarray, placement: np.ndarray | None = None) -> np.ndarray:
+        """Least-squares vertices for per-face target gradients: one back-substitution.
+
+        Parameters
+        ----------
+        targets : (C, 3, 3) float64
+            C_f for the constrained faces ``self.faces``, in that order.
+        placement : (V, 3) float64, optional
+            Vertices whose per-component centroids the result takes; default the mesh's
+            reference vertices (each component's centroid stays where it was).
+
+        Returns
+        -------
+        (V, 3) float64 vertex positions (4th vertices dropped).
+        """
+        targets = np.asarray(targets, dtype=np.float64)
+        if targets.shape != (len(self.faces), 3, 3):
+            raise ValueError(f"expected ({len(self.faces)}, 3, 3) targets, got {targets.shape}")
+        B = targets.transpose(0, 2, 1).reshape(-1, 3)  # B[3f + c, r] = C_f[r, c]
+        X = np.zeros((self.unknowns, 3))
+        X[self._free] = self._solve(self._AtW @ B)
+        X = X[: len(self.mesh.vertices)]
+        goal = (
+            self._reference_centroids if placement is None else self.component_centroids(placement)
+        )
+        return X + (goal - self.component_centroids(X))[self.labels]
+
+
+# --------------------------------------------------------------------------------------
+# Deformation transfer.
+# --------------------------------------------------------------------------------------
+
+
+def check_pairs(pairs: np.ndarray | None, source_faces: int, target_faces: int) -> np.ndarray:
+    """Validate correspondence pairs; ``None`` means identity (equal face counts).
+
+    Returns
+    -------
+    (K, 2) int64 rows (source face, target face).
+
+    Raises
+    ------
+    CorrespondenceError
+        Wrong shape, an index out of range (naming the pair), no pairs, or ``None`` with
+        different face counts.
+    """
+    if pairs is None:
+        if source_faces != target_faces:
+            raise CorrespondenceError(
+                f"identity correspondence needs equal face counts, got source {source_faces} "
+                f"and target {target_faces} faces (use correspondence.markers)"
+            )
+        return np.repeat(np.arange(source_faces, dtype=np.int64)[:, None], 2, axis=1)
+    pairs = np.asarray(pairs)
+    if pairs.ndim != 2 or pairs.shape[1] != 2 or len(pairs) == 0:
+        raise CorrespondenceError(
+            f"correspondence pairs must be non-empty [K,2], got {pairs.shape}"
+        )
+    if not np.issubdtype(pairs.dtype, np.integer):
+        raise CorrespondenceError(f"correspondence pairs must be integers, got {pairs.dtype}")
+    for column, (side, limit) in enumerate((("source", source_faces), ("target", target_faces))):
+        bad = np.flatnonzero((pairs[:, column] < 0) | (pairs[:, column] >= limit))
+        if bad.size:
+            raise CorrespondenceError(
+                f"correspondence pair {int(bad[0])} names {side} face "
+                f"{int(pairs[bad[0], column])}, outside 0..{limit - 1} ({bad.size} bad pairs)"
+            )
+    return pairs.astype(np.int64)
+
+
+def _parse_anchor(anchor: str, vertex_count: int) -> tuple[str, int]:
+    if anchor in ("centroid", "none"):
+        return anchor, -1
+    if anchor.startswith("vertex:"):
+        try:
+            index = int(anchor.split(":", 1)[1])
+        except ValueError:
+            index = -1
+        if 0 <= index < vertex_count:
+            return "vertex", index
+        raise ValueError(f"anchor {anchor!r}: the target has vertices 0..{vertex_count - 1}")
+    raise ValueError(f"unknown anchor {anchor!r}; use 'centroid', 'none' or 'vertex:<i>'")
+
+
+class DeformationTransfer:
+    """Sumner & Popović 2004 deformation transfer, factorized once per target.
+
+    Minimizes Σ over pairs (s, t) ||Q_s − T_t(x)||²_F, Q_s the gradient of source face s
+    from the source reference to the frame (seed Eq. 1), T_t(x) that of target face t
+    from the target reference to the unknown x, 4th vertices as unknowns.
+
+    Many-to-many pairs reduce to one term per target face: with n_t the number of pairs
+    naming t and Q̄_t = (1/n_t) Σ_{s:(s,t)} Q_s their mean,
+    Σ_{s:(s,t)} ||Q_s − T_t||² = n_t ||Q̄_t − T_t||² + Σ_s ||Q_s − Q̄_t||²
+    (expand the square; the cross term vanishes because Σ_s (Q_s − Q̄_t) = 0), and the
+    last sum does not depend on x. So the system is ``GradientSystem`` with face weights
+    n_t and targets Q̄_t; target faces with n_t = 0 drop out with their 4th vertex.
+
+    The global translation is free; it is fixed by ``anchor``:
+
+    - ``"centroid"`` (default): the target's vertex centroid moves by the source centroid's
+      displacement from the source reference, times bbox diag(target) / bbox diag(source);
+    - ``"vertex:<i>"``: target vertex i stays at its reference position;
+    - ``"none"``: the target centroid stays at its reference centroid.
+
+    (A target with several connected components keeps each component's centroid at its
+    reference place before that global translation.)
+
+    Parameters
+    ----------
+    source_ref : Mesh
+        Source reference pose; the source faces named by ``pairs`` must not be degenerate.
+    target : Mesh
+        Target reference pose.
+    pairs : (K, 2) int64, optional
+        (source face, target face) rows; ``None`` = identity (needs equal face counts).
+    anchor : str
+        See above.
+    solver : {"auto", "cholespy", "splu"}
+
+    Raises
+    ------
+    CorrespondenceError, DegenerateFaceError, UnconstrainedVertexError, ValueError
+    """
+
+    def __init__(
+        self,
+        source_ref: Mesh,
+        target: Mesh,
+        pairs: np.ndarray | None = None,
+        anchor: str = "centroid",
+        *,
+        solver: str = "auto",
+    ) -> None:
+        self.source_ref, self.target = source_ref, target
+        self.anchor, self._anchor_vertex = _parse_anchor(anchor, len(target.vertices))
+        pairs = check_pairs(pairs, len(source_ref.faces), len(target.faces))
+        # 1. per target face: pair count n_t (the weight) and the averaging of its sources
+        counts = np.bincount(pairs[:, 1], minlength=len(target.faces)).astype(np.float64)
+        self.system = GradientSystem(target, counts, solver=solver)
+        self.source_faces, source_column = np.unique(pairs[:, 0], return_inverse=True)
+        target_row = np.searchsorted(self.system.faces, pairs[:, 1])
+        self._mean = sp.csr_matrix(
+            (1.0 / counts[pairs[:, 1]], (target_row, source_column.ravel())),
+            shape=(len(self.system.faces), len(self.source_faces)),
+        )  # Qbar_t = (1/n_t) sum_s Q_s
+        # 2. inverse reference frames of the source faces that are needed (seed Eq. 1)
+        self._source_inverse = inverse_frames(
+            source_ref.vertices,
+            source_ref.faces[self.source_faces],
+            source_ref.name or "source reference",
+        )
+        self._scale = bbox_diagonal(target.vertices) / bbox_diagonal(source_ref.vertices)
+        self._source_centroid = source_ref.vertices.mean(axis=0)
+
+    def source_gradients(self, source_V: np.ndarray) -> np.ndarray:
+        """Q_s (S, 3, 3) of the needed source faces ``self.source_faces`` (seed Eq. 1)."""
+        O = frames(source_V, self.source_ref.faces[self.source_faces])
+        return O @ self._source_inverse  # Q_s = V_s(frame) V_s(ref)^-1, seed Eq. 1
+
+    def transfer(self, source_V: np.ndarray, where: str = "source frame") -> np.ndarray:
+        """Transfer one source frame onto the target: one back-substitution.
+
+        Parameters
+        ----------
+        source_V : (V_s, 3) float64
+            Source vertex positions, the source reference's connectivity.
+        where : str
+            Name of the frame for error messages (e.g. "source frame 12").
+
+        Returns
+        -------
+        (V_t, 3) float64 target vertex positions, translation fixed by ``anchor``.
+        """
+        source_V = _require_vertices(source_V, len(self.source_ref.vertices), where)
+        displacement = source_V.mean(axis=0) - self._source_centroid
+        return self._place(self._solve_sources(self.source_gradients(source_V)), displacement)
+
+    def transfer_gradients(
+        self, Q: np.ndarray, source_displacement: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Transfer given source gradients Q (F_s, 3, 3) onto the target.
+
+        ``source_displacement`` (3,) is the source centroid's displacement used by the
+        ``"centroid"`` anchor (default 0: the target centroid stays put).
+        """
+        Q = np.asarray(Q, dtype=np.float64)
+        if Q.shape != (len(self.source_ref.faces), 3, 3):
+            raise ValueError(
+                f"expected ({len(self.source_ref.faces)}, 3, 3) source gradients, got {Q.shape}"
+            )
+        displacement = np.zeros(3) if source_displacement is None else source_displacement
+        return self._place(self._solve_sources(Q[self.source_faces]), np.asarray(displacement))
+
+    def _solve_sources(self, Q_needed: np.ndarray) -> np.ndarray:
+        targets = (self._mean @ Q_needed.reshape(len(Q_needed), 9)).reshape(-1, 3, 3)
+        return self.system.solve(targets)  # each component's centroid at its reference
+
+    def _place(self, X: np.ndarray, source_displacement: np.ndarray) -> np.ndarray:
+        if self.anchor == "centroid":
+            return X + self._scale * source_displacement
+        if self.anchor == "vertex":
+            i = self._anchor_vertex
+            return X + (self.target.vertices[i] - X[i])
+        return X
+
+
+def _sumner_setup(
+    source_ref: Mesh,
+    target: Mesh,
+    correspondence: Correspondence,
+    *,
+    anchor: Annotated[
+        str, "translation: 'centroid' (follows the source, scaled), 'vertex:<i>' or 'none'"
+    ] = "centroid",
+) -> DeformationTransfer:
+    return DeformationTransfer(source_ref, target, correspondence.pairs, anchor)
+
+
+@node("transfer.sumner", version=1, setup=_sumner_setup)
+def transfer_sumner(
+    transfer: DeformationTransfer, source: Frame[Vertices], *, frame: int
+) -> Vertices:
+    """Deformation transfer (Sumner & Popović 2004): the source frame's pose on the target.
+
+    Setup factorizes the target's normal matrix once (per worker); every frame is the
+    source gradients (seed Eq. 1) and one back-substitution.
+    """
+    return transfer.transfer(source, where=f"source frame {frame}")
