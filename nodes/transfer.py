@@ -20,6 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ebdt.nodes.correspondence import check_pairs
 from ebdt.nodes.geometry import bbox_diagonal, components, frames, inverse_frames
 from ebdt.nodes.geometry import require_vertices as _require_vertices
 from ebdt.nodes.types import Correspondence, Mesh, MeshError, Vertices
@@ -27,10 +28,6 @@ from ebdt.runner.node import node
 from ebdt.runner.types import Frame
 
 Solve = Callable[[np.ndarray], np.ndarray]
-
-
-class CorrespondenceError(ValueError):
-    """Correspondence pairs are malformed or do not fit the meshes."""
 
 
 class UnconstrainedVertexError(MeshError):
@@ -231,43 +228,6 @@ class GradientSystem:
 # --------------------------------------------------------------------------------------
 # Deformation transfer.
 # --------------------------------------------------------------------------------------
-
-
-def check_pairs(pairs: np.ndarray | None, source_faces: int, target_faces: int) -> np.ndarray:
-    """Validate correspondence pairs; ``None`` means identity (equal face counts).
-
-    Returns
-    -------
-    (K, 2) int64 rows (source face, target face).
-
-    Raises
-    ------
-    CorrespondenceError
-        Wrong shape, an index out of range (naming the pair), no pairs, or ``None`` with
-        different face counts.
-    """
-    if pairs is None:
-        if source_faces != target_faces:
-            raise CorrespondenceError(
-                f"identity correspondence needs equal face counts, got source {source_faces} "
-                f"and target {target_faces} faces (use correspondence.markers)"
-            )
-        return np.repeat(np.arange(source_faces, dtype=np.int64)[:, None], 2, axis=1)
-    pairs = np.asarray(pairs)
-    if pairs.ndim != 2 or pairs.shape[1] != 2 or len(pairs) == 0:
-        raise CorrespondenceError(
-            f"correspondence pairs must be non-empty [K,2], got {pairs.shape}"
-        )
-    if not np.issubdtype(pairs.dtype, np.integer):
-        raise CorrespondenceError(f"correspondence pairs must be integers, got {pairs.dtype}")
-    for column, (side, limit) in enumerate((("source", source_faces), ("target", target_faces))):
-        bad = np.flatnonzero((pairs[:, column] < 0) | (pairs[:, column] >= limit))
-        if bad.size:
-            raise CorrespondenceError(
-                f"correspondence pair {int(bad[0])} names {side} face "
-                f"{int(pairs[bad[0], column])}, outside 0..{limit - 1} ({bad.size} bad pairs)"
-            )
-    return pairs.astype(np.int64)
 
 
 def _parse_anchor(anchor: str, vertex_count: int) -> tuple[str, int]:

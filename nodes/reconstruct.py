@@ -1,0 +1,88 @@
+"""Reconstruction of vertices from per-face deformation gradients (seed §5.2, Eq. 9).
+
+The refined gradients G_f of a frame are made consistent by the least-squares problem
+min_x Σ_f ||T_f(x) − G_f||²_F over the target's vertices (and 4th vertices), T_f(x) the
+gradient of face f from the target reference to x — the same system as deformation
+transfer with unit weights (``ebdt.nodes.transfer.GradientSystem``), factorized once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ebdt.nodes.geometry import require_vertices
+from ebdt.nodes.transfer import GradientSystem
+from ebdt.nodes.types import Gradients, Mesh, Vertices
+from ebdt.runner.node import node
+from ebdt.runner.types import Frame
+
+
+class GradientSolver:
+    """Vertices from per-face gradients on one target mesh, factorized once.
+
+    Parameters
+    ----------
+    target : Mesh
+        The target reference: gradients are relative to it; no degenerate face, no
+        unreferenced vertex.
+    solver : {"auto", "cholespy", "splu"}
+        Factorization back-end (``ebdt.nodes.transfer.factorize``).
+
+    Raises
+    ------
+    DegenerateFaceError, UnconstrainedVertexError
+    """
+
+    def __init__(self, target: Mesh, *, solver: str = "auto") -> None:
+        self.target = target
+        self.system = GradientSystem(target, solver=solver)
+
+    def solve(
+        self, G: np.ndarray, placement: np.ndarray | None = None, where: str = "gradients"
+    ) -> np.ndarray:
+        """Least-squares vertices whose face gradients best match G (seed Eq. 9).
+
+        Parameters
+        ----------
+        G : (F, 3, 3) float64
+            Target gradient per face, relative to the target reference.
+        placement : (V, 3) float64, optional
+            The result's centroid (per connected component) is put at this array's
+            centroid; default: the target reference's centroid.
+        where : str
+            Name of the frame for error messages.
+
+        Returns
+        -------
+        (V, 3) float64 vertex positions; one back-substitution.
+        """
+        G = np.asarray(G, dtype=np.float64)
+        count = len(self.target.faces)
+        if G.shape != (count, 3, 3):
+            raise ValueError(f"{where}: expected ({count}, 3, 3) gradients, got {G.shape}")
+        if not np.isfinite(G).all():
+            bad = int(np.flatnonzero(~np.isfinite(G).reshape(count, 9).all(axis=1))[0])
+            raise ValueError(f"{where}: gradient of face {bad} is not finite")
+        if placement is not None:
+            placement = require_vertices(placement, len(self.target.vertices), where)
+        return self.system.solve(G, placement)  # seed Eq. 9 (unconstrained least squares)
+
+
+def _poisson_setup(target: Mesh) -> GradientSolver:
+    return GradientSolver(target)
+
+
+@node("reconstruct.poisson", version=1, setup=_poisson_setup)
+def reconstruct_poisson(
+    solver: GradientSolver,
+    gradients: Frame[Gradients],
+    placement: Frame[Vertices],
+    *,
+    frame: int,
+) -> Vertices:
+    """Vertices from refined per-face gradients (seed Eq. 9), one back-substitution.
+
+    The result's centroid is put at the centroid of ``placement`` (the transferred
+    frame), so it keeps the translation that deformation transfer's anchor chose.
+    """
+    return solver.solve(gradients, placement, where=f"frame {frame}")
