@@ -1,0 +1,403 @@
+"""Blending the examples' corrections into every transferred frame (seed §5.2, Eq. 6–8).
+
+Per key frame j and face f, the correction from the transferred key model T_j to its
+example E_j is expressed in one of two frames (``side``):
+
+- ``left`` (the seed literally): D_jf = V_f(E_j) V_f(T_j)^−1 (Eq. 1 between T_j and E_j),
+  applied as G_if = D_if Q_if. It lives in world orientation.
+- ``right`` (rest frame): C_jf = Q_jf^−1 Q_f(T_ref → E_j), applied as G_if = Q_if C_if;
+  it rides along with the limb's rotation.
+
+Q_if is the gradient of transferred frame i relative to the target reference. The
+blended correction of frame i uses the weights of f's patch:
+
+- ``blend.polar_exp`` (Eq. 7–8): M = R S (polar), exp(Σ w log R) · (Σ w S + (1 − Σ w) I);
+- ``blend.linear`` (Eq. 6): Σ w M + (1 − Σ w) I;
+- ``blend.displacement`` (Pyun et al. 2003): per-vertex T_i + Σ w (E_j − T_j).
+
+At a key frame (weights e_j) the first two give exactly the example's gradients, so
+``reconstruct.poisson`` of them gives the example back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, Literal
+
+import numpy as np
+import scipy.sparse as sp
+
+from ebdt.nodes.geometry import gradients, polar, require_vertices, vertex_faces
+from ebdt.nodes.parameterize import quaternions
+from ebdt.nodes.types import Gradients, Mesh, Segmentation, Vertices, Weights
+from ebdt.runner.node import node
+from ebdt.runner.types import Frame, Frames
+
+Side = Literal["right", "left"]
+SIDES = ("right", "left")
+
+SMALL_ANGLE = 1e-6
+"""Below this rotation angle (radians) log/exp use their Taylor series."""
+
+
+class BlendError(ValueError):
+    """Blending inputs are inconsistent (missing key frame, weight shape, side)."""
+
+
+# -- rotations: batched log / exp --------------------------------------------------------
+
+
+def rotation_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors ω = θ n of rotation matrices (matrix logarithm, seed Eq. 8).
+
+    Through the unit quaternion (q0, q) with q0 ≥ 0 (``parameterize.quaternions``):
+    θ = 2 atan2(|q|, q0) ∈ [0, π], n = q / |q|; stable near 0 (θ / |q| → 2 / q0) and
+    near π (|q| → 1).
+
+    Parameters
+    ----------
+    R : (..., 3, 3) float64, proper rotations
+
+    Returns
+    -------
+    (..., 3) float64, radians.
+    """
+    q = quaternions(R)
+    s = np.linalg.norm(q[..., 1:], axis=-1)
+    theta = 2.0 * np.arctan2(s, q[..., 0])
+    small = s < SMALL_ANGLE
+    factor = np.where(small, 2.0 / np.maximum(q[..., 0], 0.5), theta / np.where(small, 1.0, s))
+    return factor[..., None] * q[..., 1:]
+
+
+def rotation_exp(omega: np.ndarray) -> np.ndarray:
+    """Rotation matrices of rotation vectors (Rodrigues: matrix exponential, seed Eq. 8).
+
+    R = I + a [ω]× + b [ω]×², a = sin θ / θ, b = (1 − cos θ) / θ², θ = |ω|, with
+    Taylor series of a and b below ``SMALL_ANGLE``.
+
+    Parameters
+    ----------
+    omega : (..., 3) float64, radians
+
+    Returns
+    -------
+    (..., 3, 3) float64, proper rotations.
+    """
+    omega = np.asarray(omega, dtype=np.float64)
+    theta = np.linalg.norm(omega, axis=-1)
+    small = theta < SMALL_ANGLE
+    t = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(t) / t)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(t)) / t**2)
+    x, y, z = omega[..., 0], omega[..., 1], omega[..., 2]
+    zero = np.zeros_like(x)
+    K = np.stack([zero, -z, y, z, zero, -x, -y, x, zero], axis=-1).reshape(omega.shape + (3,))
+    eye = np.broadcast_to(np.eye(3), K.shape)
+    return eye + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+# -- corrections and their blends ------------------------------------------------------
+
+
+def corrections(
+    V_ref: np.ndarray,
+    key_transferred: np.ndarray,
+    examples: np.ndarray,
+    F: np.ndarray,
+    side: Side,
+) -> np.ndarray:
+    """Per key frame and face, the correction from the transferred key model to its example.
+
+    Parameters
+    ----------
+    V_ref : (V, 3) float64, target reference
+    key_transferred : (K, V, 3) float64, transferred key models T_j
+    examples : (K, V, 3) float64, examples E_j
+    F : (F, 3) int64
+    side : "left" or "right"
+
+    Returns
+    -------
+    (K, F, 3, 3) float64, dimensionless
+        left: D_jf = V_f(E_j) V_f(T_j)^−1 (seed §5, Eq. 1 between T_j and E_j);
+        right: C_jf = Q_jf^−1 Q_f(T_ref → E_j), Q_jf = Q_f(T_ref → T_j).
+    """
+    out = np.empty((len(examples), len(F), 3, 3))
+    for j, (T, E) in enumerate(zip(key_transferred, examples, strict=True)):  # key frames
+        if side == "left":
+            out[j] = gradients(T, E, F)  # D_j = V(E_j) V(T_j)^-1, seed §5 via Eq. 1
+        else:
+            # C_j = Q_j^-1 Q(T_ref -> E_j): the correction in the rest frame
+            out[j] = np.linalg.solve(gradients(V_ref, T, F), gradients(V_ref, E, F))
+    return out
+
+
+def face_weights(weights: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Weights of each face: those of its patch, (F, K)."""
+    return weights[labels]
+
+
+def blend_linear(M: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Entrywise blend Σ_j w_j M_j + (1 − Σ w) I (seed Eq. 6 plus "no correction").
+
+    Parameters
+    ----------
+    M : (K, F, 3, 3) float64, corrections
+    w : (F, K) float64, per-face weights, Σ ≤ 1
+
+    Returns
+    -------
+    (F, 3, 3) float64
+    """
+    rest = 1.0 - w.sum(axis=1)
+    return np.einsum("fk,kfab->fab", w, M) + rest[:, None, None] * np.eye(3)  # Eq. 6
+
+
+def blend_polar_exp(log_rotations: np.ndarray, S: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """exp(Σ w log R) · (Σ w S + (1 − Σ w) I) (seed Eq. 7–8 plus "no correction").
+
+    Parameters
+    ----------
+    log_rotations : (K, F, 3) float64, rotation vectors of the corrections' rotations (Eq. 7)
+    S : (K, F, 3, 3) float64, their symmetric factors (Eq. 7)
+    w : (F, K) float64, per-face weights, Σ ≤ 1
+
+    Returns
+    -------
+    (F, 3, 3) float64
+    """
+    rotation = rotation_exp(np.einsum("fk,kfa->fa", w, log_rotations))  # Eq. 8, exp(Σ w log R)
+    stretch = np.einsum("fk,kfab->fab", w, S) + (1.0 - w.sum(axis=1))[:, None, None] * np.eye(3)
+    return rotation @ stretch  # Eq. 8
+
+
+def apply(D: np.ndarray, Q: np.ndarray, side: Side) -> np.ndarray:
+    """Refined gradients: G = D Q (left, seed §5.2) or G = Q C (right), (F, 3, 3)."""
+    return D @ Q if side == "left" else Q @ D
+
+
+# -- setup shared by the three nodes -------------------------------------------------
+
+
+@dataclass(frozen=True)
+class KeyCorrections:
+    """One-time state of the blend nodes (computed once per worker process).
+
+    Attributes
+    ----------
+    keys : the key frame numbers, ascending (column order of the weights)
+    reference : (V, 3) target reference vertices
+    faces : (F, 3) target faces
+    labels : (F,) patch of each face
+    side : "left" | "right"
+    M : (K, F, 3, 3) corrections (None for displacement)
+    log_rotations, S : polar factors of M (polar_exp only)
+    displacement : (K, V, 3) E_j − T_j (displacement only)
+    vertex_patch : (V, P) sparse, row-normalized face-patch incidence (displacement only)
+    """
+
+    keys: list[int]
+    reference: np.ndarray
+    faces: np.ndarray
+    labels: np.ndarray
+    side: Side
+    M: np.ndarray | None = None
+    log_rotations: np.ndarray | None = None
+    S: np.ndarray | None = None
+    displacement: np.ndarray | None = None
+    vertex_patch: sp.csr_matrix | None = None
+
+
+def _key_models(
+    target: Mesh, key_transferred: Frames[Vertices], examples: Frames[Vertices]
+) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """The key frame numbers and the stacked T_j and E_j, each (K, V, 3)."""
+    keys = examples.numbers
+    if not keys:
+        raise BlendError("blending needs at least one example frame")
+    count = len(target.vertices)
+    T, E = [], []
+    for k in keys:  # only the key frames are read
+        if k not in key_transferred:
+            raise BlendError(f"example frame {k} has no transferred frame to correct")
+        T.append(require_vertices(key_transferred[k], count, f"transferred key frame {k}"))
+        E.append(require_vertices(examples[k], count, f"example frame {k}"))
+    return keys, np.stack(T), np.stack(E)
+
+
+def _check(target: Mesh, segmentation: Segmentation, side: str) -> None:
+    if side not in SIDES:
+        raise BlendError(f"side must be one of {SIDES}, got {side!r}")
+    if len(segmentation.labels) != len(target.faces):
+        raise BlendError(
+            f"segmentation has {len(segmentation.labels)} labels but "
+            f"{target.name or 'the target'} has {len(target.faces)} faces"
+        )
+
+
+def prepare_linear(
+    target: Mesh,
+    key_transferred: Frames[Vertices],
+    examples: Frames[Vertices],
+    segmentation: Segmentation,
+    *,
+    side: Annotated[str, "correction frame: right (rest frame) or left (the paper, world)"] = (
+        "right"
+    ),
+) -> KeyCorrections:
+    """Setup of ``blend.linear``: the per-key, per-face corrections (K, F, 3, 3)."""
+    _check(target, segmentation, side)
+    keys, T, E = _key_models(target, key_transferred, examples)
+    M = corrections(target.vertices, T, E, target.faces, side)  # type: ignore[arg-type]
+    return KeyCorrections(keys, target.vertices, target.faces, segmentation.labels, side, M=M)  # type: ignore[arg-type]
+
+
+def prepare_polar_exp(
+    target: Mesh,
+    key_transferred: Frames[Vertices],
+    examples: Frames[Vertices],
+    segmentation: Segmentation,
+    *,
+    side: Annotated[str, "correction frame: right (rest frame) or left (the paper, world)"] = (
+        "right"
+    ),
+) -> KeyCorrections:
+    """Setup of ``blend.polar_exp``: corrections, polar-decomposed once (seed Eq. 7)."""
+    _check(target, segmentation, side)
+    keys, T, E = _key_models(target, key_transferred, examples)
+    M = corrections(target.vertices, T, E, target.faces, side)  # type: ignore[arg-type]
+    R, S = polar(M)  # Eq. 7: M = R S
+    return KeyCorrections(
+        keys,
+        target.vertices,
+        target.faces,
+        segmentation.labels,
+        side,  # type: ignore[arg-type]
+        log_rotations=rotation_log(R),
+        S=S,
+    )
+
+
+def prepare_displacement(
+    target: Mesh,
+    key_transferred: Frames[Vertices],
+    examples: Frames[Vertices],
+    segmentation: Segmentation,
+) -> KeyCorrections:
+    """Setup of ``blend.displacement``: displacements E_j − T_j and vertex-patch weights."""
+    _check(target, segmentation, "right")
+    keys, T, E = _key_models(target, key_transferred, examples)
+    labels = segmentation.labels
+    P = segmentation.count
+    face_patch = sp.csr_matrix(
+        (np.ones(len(labels)), (np.arange(len(labels)), labels)), shape=(len(labels), P)
+    )
+    incidence = vertex_faces(target.faces, len(target.vertices)) @ face_patch  # (V, P)
+    row = np.asarray(incidence.sum(axis=1)).ravel()
+    vertex_patch = sp.csr_matrix(sp.diags(1.0 / np.maximum(row, 1.0)) @ incidence)
+    return KeyCorrections(
+        keys,
+        target.vertices,
+        target.faces,
+        labels,
+        "right",
+        displacement=E - T,
+        vertex_patch=vertex_patch,
+    )
+
+
+def _weights(state: KeyCorrections, weights: np.ndarray, frame: int) -> np.ndarray:
+    w = np.asarray(weights, dtype=np.float64)
+    P = int(state.labels.max()) + 1
+    if w.shape != (P, len(state.keys)):
+        raise BlendError(
+            f"weights of frame {frame}: expected ({P}, {len(state.keys)}) "
+            f"(patches, key frames {state.keys}), got {w.shape}"
+        )
+    return w
+
+
+def _gradients(state: KeyCorrections, transferred: np.ndarray, frame: int) -> np.ndarray:
+    V = require_vertices(transferred, len(state.reference), f"transferred frame {frame}")
+    return gradients(state.reference, V, state.faces)  # Q_i, seed Eq. 1
+
+
+@node("blend.linear", version=1, setup=prepare_linear)
+def linear(
+    state: KeyCorrections,
+    transferred: Frame[Vertices],
+    weights: Frame[Weights],
+    *,
+    frame: int,
+) -> Gradients:
+    """Refined gradients with entrywise-blended corrections (seed Eq. 6; a baseline).
+
+    Parameters
+    ----------
+    state : KeyCorrections
+        From the setup (ports target, key_transferred, examples, segmentation; param side).
+    transferred : (V, 3) float64, transferred frame i
+    weights : (P, K) float64, frame i's weights of the key frames
+
+    Returns
+    -------
+    (F, 3, 3) float64, G_i = D_i Q_i (left) or Q_i C_i (right).
+    """
+    w = face_weights(_weights(state, weights, frame), state.labels)
+    Q = _gradients(state, transferred, frame)
+    return apply(blend_linear(state.M, w), Q, state.side)
+
+
+@node("blend.polar_exp", version=1, setup=prepare_polar_exp)
+def polar_exp(
+    state: KeyCorrections,
+    transferred: Frame[Vertices],
+    weights: Frame[Weights],
+    *,
+    frame: int,
+) -> Gradients:
+    """Refined gradients with corrections blended by polar decomposition (seed Eq. 7–8).
+
+    Parameters
+    ----------
+    state : KeyCorrections
+        From the setup (ports target, key_transferred, examples, segmentation; param side).
+    transferred : (V, 3) float64, transferred frame i
+    weights : (P, K) float64, frame i's weights of the key frames
+
+    Returns
+    -------
+    (F, 3, 3) float64, G_i = D_i Q_i (left) or Q_i C_i (right), with the blended
+    correction exp(Σ w log R) (Σ w S + (1 − Σ w) I).
+    """
+    w = face_weights(_weights(state, weights, frame), state.labels)
+    Q = _gradients(state, transferred, frame)
+    return apply(blend_polar_exp(state.log_rotations, state.S, w), Q, state.side)
+
+
+@node("blend.displacement", version=1, setup=prepare_displacement)
+def displacement(
+    state: KeyCorrections,
+    transferred: Frame[Vertices],
+    weights: Frame[Weights],
+    *,
+    frame: int,
+) -> Vertices:
+    """Blended per-vertex displacements of the examples (Pyun et al. 2003; a baseline).
+
+    Parameters
+    ----------
+    state : KeyCorrections
+        From the setup (ports target, key_transferred, examples, segmentation).
+    transferred : (V, 3) float64, transferred frame i (T_i)
+    weights : (P, K) float64, frame i's weights; a vertex takes the mean of the weights
+        of the patches of its faces
+
+    Returns
+    -------
+    (V, 3) float64, T_i + Σ_j w_j (E_j − T_j), in vertex units.
+    """
+    V = require_vertices(transferred, len(state.reference), f"transferred frame {frame}")
+    w = state.vertex_patch @ _weights(state, weights, frame)  # (V, K)
+    return V + np.einsum("vk,kva->va", w, state.displacement)

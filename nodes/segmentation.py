@@ -1,0 +1,525 @@
+"""Near-rigid patches of the target from its transferred poses (seed §5.1, "Model Decomposition").
+
+The seed decomposes the target with the method of Lee, Wang & Chen 2006 (its ref. [14]):
+the *deformation distance* of two adjacent faces is the largest difference of their
+deformation gradients (seed Eq. 1, target reference → transferred pose) over all poses;
+faces with a large distance are boundary candidates, the low-distance regions connected
+over the dual graph become patches, boundary faces join the most similar neighbouring
+patch and patches that are too small merge into their most similar neighbour.
+
+Variants: ``segmentation.deformation_distance`` (the seed), ``segmentation.rotation_clusters``
+(clusters of faces with alike rotation sequences, made connected) and
+``segmentation.from_file`` (labels from a file).
+
+Everything is vectorized over faces and dual edges; loops run over frames, over merge
+rounds (a handful) or over k-means candidates, never over faces.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Annotated
+
+import networkx as nx
+import numpy as np
+import scipy.sparse as sp
+from scipy.cluster.vq import kmeans2
+from scipy.sparse import csgraph
+
+from ebdt.nodes.geometry import (
+    face_adjacency,
+    gradients,
+    polar,
+    require_vertices,
+    shared_edge_lengths,
+)
+from ebdt.nodes.types import Mesh, Segmentation, Vertices
+from ebdt.runner.node import node
+from ebdt.runner.types import Frames, InputFile
+
+MIN_FACES_FRACTION = 0.01
+"""Automatic minimum patch size: this fraction of the face count (at least 1 face)."""
+
+MAD_FACTOR = 3.0
+"""Automatic threshold: median + MAD_FACTOR · (normalized MAD) of the per-face distances."""
+
+THRESHOLD_FLOOR = 0.05
+"""Automatic threshold never below this fraction of the largest per-face distance."""
+
+ROTATION_TOLERANCE = 0.15
+"""rotation_clusters: RMS rotation angle (radians) of a face from its cluster centre."""
+
+
+class SegmentationError(ValueError):
+    """Segmentation input is inconsistent (label count, frames, file contents)."""
+
+
+# -- shared pieces -------------------------------------------------------------------
+
+
+def deformation_distances(
+    V_ref: np.ndarray, poses: Iterable[np.ndarray], F: np.ndarray, pairs: np.ndarray
+) -> np.ndarray:
+    """Deformation distance of adjacent faces: max over poses of ||Q_f − Q_g||_F.
+
+    Parameters
+    ----------
+    V_ref : (V, 3) float64
+        Target reference vertices.
+    poses : iterable of (V, 3) float64
+        Deformed poses (read one at a time; a lazy sequence stays lazy).
+    F : (F, 3) int64
+    pairs : (E, 2) int64
+        Adjacent face pairs (``geometry.face_adjacency``).
+
+    Returns
+    -------
+    (E,) float64
+        Dimensionless (gradients are unit-free); 0 when there is no pose.
+    """
+    distance = np.zeros(len(pairs))
+    for V in poses:
+        Q = gradients(V_ref, V, F)  # seed Eq. 1, target reference → pose
+        difference = np.linalg.norm(Q[pairs[:, 0]] - Q[pairs[:, 1]], axis=(1, 2))
+        np.maximum(distance, difference, out=distance)  # max over all poses (Lee et al.)
+    return distance
+
+
+def face_distances(distance: np.ndarray, pairs: np.ndarray, face_count: int) -> np.ndarray:
+    """Per face, the largest deformation distance over its incident dual edges, (F,)."""
+    per_face = np.zeros(face_count)
+    np.maximum.at(per_face, pairs[:, 0], distance)
+    np.maximum.at(per_face, pairs[:, 1], distance)
+    return per_face
+
+
+def automatic_threshold(per_face: np.ndarray) -> float:
+    """Boundary threshold from the distribution of per-face deformation distances.
+
+    Near-rigid regions are the bulk of the mesh and have small distances; joints are the
+    outliers. The threshold is the robust outlier bound median + 3 · 1.4826 · MAD, but at
+    least ``THRESHOLD_FLOOR`` of the largest distance (so that exactly rigid parts, whose
+    MAD is ~0, do not turn round-off into boundaries).
+
+    Parameters
+    ----------
+    per_face : (F,) float64
+
+    Returns
+    -------
+    float, same unit as ``per_face``.
+    """
+    if per_face.size == 0:
+        return 0.0
+    median = float(np.median(per_face))
+    mad = 1.4826 * float(np.median(np.abs(per_face - median)))
+    return max(median + MAD_FACTOR * mad, THRESHOLD_FLOOR * float(per_face.max()))
+
+
+def automatic_min_faces(face_count: int) -> int:
+    """Default minimum patch size: ``MIN_FACES_FRACTION`` of the faces, at least 1."""
+    return max(1, math.ceil(MIN_FACES_FRACTION * face_count))
+
+
+def _components(mask: np.ndarray, pairs: np.ndarray, face_count: int) -> np.ndarray:
+    """Connected components of the faces in ``mask`` over dual edges inside the mask.
+
+    Returns (F,) int64 labels 0..C-1 for faces in the mask, −1 elsewhere.
+    """
+    inside = mask[pairs[:, 0]] & mask[pairs[:, 1]]
+    a, b = pairs[inside, 0], pairs[inside, 1]
+    graph = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(face_count, face_count))
+    _, component = csgraph.connected_components(graph, directed=False)
+    labels = np.full(face_count, -1, dtype=np.int64)
+    _, labels[mask] = np.unique(component[mask], return_inverse=True)
+    return labels
+
+
+def _grow(labels: np.ndarray, pairs: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """Give every unlabelled face (−1) the label of its most similar labelled neighbour.
+
+    Front propagation: in each round, every unlabelled face next to a labelled one takes
+    the label across its cheapest such dual edge (``cost``); rounds repeat until no face
+    changes. Faces in components without any label stay −1.
+    """
+    labels = labels.copy()
+    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    c = np.concatenate([cost, cost])
+    while True:
+        front = (labels[a] < 0) & (labels[b] >= 0)
+        if not front.any():
+            return labels
+        fa, fb, fc = a[front], b[front], c[front]
+        order = np.lexsort((fc, fa))  # per face, cheapest edge first
+        faces, first = np.unique(fa[order], return_index=True)
+        labels[faces] = labels[fb[order][first]]
+
+
+def _patch_sums(
+    labels: np.ndarray, pairs: np.ndarray, value: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Patch pairs that touch, (M, 2) with p < q, and the sum and count of ``value``
+    over the dual edges they share, each (M,)."""
+    la, lb = labels[pairs[:, 0]], labels[pairs[:, 1]]
+    crossing = la != lb
+    both = np.stack([np.minimum(la, lb)[crossing], np.maximum(la, lb)[crossing]], axis=1)
+    key, inverse = np.unique(both, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    total = np.bincount(inverse, weights=value[crossing], minlength=len(key))
+    count = np.bincount(inverse, minlength=len(key))
+    return key.reshape(-1, 2), total, count
+
+
+def _merge_small(
+    labels: np.ndarray, pairs: np.ndarray, cost: np.ndarray, min_faces: int
+) -> np.ndarray:
+    """Merge every patch smaller than ``min_faces`` into its most similar neighbour.
+
+    Similarity of two patches = mean ``cost`` over the dual edges they share (lower is
+    more similar). Each round, every small patch is joined to its most similar neighbour
+    (groups formed by these links merge at once); rounds repeat until no small patch has
+    a neighbour. Returns labels renumbered 0..P-1.
+    """
+    labels = _renumber(labels)
+    while True:
+        sizes = np.bincount(labels)
+        small = sizes < min_faces
+        if not small.any():
+            return labels
+        key, total, count = _patch_sums(labels, pairs, cost)
+        mean_cost = total / np.maximum(count, 1)
+        if len(key) == 0:
+            return labels
+        # directed links small patch -> neighbour, cheapest first
+        src = np.concatenate([key[:, 0], key[:, 1]])
+        dst = np.concatenate([key[:, 1], key[:, 0]])
+        c = np.concatenate([mean_cost, mean_cost])
+        keep = small[src]
+        if not keep.any():
+            return labels
+        src, dst, c = src[keep], dst[keep], c[keep]
+        order = np.lexsort((c, src))
+        patches, first = np.unique(src[order], return_index=True)
+        target = dst[order][first]
+        n = len(sizes)
+        graph = sp.coo_matrix((np.ones(patches.size), (patches, target)), shape=(n, n))
+        _, group = csgraph.connected_components(graph, directed=False)
+        labels = _renumber(group[labels])
+
+
+def _renumber(labels: np.ndarray) -> np.ndarray:
+    """Labels renumbered 0..P-1 in the order of each patch's first face."""
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    return rank[inverse.ravel()]
+
+
+def patch_graph(labels: np.ndarray, V: np.ndarray, F: np.ndarray, pairs: np.ndarray) -> nx.Graph:
+    """Patch adjacency graph: nodes 0..P-1, edge attribute ``length`` = shared boundary length.
+
+    Parameters
+    ----------
+    labels : (F,) int64, patches 0..P-1
+    V : (V, 3) float64, reference vertices (lengths in their unit)
+    F : (F, 3) int64
+    pairs : (E, 2) int64, adjacent face pairs
+    """
+    graph = nx.Graph()
+    graph.add_nodes_from(range(int(labels.max()) + 1 if labels.size else 0))
+    lengths = shared_edge_lengths(V, F, pairs)
+    key, total, _ = _patch_sums(labels, pairs, lengths)
+    graph.add_edges_from(
+        (int(p), int(q), {"length": float(t)}) for (p, q), t in zip(key, total, strict=True)
+    )
+    return graph
+
+
+def _poses(transferred: Frames[Vertices], vertex_count: int) -> Iterable[np.ndarray]:
+    """The transferred poses one at a time, each checked (error names the frame)."""
+    for number in transferred.numbers:
+        yield require_vertices(transferred[number], vertex_count, f"transferred frame {number}")
+
+
+# -- segmentation.deformation_distance -------------------------------------------------
+
+
+def segment_by_distance(
+    distance: np.ndarray,
+    pairs: np.ndarray,
+    face_count: int,
+    *,
+    threshold: float = 0.0,
+    min_faces: int = 0,
+) -> tuple[np.ndarray, dict]:
+    """Near-rigid patches from the deformation distances of adjacent faces (Lee et al.).
+
+    Parameters
+    ----------
+    distance : (E,) float64
+        Deformation distance of each dual edge (``deformation_distances``).
+    pairs : (E, 2) int64
+        The dual edges (adjacent face pairs).
+    face_count : int
+    threshold : float
+        Faces whose largest incident distance exceeds it are boundary candidates;
+        0 = ``automatic_threshold``.
+    min_faces : int
+        Patches with fewer faces merge into their most similar neighbour;
+        0 = ``automatic_min_faces``.
+
+    Returns
+    -------
+    labels : (F,) int64, 0..P-1
+    info : dict with the threshold and minimum size used and the patch counts.
+    """
+    per_face = face_distances(distance, pairs, face_count)
+    used = float(threshold) if threshold > 0 else automatic_threshold(per_face)
+    smallest = int(min_faces) if min_faces > 0 else automatic_min_faces(face_count)
+    boundary = per_face > used
+    labels = _components(~boundary, pairs, face_count)
+    cores = int(labels.max()) + 1 if (labels >= 0).any() else 0
+    if cores == 0:  # everything is boundary: one patch per dual component
+        labels = _components(np.ones(face_count, dtype=bool), pairs, face_count)
+    labels = _grow(labels, pairs, distance)
+    # faces in dual components without any core (isolated pieces) form their own patches
+    orphan = labels < 0
+    if orphan.any():
+        extra = _components(orphan, pairs, face_count)
+        labels[orphan] = labels.max() + 1 + extra[orphan]
+    labels = _merge_small(labels, pairs, distance, smallest)
+    info = {
+        "threshold": used,
+        "min_faces": smallest,
+        "boundary_faces": int(boundary.sum()),
+        "core_patches": cores,
+        "patches": int(labels.max()) + 1,
+        "max_distance": float(per_face.max()) if per_face.size else 0.0,
+    }
+    return labels, info
+
+
+@node("segmentation.deformation_distance", version=1)
+def deformation_distance(
+    target: Mesh,
+    transferred: Frames[Vertices],
+    *,
+    threshold: Annotated[
+        float, "boundary if a face's max deformation distance exceeds this; 0 = automatic"
+    ] = 0.0,
+    min_faces: Annotated[int, "smaller patches merge into a neighbour; 0 = 1% of faces"] = 0,
+) -> Segmentation:
+    """Near-rigid patches by deformation distance (seed §5.1, Lee, Wang & Chen 2006).
+
+    Parameters
+    ----------
+    target : Mesh
+        Target reference (gradients are taken relative to it).
+    transferred : Frames[Vertices]
+        Transferred poses, each (V, 3); read one at a time.
+    threshold : float
+        Boundary threshold on the per-face deformation distance (dimensionless);
+        0 = median + 3·MAD of the per-face distances, at least 5 % of the largest.
+    min_faces : int
+        Minimum patch size in faces; 0 = 1 % of the face count.
+
+    Returns
+    -------
+    Segmentation
+        ``info`` holds the threshold and minimum size used.
+    """
+    F = target.faces
+    pairs = face_adjacency(F)
+    distance = deformation_distances(
+        target.vertices, _poses(transferred, len(target.vertices)), F, pairs
+    )
+    labels, info = segment_by_distance(
+        distance, pairs, len(F), threshold=threshold, min_faces=min_faces
+    )
+    info["method"] = "segmentation.deformation_distance"
+    info["frames"] = len(transferred)
+    return Segmentation(labels, patch_graph(labels, target.vertices, F, pairs), info)
+
+
+# -- segmentation.rotation_clusters ----------------------------------------------------
+
+
+def rotation_sequences(V_ref: np.ndarray, poses: Iterable[np.ndarray], F: np.ndarray) -> np.ndarray:
+    """Per face, the rotation part of its gradient in every pose, flattened.
+
+    Returns
+    -------
+    (F, 9·N) float64
+        Row f = the N rotation matrices R_f (polar factor of Q_f, seed Eq. 1 and 7),
+        each flattened row-major; dimensionless.
+    """
+    columns = [polar(gradients(V_ref, V, F))[0].reshape(len(F), 9) for V in poses]
+    if not columns:
+        return np.zeros((len(F), 0))
+    return np.concatenate(columns, axis=1)
+
+
+def cluster_rotations(
+    X: np.ndarray, *, tolerance: float = ROTATION_TOLERANCE, seed: int = 0
+) -> np.ndarray:
+    """k-means of rotation sequences with the smallest k that fits them within ``tolerance``.
+
+    k doubles from 2 until 95 % of the faces lie within ``tolerance`` (RMS rotation angle
+    over the poses, radians) of their cluster centre, then is bisected down to the
+    smallest such k.
+
+    Parameters
+    ----------
+    X : (F, 9·N) float64, flattened rotation matrices (``rotation_sequences``)
+    tolerance : float, radians
+    seed : int, k-means initialization
+
+    Returns
+    -------
+    (F,) int64 cluster labels (not necessarily connected).
+    """
+    face_count, width = X.shape
+    poses = max(width // 9, 1)
+    # chordal distance ||R − R'||_F = 2√2 sin(θ/2): the squared tolerance per pose
+    limit = poses * (2.0 * math.sqrt(2.0) * math.sin(tolerance / 2.0)) ** 2
+
+    def fit(k: int) -> tuple[bool, np.ndarray]:
+        centres, labels = kmeans2(X, k, minit="++", seed=seed)
+        residual = ((X - centres[labels]) ** 2).sum(axis=1)
+        return bool(np.quantile(residual, 0.95) <= limit), labels.astype(np.int64)
+
+    if face_count <= 2 or width == 0:
+        return np.zeros(face_count, dtype=np.int64)
+    low, k = 1, 2
+    good, labels = fit(k)
+    while not good and k < face_count // 2:
+        low, k = k, min(2 * k, face_count // 2)
+        good, labels = fit(k)
+    while k - low > 1:  # smallest k that fits: bisect (low fails, k fits)
+        middle = (low + k) // 2
+        middle_good, middle_labels = fit(middle)
+        if middle_good:
+            k, labels = middle, middle_labels
+        else:
+            low = middle
+    return labels
+
+
+@node("segmentation.rotation_clusters", version=1)
+def rotation_clusters(
+    target: Mesh,
+    transferred: Frames[Vertices],
+    *,
+    tolerance: Annotated[float, "RMS rotation angle (radians) of a face from its cluster"] = (
+        ROTATION_TOLERANCE
+    ),
+    min_faces: Annotated[int, "smaller patches merge into a neighbour; 0 = 1% of faces"] = 0,
+    seed: Annotated[int, "k-means initialization seed"] = 0,
+) -> Segmentation:
+    """Patches of faces that rotate alike over all poses, made connected.
+
+    Each face is described by its rotation sequence (polar factor of its gradient
+    relative to the target reference in every transferred pose); k-means with an
+    automatic k (``cluster_rotations``) groups them; each cluster splits into its
+    connected pieces over the dual graph, and pieces smaller than ``min_faces`` merge
+    into the neighbour whose rotation sequence is closest.
+
+    Parameters
+    ----------
+    target : Mesh
+    transferred : Frames[Vertices], each (V, 3)
+    tolerance : float, radians
+    min_faces : int, 0 = 1 % of the face count
+    seed : int
+
+    Returns
+    -------
+    Segmentation
+    """
+    F = target.faces
+    pairs = face_adjacency(F)
+    X = rotation_sequences(target.vertices, _poses(transferred, len(target.vertices)), F)
+    clusters = cluster_rotations(X, tolerance=tolerance, seed=seed)
+    # connectivity: a patch is one connected piece of one cluster
+    same = clusters[pairs[:, 0]] == clusters[pairs[:, 1]]
+    graph = sp.coo_matrix(
+        (np.ones(int(same.sum())), (pairs[same, 0], pairs[same, 1])), shape=(len(F), len(F))
+    )
+    _, labels = csgraph.connected_components(graph, directed=False)
+    cost = np.linalg.norm(X[pairs[:, 0]] - X[pairs[:, 1]], axis=1)
+    smallest = int(min_faces) if min_faces > 0 else automatic_min_faces(len(F))
+    labels = _merge_small(labels.astype(np.int64), pairs, cost, smallest)
+    info = {
+        "method": "segmentation.rotation_clusters",
+        "clusters": int(clusters.max()) + 1 if clusters.size else 0,
+        "patches": int(labels.max()) + 1 if labels.size else 0,
+        "min_faces": smallest,
+        "tolerance": float(tolerance),
+        "frames": len(transferred),
+    }
+    return Segmentation(labels, patch_graph(labels, target.vertices, F, pairs), info)
+
+
+# -- segmentation.from_file ------------------------------------------------------------
+
+
+def read_labels(path: str | Path) -> np.ndarray:
+    """Face labels from a ``.npy`` file or a text file (whitespace-separated integers).
+
+    Returns
+    -------
+    (N,) int64
+
+    Raises
+    ------
+    SegmentationError
+        If the file cannot be read or holds non-integer values (names the file).
+    """
+    path = Path(path)
+    try:
+        raw = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, ndmin=1)
+    except (OSError, ValueError) as error:
+        raise SegmentationError(f"{path}: cannot read face labels ({error})") from error
+    raw = np.asarray(raw).ravel()
+    if raw.size and not np.all(np.isfinite(raw) & (raw == np.round(raw))):
+        raise SegmentationError(f"{path}: face labels must be integers")
+    return raw.astype(np.int64)
+
+
+@node("segmentation.from_file", version=1)
+def from_file(
+    target: Mesh,
+    *,
+    path: Annotated[InputFile, "face labels: .npy or text, one integer per face"],
+) -> Segmentation:
+    """Patches read from a file of per-face labels (any integers; renumbered 0..P-1).
+
+    Parameters
+    ----------
+    target : Mesh
+        The labels must have one entry per face of this mesh.
+    path : InputFile
+        ``.npy`` array or text file of F integers.
+
+    Returns
+    -------
+    Segmentation
+
+    Raises
+    ------
+    SegmentationError
+        If the file's label count differs from the face count (names the file).
+    """
+    labels = read_labels(path)
+    F = target.faces
+    if len(labels) != len(F):
+        raise SegmentationError(
+            f"{path}: {len(labels)} labels but {target.name or 'the target'} has {len(F)} faces"
+        )
+    labels = _renumber(labels)
+    pairs = face_adjacency(F)
+    info = {"method": "segmentation.from_file", "path": str(path), "patches": int(labels.max()) + 1}
+    return Segmentation(labels, patch_graph(labels, target.vertices, F, pairs), info)

@@ -1,0 +1,169 @@
+"""Blending (seed §5.2, Eq. 6–8): rotation log/exp, blend laws, key-frame exactness, sides."""
+
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from ebdt.nodes import blend
+from ebdt.nodes.geometry import gradients, polar
+from ebdt.nodes.types import Mesh, Segmentation
+from ebdt.runner.types import Frames
+
+
+def rotation_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def limb() -> Mesh:
+    """A closed box 2 × 0.4 × 0.4 along x, each side split in 4 × 4 squares."""
+    import trimesh
+
+    box = trimesh.creation.box(extents=[2.0, 0.4, 0.4])
+    box = box.subdivide().subdivide()
+    return Mesh(box.vertices, box.faces, "limb")
+
+
+def one_patch(mesh: Mesh) -> Segmentation:
+    graph = nx.Graph()
+    graph.add_node(0)
+    return Segmentation(np.zeros(len(mesh.faces), dtype=int), graph)
+
+
+# -- rotations -------------------------------------------------------------------------
+
+
+def test_log_matches_scipy_and_exp_inverts_it():
+    rotations = Rotation.random(300, random_state=2)
+    small = Rotation.from_rotvec(np.random.default_rng(0).normal(size=(20, 3)) * 1e-9)
+    R = Rotation.concatenate([rotations, small]).as_matrix()
+    omega = blend.rotation_log(R)
+    np.testing.assert_allclose(omega, Rotation.from_matrix(R).as_rotvec(), atol=1e-9)
+    np.testing.assert_allclose(blend.rotation_exp(omega), R, atol=1e-12)
+
+
+def test_log_exp_near_pi():
+    axis = np.array([1.0, 2.0, -2.0]) / 3.0
+    for angle in (np.pi, np.pi - 1e-7, np.pi - 1e-3):
+        R = Rotation.from_rotvec(angle * axis).as_matrix()
+        omega = blend.rotation_log(R)
+        assert np.linalg.norm(omega) == pytest.approx(angle, abs=1e-9)
+        np.testing.assert_allclose(blend.rotation_exp(omega), R, atol=1e-10)
+
+
+def test_exp_matches_scipy():
+    omega = np.random.default_rng(4).normal(size=(100, 3)) * 2
+    np.testing.assert_allclose(
+        blend.rotation_exp(omega), Rotation.from_rotvec(omega).as_matrix(), atol=1e-12
+    )
+
+
+# -- blend laws ------------------------------------------------------------------------
+
+
+def decomposed(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    R, S = polar(M)
+    return blend.rotation_log(R), S
+
+
+def test_half_weights_of_two_rotations_about_one_axis_give_the_half_angle():
+    theta = 1.9
+    M = np.stack([np.eye(3), rotation_z(theta)])[:, None]  # (K=2, F=1, 3, 3)
+    out = blend.blend_polar_exp(*decomposed(M), np.array([[0.5, 0.5]]))
+    np.testing.assert_allclose(out[0], rotation_z(theta / 2), atol=1e-12)
+
+
+def test_linear_shrinks_where_polar_exp_keeps_the_determinant():
+    M = np.stack([rotation_z(np.pi / 4), rotation_z(-np.pi / 4)])[:, None]  # 90° apart
+    w = np.array([[0.5, 0.5]])
+    linear = blend.blend_linear(M, w)[0]
+    polar_exp = blend.blend_polar_exp(*decomposed(M), w)[0]
+    assert np.linalg.det(linear) == pytest.approx(0.5)  # cos²45°: a shrunk limb
+    assert np.linalg.det(polar_exp) == pytest.approx(1.0)
+    np.testing.assert_allclose(polar_exp, np.eye(3), atol=1e-12)
+
+
+def test_zero_weights_mean_no_correction():
+    M = np.stack([rotation_z(0.7) * 1.3])[:, None]
+    w = np.zeros((1, 1))
+    np.testing.assert_allclose(blend.blend_linear(M, w)[0], np.eye(3))
+    np.testing.assert_allclose(blend.blend_polar_exp(*decomposed(M), w)[0], np.eye(3))
+
+
+# -- the nodes -------------------------------------------------------------------------
+
+
+def key_setup(mesh: Mesh, seed: int = 0):
+    """Two key frames: non-rigid transferred key models and examples differing from them."""
+    rng = np.random.default_rng(seed)
+    V = mesh.vertices
+    keys, examples = {}, {}
+    for k, angle in ((3, 0.4), (8, -1.2)):
+        T = V @ rotation_z(angle).T + rng.normal(scale=0.01, size=V.shape)
+        keys[k] = T
+        examples[k] = T * [1.0, 1.2, 0.9] + rng.normal(scale=0.01, size=V.shape)
+    return Frames(keys), Frames(examples)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.parametrize(
+    "prepare,run",
+    [(blend.prepare_polar_exp, blend.polar_exp), (blend.prepare_linear, blend.linear)],
+)
+def test_key_frame_reproduces_the_examples_gradients(side, prepare, run):
+    mesh = limb()
+    keys, examples = key_setup(mesh)
+    state = prepare(mesh, keys, examples, one_patch(mesh), side=side)
+    for j, k in enumerate(keys.numbers):
+        w = np.zeros((1, 2))
+        w[0, j] = 1.0
+        G = run(state, keys[k], w, frame=k)
+        np.testing.assert_allclose(G, gradients(mesh.vertices, examples[k], mesh.faces), atol=1e-9)
+
+
+def test_right_side_rides_with_the_limb_left_side_does_not():
+    # key: limb at rest; example: the limb with its own shape (thicker along y).
+    # Frame i: the limb turned 90° away from its key orientation, weights e_1. Truth: the
+    # example's shape turned with the limb.
+    mesh = limb()
+    S = np.diag([1.0, 1.4, 0.8])
+    R = rotation_z(np.pi / 2)
+    keys = Frames({0: mesh.vertices})
+    examples = Frames({0: mesh.vertices @ S.T})
+    turned = mesh.vertices @ R.T
+    truth = gradients(mesh.vertices, examples[0] @ R.T, mesh.faces)
+    w = np.ones((1, 1))
+    errors = {}
+    for side in ("left", "right"):
+        state = blend.prepare_polar_exp(mesh, keys, examples, one_patch(mesh), side=side)
+        errors[side] = np.abs(blend.polar_exp(state, turned, w, frame=5) - truth).max()
+    assert errors["right"] < 1e-12
+    assert errors["left"] > 0.3  # S R: the thickening stays along world y
+
+
+def test_displacement_blends_vertex_offsets():
+    mesh = limb()
+    keys, examples = key_setup(mesh)
+    state = blend.prepare_displacement(mesh, keys, examples, one_patch(mesh))
+    np.testing.assert_allclose(
+        blend.displacement(state, keys[3], np.array([[1.0, 0.0]]), frame=3), examples[3], atol=1e-12
+    )
+    T = mesh.vertices
+    half = blend.displacement(state, T, np.array([[0.5, 0.25]]), frame=1)
+    expected = T + 0.5 * (examples[3] - keys[3]) + 0.25 * (examples[8] - keys[8])
+    np.testing.assert_allclose(half, expected, atol=1e-12)
+
+
+def test_errors_name_the_problem():
+    mesh = limb()
+    keys, examples = key_setup(mesh)
+    with pytest.raises(blend.BlendError, match="side"):
+        blend.prepare_polar_exp(mesh, keys, examples, one_patch(mesh), side="up")
+    with pytest.raises(blend.BlendError, match="frame 8"):
+        blend.prepare_linear(mesh, Frames({3: keys[3]}), examples, one_patch(mesh))
+    state = blend.prepare_polar_exp(mesh, keys, examples, one_patch(mesh))
+    with pytest.raises(blend.BlendError, match="frame 4"):
+        blend.polar_exp(state, keys[3], np.ones((2, 2)), frame=4)
