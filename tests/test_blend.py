@@ -167,3 +167,16 @@ def test_errors_name_the_problem():
     state = blend.prepare_polar_exp(mesh, keys, examples, one_patch(mesh))
     with pytest.raises(blend.BlendError, match="frame 4"):
         blend.polar_exp(state, keys[3], np.ones((2, 2)), frame=4)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_key_frame_reconstructs_the_example(side):
+    from ebdt.nodes.reconstruct import GradientSolver
+
+    mesh = limb()
+    keys, examples = key_setup(mesh, seed=1)
+    state = blend.prepare_polar_exp(mesh, keys, examples, one_patch(mesh), side=side)
+    solver = GradientSolver(mesh)
+    G = blend.polar_exp(state, keys[8], np.array([[0.0, 1.0]]), frame=8)
+    V = solver.solve(G, examples[8])  # centroid placed at the example's
+    np.testing.assert_allclose(V, examples[8], atol=1e-8)
