@@ -1,0 +1,490 @@
+"""Content-addressed result store and the cache keys of node results.
+
+**Keys.** A node result's key is the xxh3-128 hash of the canonical JSON of its
+*ingredients* (``ingredients()``): registered name and version; the source bytes of the
+node's modules and of every module they import from the ``ebdt`` namespace (or from the
+node's own top-level plugin package), transitively, found by parsing the sources with
+``ast`` (``ebdt.runner`` is the framework and is not hashed: it changes results only
+through ``FORMAT``); the versions of numpy / scipy / trimesh; the canonical parameters;
+the keys of the inputs (Merkle); the bytes of the files named by ``InputFile`` /
+``InputGlob`` parameters (glob expanded, sorted); and, for per-frame nodes, the frame.
+
+**Entries.** ``<cache>/<key[:2]>/<key>.joblib``: one header line of JSON (format, the
+xxh3-128 checksum of the payload, the producing node) followed by the ``joblib.dump``
+payload. Written to a temporary file in the same folder then ``os.replace``d (atomic, so
+two runs may share a folder and Ctrl-C never leaves a partial entry); the checksum is
+verified on every read and a corrupted or truncated entry is deleted and reported as a
+miss (``load`` never returns it). Hits refresh the entry's mtime (``prune --older-than``
+counts from the last use).
+
+**Bookkeeping.** ``<cache>/explain/<graph node>.json``: the ingredients of the node's last
+key, to explain the next run. ``<cache>/runs/*.keys``: the keys each run used, so that
+``prune`` can keep what the last runs need.
+"""
+
+from __future__ import annotations
+
+import ast
+import contextlib
+import glob
+import importlib.metadata
+import importlib.util
+import io
+import json
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import joblib
+import numpy as np
+import xxhash
+
+FORMAT = 1
+"""Version of the entry format and of the runner's semantics; part of every key."""
+
+HASHED_LIBRARIES = ("numpy", "scipy", "trimesh")
+FRAMEWORK_PACKAGE = "ebdt.runner"
+_MAGIC = "ebdt-cache"
+_CHUNK = 1 << 20
+TEMP_SUFFIX = ".tmp"
+
+
+class CacheMissError(KeyError):
+    """No valid entry for a key (absent, or corrupted and deleted)."""
+
+
+def digest(data: bytes | str) -> str:
+    """xxh3-128 hex digest of bytes (or of UTF-8 text)."""
+    if isinstance(data, str):
+        data = data.encode()
+    return xxhash.xxh3_128_hexdigest(data)
+
+
+def canonical(value: Any) -> str:
+    """Canonical JSON: sorted keys, no spaces; tuples as lists; arrays by content hash."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), default=_json_default)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return {"array": array_digest(value)}
+    if isinstance(value, (np.integer, np.floating, np.bool_)):
+        return value.item()
+    if isinstance(value, (set, frozenset)):
+        return sorted(value)
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"cannot hash a parameter of type {type(value).__name__}")
+
+
+def array_digest(array: np.ndarray) -> str:
+    """Hash of an array's dtype, shape and bytes (C order)."""
+    h = xxhash.xxh3_128()
+    h.update(f"{array.dtype.str}{array.shape}".encode())
+    h.update(np.ascontiguousarray(array).tobytes())
+    return h.hexdigest()
+
+
+def key_of(ingredients: Mapping[str, Any]) -> str:
+    """The key of a result: hash of the canonical JSON of its ingredients."""
+    return digest(canonical(ingredients))
+
+
+def sub_key(key: str, *parts: Any) -> str:
+    """A derived key, e.g. of one output port of a node result, or of one frame."""
+    return digest(canonical([key, *parts]))
+
+
+# --------------------------------------------------------------------------------------
+# Source code of modules and what they import
+
+
+_SOURCE_MEMO: dict[tuple[str, int, int], tuple[str, list[str]]] = {}
+
+
+def module_sources(modules: Iterable[str]) -> dict[str, str]:
+    """``{module: digest of its source}`` for ``modules`` and what they import, transitively.
+
+    Followed imports: modules of the ``ebdt`` namespace (except the framework,
+    ``ebdt.runner``) and of each starting module's own top-level package (plugins).
+    """
+    result: dict[str, str] = {}
+    todo = list(modules)
+    roots = {m.split(".")[0] for m in todo}
+    while todo:
+        name = todo.pop()
+        if name in result:
+            continue
+        origin = _origin(name)
+        if origin is None:
+            result[name] = "missing"
+            continue
+        source_digest, imported = _parse_module(name, origin)
+        result[name] = source_digest
+        for other in imported:
+            top = other.split(".")[0]
+            followed = (top in roots or top == "ebdt") and not _is_framework(other)
+            if followed and other not in result:
+                todo.append(other)
+    return dict(sorted(result.items()))
+
+
+def _is_framework(name: str) -> bool:
+    return name == FRAMEWORK_PACKAGE or name.startswith(FRAMEWORK_PACKAGE + ".")
+
+
+def _origin(name: str) -> str | None:
+    module = sys.modules.get(name)
+    origin = getattr(module, "__file__", None) if module is not None else None
+    if origin is None:
+        try:
+            spec = importlib.util.find_spec(name)
+        except (ImportError, ValueError, AttributeError):
+            return None
+        origin = spec.origin if spec is not None else None
+    if origin is None or not origin.endswith(".py") or not os.path.isfile(origin):
+        return None
+    return origin
+
+
+def _parse_module(name: str, origin: str) -> tuple[str, list[str]]:
+    stat = os.stat(origin)
+    memo_key = (origin, stat.st_mtime_ns, stat.st_size)
+    if memo_key in _SOURCE_MEMO:
+        return _SOURCE_MEMO[memo_key]
+    source = Path(origin).read_bytes()
+    is_package = os.path.basename(origin) == "__init__.py"
+    package = name if is_package else name.rpartition(".")[0]
+    imported: list[str] = []
+    try:
+        tree = ast.parse(source, filename=origin)
+    except SyntaxError:
+        tree = ast.Module(body=[], type_ignores=[])
+    for statement in ast.walk(tree):
+        if isinstance(statement, ast.Import):
+            for alias in statement.names:
+                imported += _with_parents(alias.name)
+        elif isinstance(statement, ast.ImportFrom):
+            if statement.level:
+                parts = package.split(".")
+                if statement.level > 1:
+                    parts = parts[: len(parts) - statement.level + 1]
+                base = ".".join(parts + ([statement.module] if statement.module else []))
+            else:
+                base = statement.module or ""
+            imported += _with_parents(base)
+            for alias in statement.names:
+                candidate = f"{base}.{alias.name}"
+                if _origin(candidate) is not None:  # `from pkg import module`
+                    imported.append(candidate)
+    result = (digest(source), list(dict.fromkeys(imported)))
+    _SOURCE_MEMO[memo_key] = result
+    return result
+
+
+def _with_parents(name: str) -> list[str]:
+    parts = name.split(".")
+    return [".".join(parts[: i + 1]) for i in range(len(parts)) if parts[0]]
+
+
+_LIBRARY_VERSIONS: dict[str, str] | None = None
+
+
+def library_versions() -> dict[str, str]:
+    """Installed versions of the numerical libraries whose results enter the keys."""
+    global _LIBRARY_VERSIONS
+    if _LIBRARY_VERSIONS is None:
+        versions = {}
+        for name in HASHED_LIBRARIES:
+            try:
+                versions[name] = importlib.metadata.version(name)
+            except importlib.metadata.PackageNotFoundError:
+                versions[name] = "absent"
+        _LIBRARY_VERSIONS = versions
+    return dict(_LIBRARY_VERSIONS)
+
+
+_FILE_MEMO: dict[tuple[str, int, int], str] = {}
+
+
+def file_digest(path: str | os.PathLike[str]) -> str:
+    """Hash of a file's bytes ("missing" if it does not exist)."""
+    try:
+        stat = os.stat(path)
+    except OSError:
+        return "missing"
+    memo_key = (os.fspath(path), stat.st_mtime_ns, stat.st_size)
+    if memo_key not in _FILE_MEMO:
+        h = xxhash.xxh3_128()
+        with open(path, "rb") as handle:
+            while chunk := handle.read(_CHUNK):
+                h.update(chunk)
+        _FILE_MEMO[memo_key] = h.hexdigest()
+    return _FILE_MEMO[memo_key]
+
+
+def expand_files(value: Any, is_glob: bool) -> list[str]:
+    """The files a path parameter names: a glob (or a list of globs) expanded, sorted."""
+    if value is None:
+        return []
+    items = value if isinstance(value, list) else [value]
+    files: list[str] = []
+    for item in items:
+        item = str(item)
+        if is_glob and glob.has_magic(item):
+            files += sorted(glob.glob(item, recursive=True))
+        else:
+            files.append(item)
+    return files
+
+
+# --------------------------------------------------------------------------------------
+# The store
+
+
+@dataclass
+class EntryInfo:
+    """One cache entry, as listed by ``Cache.entries``."""
+
+    key: str
+    path: Path
+    size: int
+    mtime: float
+    node: str
+
+
+class Cache:
+    """A cache folder of checksummed joblib entries (see the module documentation)."""
+
+    def __init__(self, folder: str | os.PathLike[str]) -> None:
+        self.folder = Path(folder).resolve()
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Cache, (str(self.folder),))
+
+    def path(self, key: str) -> Path:
+        """Where the entry of ``key`` lives."""
+        return self.folder / key[:2] / f"{key}.joblib"
+
+    # Reading -----------------------------------------------------------------------
+
+    def load(self, key: str) -> Any:
+        """The value stored under ``key``; ``CacheMissError`` if absent or corrupted."""
+        path = self.path(key)
+        try:
+            handle = open(path, "rb")  # noqa: SIM115 (closed by the with below)
+        except FileNotFoundError:
+            raise CacheMissError(key) from None
+        with handle:
+            if not self._verify(handle):
+                self._discard(path)
+                raise CacheMissError(key)
+            try:
+                value = joblib.load(handle)
+            except Exception:
+                self._discard(path)
+                raise CacheMissError(key) from None
+        return value
+
+    def contains(self, key: str) -> bool:
+        """Whether a valid entry exists (checksum verified; a bad entry is deleted)."""
+        path = self.path(key)
+        try:
+            handle = open(path, "rb")  # noqa: SIM115 (closed by the with below)
+        except FileNotFoundError:
+            return False
+        with handle:
+            valid = self._verify(handle)
+        if not valid:
+            self._discard(path)
+            return False
+        self.touch(key)
+        return True
+
+    def header(self, path: Path) -> dict[str, Any] | None:
+        """The header of an entry file (None if unreadable)."""
+        try:
+            with open(path, "rb") as handle:
+                return _parse_header(handle.readline(4096))
+        except OSError:
+            return None
+
+    def touch(self, key: str) -> None:
+        with contextlib.suppress(OSError):
+            os.utime(self.path(key))
+
+    def _verify(self, handle: io.BufferedReader) -> bool:
+        header = _parse_header(handle.readline(4096))
+        if header is None:
+            return False
+        start = handle.tell()
+        h = xxhash.xxh3_128()
+        while chunk := handle.read(_CHUNK):
+            h.update(chunk)
+        handle.seek(start)
+        return h.hexdigest() == header.get("xxh3")
+
+    def _discard(self, path: Path) -> None:
+        with contextlib.suppress(OSError):
+            path.unlink()
+
+    # Writing -----------------------------------------------------------------------
+
+    def store(self, key: str, value: Any, *, node: str = "") -> None:
+        """Write ``value`` under ``key`` atomically (temporary file, then rename)."""
+        buffer = io.BytesIO()
+        joblib.dump(value, buffer)
+        payload = buffer.getbuffer()
+        header = {"format": _MAGIC, "version": FORMAT, "xxh3": digest(payload), "node": node}
+        self._write(self.path(key), (json.dumps(header) + "\n").encode(), payload)
+
+    def _write(self, path: Path, *chunks: bytes | memoryview) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        descriptor, temporary = tempfile.mkstemp(
+            dir=path.parent, prefix=path.stem[:8] + "-", suffix=TEMP_SUFFIX
+        )
+        try:
+            with os.fdopen(descriptor, "wb") as handle:
+                for chunk in chunks:
+                    handle.write(chunk)
+            os.replace(temporary, path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(temporary)
+            raise
+
+    # Bookkeeping -------------------------------------------------------------------
+
+    def explain_record(self, graph_node: str) -> dict[str, Any] | None:
+        """The ingredients recorded for a graph node by the previous run (or None)."""
+        try:
+            return json.loads((self.folder / "explain" / f"{graph_node}.json").read_text())  # type: ignore[no-any-return]
+        except (OSError, ValueError):
+            return None
+
+    def write_explain_record(self, graph_node: str, record: Mapping[str, Any]) -> None:
+        text = json.dumps(record, sort_keys=True, indent=1, default=_json_default)
+        self._write(self.folder / "explain" / f"{graph_node}.json", text.encode())
+
+    def record_run(self, keys: Iterable[str], label: str = "") -> None:
+        """Remember the keys a run used (for ``prune --keep-runs``)."""
+        stamp = time.strftime("%Y%m%dT%H%M%S")
+        name = f"{stamp}-{os.getpid()}-{label}.keys" if label else f"{stamp}-{os.getpid()}.keys"
+        self._write(self.folder / "runs" / name, "\n".join(sorted(set(keys))).encode())
+
+    # Management --------------------------------------------------------------------
+
+    def entries(self) -> list[EntryInfo]:
+        """Every entry in the folder (temporary files excluded)."""
+        found = []
+        if not self.folder.is_dir():
+            return found
+        for sub in sorted(self.folder.iterdir()):
+            if not sub.is_dir() or len(sub.name) != 2:
+                continue
+            for path in sorted(sub.glob("*.joblib")):
+                try:
+                    stat = path.stat()
+                except OSError:
+                    continue
+                header = self.header(path) or {}
+                node = str(header.get("node") or "?")
+                found.append(EntryInfo(path.stem, path, stat.st_size, stat.st_mtime, node))
+        return found
+
+    def temporary_files(self) -> list[Path]:
+        if not self.folder.is_dir():
+            return []
+        return sorted(self.folder.glob(f"*/*{TEMP_SUFFIX}"))
+
+    def info(self) -> dict[str, Any]:
+        """Folder, number of entries, total size and per-node counts and sizes."""
+        per_node: dict[str, dict[str, int]] = {}
+        entries = self.entries()
+        for entry in entries:
+            record = per_node.setdefault(entry.node, {"entries": 0, "bytes": 0})
+            record["entries"] += 1
+            record["bytes"] += entry.size
+        return {
+            "folder": str(self.folder),
+            "entries": len(entries),
+            "bytes": sum(e.size for e in entries),
+            "runs": len(self._run_files()),
+            "nodes": dict(sorted(per_node.items())),
+        }
+
+    def clear(self) -> int:
+        """Delete every entry and record; returns the number of entries deleted."""
+        import shutil
+
+        count = len(self.entries())
+        if self.folder.is_dir():
+            for sub in self.folder.iterdir():
+                if sub.is_dir() and (len(sub.name) == 2 or sub.name in ("explain", "runs")):
+                    shutil.rmtree(sub, ignore_errors=True)
+        return count
+
+    def prune(self, older_than_days: float | None = None, keep_runs: int | None = None) -> int:
+        """Delete entries unused for ``older_than_days`` and/or unused by the last
+        ``keep_runs`` runs, plus temporary files older than an hour; returns the count."""
+        now = time.time()
+        keep: set[str] | None = None
+        if keep_runs is not None:
+            runs = self._run_files()
+            keep = set()
+            for run_file in runs[-keep_runs:] if keep_runs > 0 else []:
+                keep.update(run_file.read_text().split())
+            for run_file in runs[: max(len(runs) - keep_runs, 0)]:
+                run_file.unlink(missing_ok=True)
+        removed = 0
+        for entry in self.entries():
+            old = older_than_days is not None and now - entry.mtime > older_than_days * 86400
+            unused = keep is not None and entry.key not in keep
+            if old or unused:
+                entry.path.unlink(missing_ok=True)
+                removed += 1
+        for temporary in self.temporary_files():
+            try:
+                if now - temporary.stat().st_mtime > 3600:
+                    temporary.unlink()
+            except OSError:
+                pass
+        return removed
+
+    def _run_files(self) -> list[Path]:
+        folder = self.folder / "runs"
+        return sorted(folder.glob("*.keys")) if folder.is_dir() else []
+
+
+class MemoryStore:
+    """The in-memory stand-in for ``Cache`` used with ``--no-cache``."""
+
+    def __init__(self) -> None:
+        self.values: dict[str, Any] = {}
+
+    def load(self, key: str) -> Any:
+        try:
+            return self.values[key]
+        except KeyError:
+            raise CacheMissError(key) from None
+
+    def contains(self, key: str) -> bool:
+        return key in self.values
+
+    def store(self, key: str, value: Any, *, node: str = "") -> None:
+        self.values[key] = value
+
+
+def _parse_header(line: bytes) -> dict[str, Any] | None:
+    try:
+        header = json.loads(line)
+    except ValueError:
+        return None
+    if not isinstance(header, dict) or header.get("format") != _MAGIC:
+        return None
+    return header

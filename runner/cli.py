@@ -1,0 +1,500 @@
+"""The ``ebdt`` command line.
+
+Exit status: 0 success; 1 a node failed (``FrameError`` / ``NodeError``: node, frame and
+input files are named; set ``EBDT_DEBUG=1`` for the traceback); 2 a graph error
+(``FILE:LINE: message``) or bad command-line usage; 130 interrupted (finished results stay
+cached).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from ebdt.runner import node as node_api
+from ebdt.runner.cache import Cache
+from ebdt.runner.graph import Graph, GraphError, describe, load_graph, parse_frames
+from ebdt.runner.scheduler import BACKENDS, RunError, RunResult, format_summary, run
+from ebdt.runner.types import Frames
+
+DEFAULT_CACHE = ".ebdt-cache"
+
+# How `ebdt transfer` options become `--set` overrides of the packaged graph
+# `<method>.yaml`. `{}` is replaced by the option's value (quoted as a YAML string).
+# `--example N=PATH` (repeatable) is collected into one {N: PATH} mapping first.
+TRANSFER_OVERRIDES: dict[str, list[str]] = {
+    "source_ref": ["load_source_ref.params.path={}"],
+    "source": ["load_source.params.pattern={}"],
+    "target": ["load_target.params.path={}"],
+    "examples": ["load_examples.params.pattern={}"],
+    "example": ["load_examples.params.paths={}"],
+    "markers": ["correspondence.node=correspondence.markers", "correspondence.params.markers={}"],
+    "out": ["write.params.folder={}"],
+    "format": ["write.params.format={}"],
+}
+TRANSFER_METHODS = ("dt", "ebdt", "pyun")
+
+
+class UsageError(Exception):
+    """Bad command-line usage (exit status 2)."""
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Entry point of the ``ebdt`` console script."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help(sys.stderr)
+        raise SystemExit(2)
+    try:
+        status = args.handler(args)
+    except GraphError as error:
+        print(error, file=sys.stderr)
+        status = 2
+    except UsageError as error:
+        print(f"ebdt {args.command}: {error}", file=sys.stderr)
+        status = 2
+    except RunError as error:
+        if error.summary and not getattr(args, "quiet", False):
+            print(
+                format_summary(error.summary, explain=getattr(args, "explain", False)),
+                file=sys.stderr,
+            )
+        print(f"error: {error}", file=sys.stderr)
+        if os.environ.get("EBDT_DEBUG") and error.details:
+            print(error.details, file=sys.stderr)
+        status = 1
+    except KeyboardInterrupt:
+        print("interrupted: finished results are cached; run again to resume", file=sys.stderr)
+        status = 130
+    raise SystemExit(status or 0)
+
+
+# --------------------------------------------------------------------------------------
+# Arguments
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ebdt",
+        description="Example-based deformation transfer as a memoizing node graph.",
+    )
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = commands.add_parser("run", help="run a graph (YAML file or packaged graph name)")
+    p.add_argument("graph", help="YAML file, or a packaged graph name (demo, dt, ebdt, ...)")
+    _graph_options(p)
+    _run_options(p)
+    p.set_defaults(handler=_cmd_run)
+
+    p = commands.add_parser("validate", help="check a graph without running it")
+    p.add_argument("graph")
+    _graph_options(p)
+    p.set_defaults(handler=_cmd_validate)
+
+    p = commands.add_parser("nodes", help="list the registered nodes (ports, parameters)")
+    p.add_argument("name", nargs="?", help="a node name, or a stage prefix like 'blend'")
+    p.set_defaults(handler=_cmd_nodes)
+
+    p = commands.add_parser("show", help="print a graph's nodes, variants and wiring")
+    p.add_argument("graph")
+    _graph_options(p)
+    p.add_argument("--png", metavar="PATH", help="also draw the DAG into a PNG file")
+    p.set_defaults(handler=_cmd_show)
+
+    p = commands.add_parser("cache", help="inspect or clean the cache folder")
+    p.add_argument("action", choices=("info", "clear", "prune"))
+    p.add_argument("--cache", default=DEFAULT_CACHE, metavar="DIR", help="cache folder")
+    p.add_argument("--older-than", type=float, metavar="DAYS", help="prune: unused for DAYS")
+    p.add_argument(
+        "--keep-runs",
+        type=int,
+        metavar="N",
+        help="prune: delete entries no run among the last N used (default 10 when no "
+        "--older-than is given)",
+    )
+    p.add_argument("--json", action="store_true", help="info: print JSON")
+    p.set_defaults(handler=_cmd_cache)
+
+    p = commands.add_parser("demo", help="run the built-in demo (synthetic creature)")
+    _run_options(p, out_default="ebdt-demo")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--frames", metavar="SEL")
+    p.set_defaults(handler=_cmd_demo)
+
+    p = commands.add_parser("transfer", help="transfer a source animation onto a target")
+    p.add_argument("--source-ref", required=True, metavar="S0", help="source reference mesh")
+    p.add_argument("--source", required=True, metavar="GLOB", help="source frames, e.g. 'd/*.obj'")
+    p.add_argument("--target", required=True, metavar="T0", help="target reference mesh")
+    p.add_argument(
+        "--method",
+        choices=TRANSFER_METHODS,
+        default=None,
+        help="default: dt, or ebdt when examples are given",
+    )
+    p.add_argument("--examples", metavar="GLOB", help="target example poses by glob")
+    p.add_argument(
+        "--example",
+        action="append",
+        default=[],
+        metavar="N=PATH",
+        help="target example for frame N (repeatable)",
+    )
+    p.add_argument("--markers", metavar="FILE", help="marker file: correspondence.markers")
+    p.add_argument("--format", choices=("obj", "npz", "ply", "pc2", "glb"), default=None)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--frames", metavar="SEL")
+    _run_options(p, out_required=True)
+    p.set_defaults(handler=_cmd_transfer)
+    return parser
+
+
+def _graph_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override: NODE.node=NAME, NODE.params.P=VALUE, NODE.inputs.PORT=SRC, frames=SEL",
+    )
+
+
+def _run_options(
+    p: argparse.ArgumentParser, *, out_default: str = ".", out_required: bool = False
+) -> None:
+    if p.prog.split()[-1] == "run":
+        p.add_argument("--frames", metavar="SEL", help="frame selection: 1:48, 5, [1,4,9]")
+    p.add_argument(
+        "--jobs",
+        "-j",
+        type=_positive,
+        default=None,
+        metavar="N",
+        help="parallel workers (default: number of CPUs)",
+    )
+    p.add_argument("--backend", choices=BACKENDS, default="loky")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (--backend dask)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument(
+        "--cache",
+        default=DEFAULT_CACHE,
+        metavar="DIR",
+        help=f"cache folder (default {DEFAULT_CACHE})",
+    )
+    group.add_argument("--no-cache", action="store_true", help="keep results in memory only")
+    if out_required:
+        p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    else:
+        p.add_argument(
+            "--out",
+            default=out_default,
+            metavar="DIR",
+            help=f"output folder, ${{OUT}} in graphs (default {out_default})",
+        )
+    p.add_argument("--explain", action="store_true", help="say why each node was recomputed")
+    p.add_argument("--summary-json", metavar="PATH", help="write the run summary as JSON")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress, no summary table")
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+# --------------------------------------------------------------------------------------
+# Commands
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    graph = load_graph(args.graph, args.set, out=args.out)
+    _execute(graph, args)
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    graph = load_graph("demo", args.set, out=args.out)
+    result = _execute(graph, args)
+    print(f"demo results in {Path(args.out).resolve()}")
+    for name in sorted(_written(result)):
+        print(f"  {name}")
+    return 0
+
+
+def _cmd_transfer(args: argparse.Namespace) -> int:
+    method = args.method or ("ebdt" if (args.examples or args.example) else "dt")
+    if method != "dt" and not (args.examples or args.example):
+        raise UsageError(f"--method {method} needs target examples (--examples or --example)")
+    if method == "dt" and (args.examples or args.example):
+        raise UsageError("--method dt uses no examples; choose --method ebdt or pyun")
+    values: dict[str, Any] = {
+        "source_ref": args.source_ref,
+        "source": args.source,
+        "target": args.target,
+        "examples": args.examples,
+        "markers": args.markers,
+        "out": args.out,
+        "format": args.format,
+    }
+    if args.example:
+        mapping = {}
+        for item in args.example:
+            number, sep, path = item.partition("=")
+            if not sep or not number.strip().lstrip("-").isdigit() or not path:
+                raise UsageError(f"--example expects N=PATH, got {item!r}")
+            mapping[int(number)] = str(Path(path).resolve())
+        values["example"] = mapping
+    overrides = []
+    for option, templates in TRANSFER_OVERRIDES.items():
+        value = values.get(option)
+        if value is None:
+            continue
+        if option in ("source_ref", "source", "target", "examples", "markers", "out"):
+            value = str(Path(value).expanduser().absolute())
+        for template in templates:
+            overrides.append(template.format(json.dumps(value)) if "{}" in template else template)
+    graph = load_graph(method, [*overrides, *args.set], out=args.out)
+    result = _execute(graph, args)
+    written = _written(result)
+    print(f"{method}: {len(written)} files in {Path(args.out).resolve()}")
+    return 0
+
+
+def _execute(graph: Graph, args: argparse.Namespace) -> RunResult:
+    frames = None
+    if getattr(args, "frames", None):
+        try:
+            frames = parse_frames(_scalar(args.frames))
+        except ValueError as error:
+            raise GraphError(f"--frames {args.frames}", None, str(error)) from None
+    result = run(
+        graph,
+        cache=None if args.no_cache else args.cache,
+        frames=frames,
+        backend=args.backend,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        progress=False if args.quiet else None,
+    )
+    if not args.quiet or args.explain:
+        print(format_summary(result, explain=args.explain), file=sys.stderr)
+    if args.summary_json:
+        path = Path(args.summary_json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result.summary_json(), indent=1) + "\n")
+    for name, value in result.outputs.items():
+        print(f"{name}: {_describe_value(value)}")
+    return result
+
+
+def _scalar(text: str) -> Any:
+    import yaml
+
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def _written(result: RunResult) -> list[str]:
+    from ebdt.runner.scheduler import _written_files
+
+    files: list[str] = []
+    for name, graph_node in result.graph.nodes.items():
+        if not graph_node.spec.sink:
+            continue
+        value = result.value(name, next(iter(graph_node.spec.outputs)))
+        for item in value.values() if isinstance(value, Frames) else [value]:
+            files += _written_files(item)
+    return sorted(set(files))
+
+
+def _describe_value(value: Any) -> str:
+    if isinstance(value, Frames):
+        return repr(value)
+    if isinstance(value, (dict, list, str, int, float, bool)) or value is None:
+        try:
+            return json.dumps(value, default=_json_fallback)
+        except (TypeError, ValueError):
+            pass
+    shape = getattr(value, "shape", None)
+    if shape is not None:
+        return f"{type(value).__name__} {getattr(value, 'dtype', '')} {tuple(shape)}"
+    text = repr(value)
+    return text if len(text) < 200 else text[:197] + "..."
+
+
+def _json_fallback(value: Any) -> Any:
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return str(value)
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    graph = load_graph(args.graph, args.set)
+    per_frame = sum(n.spec.per_frame for n in graph.nodes.values())
+    print(f"{graph.path}: ok ({len(graph.nodes)} nodes, {per_frame} per-frame)")
+    return 0
+
+
+def _cmd_nodes(args: argparse.Namespace) -> int:
+    specs = node_api.registry()
+    if args.name:
+        selected = {
+            n: s for n, s in specs.items() if n == args.name or n.startswith(args.name + ".")
+        }
+        if not selected:
+            try:
+                node_api.get(args.name)
+            except node_api.UnknownNodeError as error:
+                raise UsageError(str(error)) from None
+        specs = selected
+    blocks = [describe_node(spec) for spec in specs.values()]
+    print("\n\n".join(blocks) if blocks else "no nodes registered")
+    return 0
+
+
+def describe_node(spec: node_api.NodeSpec) -> str:
+    """A node's documentation: kind, doc line, ports with types, parameters with defaults."""
+    kind = "per-frame" if spec.per_frame else "whole"
+    if spec.sink:
+        kind += ", sink"
+    if spec.setup is not None:
+        kind += ", setup"
+    lines = [f"{spec.name}  (v{spec.version}, {kind})"]
+    if spec.doc:
+        lines.append(f"  {spec.doc}")
+    lines.append("  inputs:")
+    for port in spec.inputs.values():
+        mark = "  (one frame per call)" if port.mapped else ""
+        lines.append(f"    {port.name}: {port.type_name}{mark}")
+    if not spec.inputs:
+        lines.append("    none")
+    lines.append("  outputs:")
+    for port in spec.outputs.values():
+        lines.append(f"    {port.name}: {port.type_name}")
+    lines.append("  params:")
+    for param in spec.params.values():
+        default = "required" if param.required else f"default {param.default!r}"
+        lines.append(f"    {param.name}: {describe(param.type)} = {default}  -- {param.doc}")
+    if not spec.params:
+        lines.append("    none")
+    return "\n".join(lines)
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    graph = load_graph(args.graph, args.set)
+    print(format_graph(graph))
+    if args.png:
+        draw_graph(graph, Path(args.png))
+        print(f"wrote {args.png}")
+    return 0
+
+
+def format_graph(graph: Graph) -> str:
+    """The DAG as text: nodes in run order with variant, kind, parameters and inputs."""
+    lines = [f"graph {graph.path}"]
+    if len(graph.files) > 1:
+        lines.append("  from " + " <- ".join(p.name for p in reversed(graph.files)))
+    if graph.frames is not None:
+        lines.append(f"  frames {repr(Frames(dict.fromkeys(graph.frames)))[7:-1]}")
+    for name, graph_node in graph.nodes.items():
+        spec = graph_node.spec
+        kind = "per-frame" if spec.per_frame else "whole"
+        lines.append(f"{name}  [{spec.name}, {kind}{', sink' if spec.sink else ''}]")
+        changed = {k: v for k, v in graph_node.params.items() if spec.params[k].default != v}
+        for key, value in changed.items():
+            lines.append(f"    {key} = {value!r}")
+        for port, wire in graph_node.inputs.items():
+            lines.append(f"    {port} <- {wire}  ({spec.inputs[port].type_name})")
+    for name, wire in graph.outputs.items():
+        lines.append(f"output {name} = {wire}")
+    return "\n".join(lines)
+
+
+def draw_graph(graph: Graph, path: Path) -> None:
+    """Draw the DAG into a PNG (layers left to right in topological order)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import networkx as nx
+
+    dag = graph.dag.copy()
+    for layer, names in enumerate(nx.topological_generations(dag)):
+        for name in names:
+            dag.nodes[name]["layer"] = layer
+    positions = nx.multipartite_layout(dag, subset_key="layer")
+    labels = {n: f"{n}\n{graph.nodes[n].variant}" for n in dag.nodes}
+    figure, axes = plt.subplots(
+        figsize=(
+            max(6, 2.2 * (max(nx.get_node_attributes(dag, "layer").values(), default=0) + 1)),
+            6,
+        )
+    )
+    nx.draw_networkx(
+        dag,
+        positions,
+        ax=axes,
+        labels=labels,
+        node_color="#dde8f5",
+        node_size=2600,
+        font_size=7,
+        arrows=True,
+        edge_color="#777777",
+    )
+    axes.set_axis_off()
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
+def _cmd_cache(args: argparse.Namespace) -> int:
+    cache = Cache(args.cache)
+    if args.action == "info":
+        info = cache.info()
+        if args.json:
+            print(json.dumps(info, indent=1))
+            return 0
+        print(
+            f"cache {info['folder']}: {info['entries']} entries, {_size(info['bytes'])}, "
+            f"{info['runs']} runs recorded"
+        )
+        for name, record in info["nodes"].items():
+            print(f"  {name:32s} {record['entries']:7d} entries  {_size(record['bytes']):>10s}")
+        return 0
+    if args.action == "clear":
+        count = cache.clear()
+        print(f"cleared {count} entries from {cache.folder}")
+        return 0
+    keep = args.keep_runs
+    if keep is None and args.older_than is None:
+        keep = 10
+    if keep is not None and keep < 0:
+        raise UsageError("--keep-runs must be >= 0")
+    count = cache.prune(older_than_days=args.older_than, keep_runs=keep)
+    print(f"pruned {count} entries from {cache.folder}")
+    return 0
+
+
+def _size(count: int) -> str:
+    value = float(count)
+    for unit in ("B", "kB", "MB", "GB"):
+        if value < 1024 or unit == "GB":
+            return f"{value:.0f} {unit}" if unit == "B" else f"{value:.1f} {unit}"
+        value /= 1024
+    return f"{value:.1f} GB"
+
+
+if __name__ == "__main__":
+    main()

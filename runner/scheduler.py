@@ -1,0 +1,826 @@
+"""Running a validated graph: keys, cache hits, batching over frames, streaming, summary.
+
+Nodes run in topological order. A whole node runs in the main process; its outputs are
+stored one entry per port, and a ``Frames`` output one entry per frame, under a small
+manifest entry at the node's key. A per-frame node runs on the frames common to its
+mapped inputs (intersected with the frame selection); frames found in the cache are not
+recomputed, the others are cut into batches and run with joblib (``loky``, ``threading``,
+``sequential`` or ``dask``). Workers write each frame's outputs to the cache as soon as it
+is computed and return only timings, and downstream nodes see lazy ``Frames`` whose
+loaders read the entries, so memory does not grow with the number of frames. A failing
+frame stops the run with a ``FrameError``; the frames finished before it stay cached, so
+the next run resumes where this one stopped.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import math
+import os
+import sys
+import time
+import traceback
+import warnings
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any, get_origin
+
+import joblib
+
+from ebdt.runner import node as node_api
+from ebdt.runner import resources
+from ebdt.runner.cache import (
+    FORMAT,
+    Cache,
+    CacheMissError,
+    MemoryStore,
+    canonical,
+    expand_files,
+    file_digest,
+    key_of,
+    library_versions,
+    module_sources,
+    sub_key,
+)
+from ebdt.runner.graph import Graph, GraphNode, _path_kind
+from ebdt.runner.types import Frames, InputFile, InputGlob
+
+BACKENDS = ("loky", "threading", "sequential", "dask")
+PROGRESS_DELAY = 1.0
+"""Seconds of work before a progress bar appears."""
+
+Store = Cache | MemoryStore
+_STAMPS = "__files__"  # pseudo-output of a per-frame sink: the files it wrote, stamped
+
+
+class RunError(Exception):
+    """A node failed while running (exit status 1); ``details`` holds the traceback."""
+
+    def __init__(self, message: str, *, node: str, details: str = "") -> None:
+        super().__init__(message)
+        self.node, self.details = node, details
+        self.summary: dict[str, NodeSummary] = {}  # what the run did before failing
+
+
+class NodeError(RunError):
+    """A whole node raised."""
+
+
+class FrameError(RunError):
+    """A per-frame node raised on one frame."""
+
+    def __init__(self, message: str, *, node: str, frame: int, details: str = "") -> None:
+        super().__init__(message, node=node, details=details)
+        self.frame = frame
+
+
+@dataclass
+class NodeSummary:
+    """What one graph node did in a run."""
+
+    name: str
+    variant: str
+    per_frame: bool
+    computed: int = 0
+    cached: int = 0
+    seconds: float = 0.0
+    why: str = ""
+
+
+@dataclass
+class RunResult:
+    """The outcome of ``run``: graph outputs by name, per-node summary, any node's value."""
+
+    graph: Graph
+    summary: dict[str, NodeSummary]
+    outputs: dict[str, Any]
+    store: Store
+    _values: dict[tuple[str, str], _Value] = field(repr=False, default_factory=dict)
+
+    def value(self, node: str, port: str | None = None) -> Any:
+        """The output ``port`` (default: the only one) of graph node ``node``."""
+        ports = [p for (n, p) in self._values if n == node]
+        if not ports:
+            raise KeyError(f"no node {node!r} in this run")
+        if port is None:
+            if len(ports) != 1:
+                raise KeyError(f"{node} has several outputs {ports}: name one")
+            port = ports[0]
+        return self._values[(node, port)].get(self.store)
+
+    def summary_json(self) -> dict[str, Any]:
+        """``{"nodes": {name: {"computed": int, "cached": int, "seconds": float}}}``."""
+        return {
+            "nodes": {
+                s.name: {"computed": s.computed, "cached": s.cached, "seconds": round(s.seconds, 6)}
+                for s in self.summary.values()
+            }
+        }
+
+
+# --------------------------------------------------------------------------------------
+# Values flowing between nodes (by key; loaded on demand)
+
+
+@dataclass(frozen=True)
+class _Single:
+    key: str
+
+    def get(self, store: Store) -> Any:
+        return _load(store, self.key)
+
+    def digest(self) -> str:
+        return self.key
+
+
+@dataclass(frozen=True)
+class _Multi:
+    keys: Mapping[int, str]
+
+    def get(self, store: Store) -> Frames[Any]:
+        return Frames(loaders={f: partial(_load, store, k) for f, k in self.keys.items()})
+
+    def digest(self) -> str:
+        return sub_key("frames", sorted(self.keys.items()))
+
+
+_Value = _Single | _Multi
+
+
+def _load(store: Store, key: str) -> Any:
+    try:
+        return store.load(key)
+    except CacheMissError:
+        raise RunError(
+            f"cache entry {key} vanished or is corrupted during the run (cleared by another "
+            "process?); run again",
+            node="?",
+        ) from None
+
+
+@dataclass(frozen=True)
+class _StoredRef:
+    """A picklable loader of one entry of a cache folder (used in worker processes)."""
+
+    folder: str
+    key: str
+
+    def __call__(self) -> Any:
+        return Cache(self.folder).load(self.key)
+
+
+@dataclass(frozen=True)
+class _InlineRef:
+    """A value shipped with the task (``--no-cache``)."""
+
+    key: str
+    value: Any
+
+    def __call__(self) -> Any:
+        return self.value
+
+
+# --------------------------------------------------------------------------------------
+# Work shipped to workers
+
+
+@dataclass
+class _Batch:
+    node: str
+    variant: str
+    modules: tuple[str, ...]
+    setup_key: str
+    params: dict[str, Any]
+    setup_inputs: dict[str, Any]  # port -> ref | {frame: ref}
+    broadcast: dict[str, Any]
+    frames: list[tuple[int, dict[str, str], dict[str, Any]]]  # frame, port -> out key, refs
+    folder: str | None  # cache folder, or None: return the values
+
+
+@dataclass
+class _Outcome:
+    frame: int
+    seconds: float
+    values: dict[str, Any] | None = None
+    error: str | None = None
+    where: str = ""
+    details: str = ""
+
+
+def _resolve_spec(variant: str, modules: Sequence[str]) -> node_api.NodeSpec:
+    spec = node_api._REGISTRY.get(variant)
+    if spec is None:
+        for module in modules:
+            importlib.import_module(module)
+        spec = node_api._REGISTRY.get(variant) or node_api.get(variant)
+    return spec
+
+
+def _materialize(ref: Any) -> Any:
+    if isinstance(ref, dict):
+        return Frames(loaders=ref)
+    return ref()
+
+
+def _run_batch(batch: _Batch) -> list[_Outcome]:
+    """Run a batch of frames of one per-frame node (in a worker or in-process)."""
+    outcomes: list[_Outcome] = []
+    try:
+        spec = _resolve_spec(batch.variant, batch.modules)
+        setup_values = lambda: {p: _materialize(r) for p, r in batch.setup_inputs.items()}  # noqa: E731
+        state = (
+            resources.state(batch.setup_key, lambda: spec.prepare(setup_values(), batch.params))
+            if spec.setup is not None
+            else None
+        )
+        broadcast = {
+            p: resources.value(r.key, r) if not isinstance(r, dict) else _materialize(r)
+            for p, r in batch.broadcast.items()
+        }
+    except Exception as error:
+        return [_failure(batch.frames[0][0], 0.0, error, "setup: ")]
+    for frame, out_keys, refs in batch.frames:
+        start = time.perf_counter()
+        try:
+            inputs = {**broadcast, **{p: r() for p, r in refs.items()}}
+            values = spec.run_frame(state, inputs, batch.params, frame)
+        except Exception as error:
+            outcomes.append(_failure(frame, time.perf_counter() - start, error))
+            break
+        if _STAMPS in out_keys:  # a sink: remember what it wrote, to check it on a hit
+            values[_STAMPS] = _file_stamps(_written_files(values.get("out")))
+        if batch.folder is not None:
+            cache = Cache(batch.folder)
+            for port, value in values.items():
+                cache.store(out_keys[port], value, node=batch.variant)
+            outcomes.append(_Outcome(frame, time.perf_counter() - start))
+        else:
+            outcomes.append(_Outcome(frame, time.perf_counter() - start, values))
+    return outcomes
+
+
+def _failure(frame: int, seconds: float, error: BaseException, prefix: str = "") -> _Outcome:
+    stack = traceback.extract_tb(error.__traceback__)
+    last = stack[-1] if stack else None
+    where = f"{last.filename}:{last.lineno} in {last.name}" if last else ""
+    return _Outcome(
+        frame,
+        seconds,
+        error=f"{prefix}{type(error).__name__}: {error}",
+        where=where,
+        details="".join(traceback.format_exception(error)),
+    )
+
+
+# --------------------------------------------------------------------------------------
+# The run
+
+
+def run(
+    graph: Graph | str | os.PathLike[str],
+    *,
+    overrides: Sequence[str] = (),
+    cache: str | os.PathLike[str] | None = ".ebdt-cache",
+    out: str | os.PathLike[str] | None = None,
+    frames: Sequence[int] | None = None,
+    backend: str = "loky",
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: bool | None = None,
+) -> RunResult:
+    """Run a graph; returns its outputs and per-node summary.
+
+    Parameters
+    ----------
+    graph : a ``Graph`` from ``load_graph``, or a YAML path / packaged graph name
+    overrides : ``--set`` strings (only when ``graph`` is a path)
+    cache : the cache folder, or None to keep results in memory (``--no-cache``)
+    out : the output folder (``${OUT}``), when ``graph`` is a path
+    frames : frame selection replacing the graph's ``frames:``
+    backend : "loky" (default), "threading", "sequential" or "dask"
+    jobs : worker count (default: the number of CPUs)
+    scheduler : a dask scheduler address (``backend="dask"``; default: a LocalCluster)
+    progress : show progress bars (default: when stderr is a terminal)
+    """
+    if not isinstance(graph, Graph):
+        from ebdt.runner.graph import load_graph
+
+        graph = load_graph(graph, overrides, out=out)
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r} (choose from {', '.join(BACKENDS)})")
+    store: Store = Cache(cache) if cache is not None else MemoryStore()
+    runner = _Runner(
+        graph,
+        store,
+        frames=list(frames) if frames is not None else graph.frames,
+        backend=backend,
+        jobs=max(1, jobs or os.cpu_count() or 1),
+        scheduler=scheduler,
+        progress=sys.stderr.isatty() if progress is None else progress,
+    )
+    return runner.run()
+
+
+class _Runner:
+    def __init__(
+        self,
+        graph: Graph,
+        store: Store,
+        *,
+        frames: list[int] | None,
+        backend: str,
+        jobs: int,
+        scheduler: str | None,
+        progress: bool,
+    ) -> None:
+        self.graph, self.store, self.selection = graph, store, frames
+        self.backend, self.jobs, self.scheduler, self.progress = backend, jobs, scheduler, progress
+        self.values: dict[tuple[str, str], _Value] = {}
+        self.summary: dict[str, NodeSummary] = {}
+        self.used: set[str] = set()
+
+    def run(self) -> RunResult:
+        try:
+            with self._backend_context():
+                for name, graph_node in self.graph.nodes.items():
+                    summary = NodeSummary(name, graph_node.variant, graph_node.spec.per_frame)
+                    self.summary[name] = summary
+                    start = time.perf_counter()
+                    try:
+                        if graph_node.spec.per_frame:
+                            self._run_per_frame(graph_node, summary)
+                        else:
+                            self._run_whole(graph_node, summary)
+                    except RunError as error:
+                        error.summary = dict(self.summary)
+                        raise
+                    finally:
+                        summary.seconds = time.perf_counter() - start
+        finally:
+            if isinstance(self.store, Cache) and self.used:
+                with contextlib.suppress(OSError):
+                    self.store.record_run(self.used)
+        outputs = {
+            name: self.values[(wire.node, wire.port)].get(self.store)
+            for name, wire in self.graph.outputs.items()
+        }
+        return RunResult(self.graph, self.summary, outputs, self.store, self.values)
+
+    @contextlib.contextmanager
+    def _backend_context(self) -> Iterator[None]:
+        if self.backend != "dask":
+            yield
+            return
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise RunError(
+                "the dask backend needs dask.distributed: pip install 'ebdt[dask]'", node="-"
+            ) from None
+        with contextlib.ExitStack() as stack:
+            if self.scheduler:
+                client = stack.enter_context(Client(self.scheduler))
+            else:
+                cluster = stack.enter_context(
+                    LocalCluster(
+                        n_workers=self.jobs,
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address=None,
+                    )
+                )
+                client = stack.enter_context(Client(cluster))
+            stack.enter_context(joblib.parallel_config(backend="dask"))
+            self.client = client
+            yield
+
+    # Keys ----------------------------------------------------------------------------
+
+    def _ingredients(self, graph_node: GraphNode, inputs: Mapping[str, str]) -> dict[str, Any]:
+        spec = graph_node.spec
+        files: dict[str, list[list[str]]] = {}
+        for name, param in spec.params.items():
+            kind = _path_kind(param.type)
+            if kind in (InputFile, InputGlob) and graph_node.params.get(name) is not None:
+                paths = expand_files(graph_node.params[name], kind is InputGlob)
+                files[name] = [[os.path.basename(p), file_digest(p)] for p in paths]
+        import json
+
+        return {
+            "format": FORMAT,
+            "node": spec.name,
+            "version": spec.version,
+            "sources": module_sources(spec.modules),
+            "libraries": library_versions(),
+            "params": json.loads(canonical(graph_node.params)),
+            "files": files,
+            "inputs": dict(inputs),
+        }
+
+    def _input_files(self, name: str) -> list[str]:
+        """The InputFile / InputGlob parameters of ``name`` and everything upstream."""
+        found = []
+        for other in [*self.graph.upstream(name), name]:
+            graph_node = self.graph.nodes[other]
+            for param_name, param in graph_node.spec.params.items():
+                value = graph_node.params.get(param_name)
+                if _path_kind(param.type) in (InputFile, InputGlob) and value:
+                    found += value if isinstance(value, list) else [str(value)]
+        return found
+
+    # Whole nodes ---------------------------------------------------------------------
+
+    def _run_whole(self, graph_node: GraphNode, summary: NodeSummary) -> None:
+        spec = graph_node.spec
+        upstream = {p: self.values[(w.node, w.port)] for p, w in graph_node.inputs.items()}
+        ingredients = self._ingredients(graph_node, {p: v.digest() for p, v in upstream.items()})
+        key = key_of(ingredients)
+        previous = self._previous(graph_node.name)
+        manifest, miss_reason = self._whole_hit(key, graph_node)
+        if manifest is not None:
+            summary.cached, summary.why = 1, "cached"
+        else:
+            summary.why = explain_change(previous, ingredients) or miss_reason
+            inputs = {p: v.get(self.store) for p, v in upstream.items()}
+            try:
+                result = spec.run_whole(inputs, graph_node.params)
+            except Exception as error:
+                outcome = _failure(0, 0.0, error)
+                raise NodeError(
+                    self._failure_message(graph_node, None, outcome),
+                    node=graph_node.name,
+                    details=outcome.details,
+                ) from None
+            manifest = self._store_whole(key, graph_node, result)
+            summary.computed = 1
+        for port, entry in manifest["ports"].items():
+            if entry["kind"] == "frames":
+                self.values[(graph_node.name, port)] = _Multi(
+                    {int(f): k for f, k in entry["keys"].items()}
+                )
+                self.used.update(entry["keys"].values())
+            else:
+                self.values[(graph_node.name, port)] = _Single(entry["key"])
+                self.used.add(entry["key"])
+        self.used.add(key)
+        self._record(graph_node.name, ingredients)
+
+    def _whole_hit(self, key: str, graph_node: GraphNode) -> tuple[dict[str, Any] | None, str]:
+        if not self.store.contains(key):
+            return None, "no entry"
+        try:
+            manifest = self.store.load(key)
+        except CacheMissError:
+            return None, "entry corrupted"
+        for entry in manifest["ports"].values():
+            keys = entry["keys"].values() if entry["kind"] == "frames" else [entry["key"]]
+            if not all(self.store.contains(k) for k in keys):
+                return None, "entry corrupted or incomplete"
+        changed = _changed_files(manifest.get("files", []))
+        if changed:
+            return None, f"files it wrote are missing or changed: {', '.join(changed[:3])}"
+        return manifest, ""
+
+    def _store_whole(
+        self, key: str, graph_node: GraphNode, result: dict[str, Any]
+    ) -> dict[str, Any]:
+        spec = graph_node.spec
+        ports: dict[str, Any] = {}
+        for port, value in result.items():
+            if get_origin(spec.outputs[port].type) is Frames:
+                if not isinstance(value, Mapping):
+                    raise NodeError(
+                        f"node {graph_node.name} ({spec.name}): output {port!r} is declared "
+                        f"{spec.outputs[port].type_name} but the node returned "
+                        f"{type(value).__name__}",
+                        node=graph_node.name,
+                    )
+                keys = {}
+                for frame in sorted(value):
+                    frame_key = sub_key(key, port, int(frame))
+                    self.store.store(frame_key, value[frame], node=spec.name)
+                    keys[int(frame)] = frame_key
+                ports[port] = {"kind": "frames", "keys": keys}
+            else:
+                port_key = sub_key(key, port)
+                self.store.store(port_key, value, node=spec.name)
+                ports[port] = {"kind": "value", "key": port_key}
+        written = [f for value in result.values() for f in _written_files(value)]
+        files = _file_stamps(written) if spec.sink else []
+        manifest = {"ports": ports, "files": files}
+        self.store.store(key, manifest, node=spec.name)
+        return manifest
+
+    # Per-frame nodes -----------------------------------------------------------------
+
+    def _run_per_frame(self, graph_node: GraphNode, summary: NodeSummary) -> None:
+        spec, name = graph_node.spec, graph_node.name
+        upstream = {p: self.values[(w.node, w.port)] for p, w in graph_node.inputs.items()}
+        mapped = {p: v for p, v in upstream.items() if spec.inputs[p].mapped}
+        broadcast = {p: v for p, v in upstream.items() if not spec.inputs[p].mapped}
+        for port, value in mapped.items():
+            if not isinstance(value, _Multi):
+                wire = graph_node.inputs[port]
+                raise NodeError(
+                    f"node {name} ({spec.name}): input {port!r} is mapped over frames but "
+                    f"{wire} did not produce Frames",
+                    node=name,
+                )
+        frames = _common_frames(list(mapped.values()), self.selection)  # type: ignore[arg-type]
+        ingredients = self._ingredients(
+            graph_node,
+            {p: (v.digest() if p in broadcast else "mapped") for p, v in upstream.items()},
+        )
+        base_key = key_of(ingredients)
+        ports = list(spec.outputs)
+        out_keys: dict[int, dict[str, str]] = {}
+        input_keys: dict[int, dict[str, str]] = {}
+        for frame in frames:
+            per_port = {p: v.keys[frame] for p, v in mapped.items()}  # type: ignore[union-attr]
+            frame_key = sub_key(base_key, "frame", frame, sorted(per_port.items()))
+            out_keys[frame] = {p: sub_key(frame_key, p) for p in ports}
+            if spec.sink:
+                out_keys[frame][_STAMPS] = sub_key(frame_key, _STAMPS)
+            input_keys[frame] = per_port
+        todo = [f for f in frames if not self._frame_hit(out_keys[f], spec.sink)]
+        summary.cached = len(frames) - len(todo)
+        record = dict(ingredients)
+        record["mapped"] = {p: v.digest() for p, v in mapped.items()}
+        if not todo:
+            summary.why = "cached" if frames else "no frames to compute"
+        else:
+            why = explain_change(self._previous(name), record) or "no entry"
+            if summary.cached:
+                why += f" ({summary.cached} of {len(frames)} frames cached)"
+            summary.why = why
+            self._compute_frames(graph_node, base_key, broadcast, mapped, todo, out_keys, summary)
+        for port in ports:
+            self.values[(name, port)] = _Multi({f: out_keys[f][port] for f in frames})
+        self.used.update(k for f in frames for k in out_keys[f].values())
+        self._record(name, record)
+
+    def _frame_hit(self, keys: Mapping[str, str], sink: bool) -> bool:
+        if not all(self.store.contains(k) for k in keys.values()):
+            return False
+        if sink:
+            try:
+                stamps = self.store.load(keys[_STAMPS])
+            except (CacheMissError, KeyError):
+                return False
+            return not _changed_files(stamps)
+        return True
+
+    def _ref(self, key: str) -> Any:
+        if isinstance(self.store, Cache):
+            return _StoredRef(str(self.store.folder), key)
+        return _InlineRef(key, self.store.load(key))
+
+    def _refs(self, value: _Value) -> Any:
+        if isinstance(value, _Multi):
+            return {f: self._ref(k) for f, k in value.keys.items()}
+        return self._ref(value.key)
+
+    def _compute_frames(
+        self,
+        graph_node: GraphNode,
+        base_key: str,
+        broadcast: Mapping[str, _Value],
+        mapped: Mapping[str, _Value],
+        todo: list[int],
+        out_keys: Mapping[int, Mapping[str, str]],
+        summary: NodeSummary,
+    ) -> None:
+        spec = graph_node.spec
+        folder = str(self.store.folder) if isinstance(self.store, Cache) else None
+        setup_inputs = {p: self._refs(v) for p, v in broadcast.items() if p in spec.setup_inputs}
+        other_inputs = {
+            p: self._refs(v) for p, v in broadcast.items() if p not in spec.setup_inputs
+        }
+        in_process = self.backend == "sequential" or self.jobs == 1 or len(todo) == 1
+        workers = 1 if in_process else self.jobs
+        size = max(1, math.ceil(len(todo) / (workers * 4)))
+        batches = []
+        for start in range(0, len(todo), size):
+            chunk = todo[start : start + size]
+            batches.append(
+                _Batch(
+                    node=graph_node.name,
+                    variant=spec.name,
+                    modules=spec.modules,
+                    setup_key=base_key,
+                    params=graph_node.params,
+                    setup_inputs=setup_inputs,
+                    broadcast=other_inputs,
+                    frames=[
+                        (
+                            f,
+                            dict(out_keys[f]),
+                            {p: self._ref(v.keys[f]) for p, v in mapped.items()},  # type: ignore[union-attr]
+                        )
+                        for f in chunk
+                    ],
+                    folder=folder,
+                )
+            )
+        bar = _progress_bar(graph_node.name, len(todo), self.progress)
+        try:
+            for outcomes in self._execute(batches, in_process):
+                for outcome in outcomes:
+                    if outcome.error is not None:
+                        raise FrameError(
+                            self._failure_message(graph_node, outcome.frame, outcome),
+                            node=graph_node.name,
+                            frame=outcome.frame,
+                            details=outcome.details,
+                        )
+                    if outcome.values is not None:
+                        for port, value in outcome.values.items():
+                            self.store.store(out_keys[outcome.frame][port], value, node=spec.name)
+                    summary.computed += 1
+                    bar.update(1)
+        finally:
+            bar.close()
+
+    def _execute(self, batches: list[_Batch], in_process: bool) -> Iterator[list[_Outcome]]:
+        if in_process:
+            for batch in batches:
+                yield _run_batch(batch)
+            return
+        n_jobs = -1 if self.backend == "dask" else self.jobs
+        backend = None if self.backend == "dask" else self.backend
+        parallel = joblib.Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered")
+        generator = parallel(joblib.delayed(_run_batch)(b) for b in batches)
+        try:
+            yield from generator
+        finally:
+            with warnings.catch_warnings():  # "n tasks ... have been cancelled": intended
+                warnings.simplefilter("ignore", UserWarning)
+                close = getattr(generator, "close", None)
+                if close is not None:
+                    close()
+
+    # Explanations --------------------------------------------------------------------
+
+    def _previous(self, name: str) -> dict[str, Any] | None:
+        if isinstance(self.store, Cache):
+            return self.store.explain_record(name)
+        return None
+
+    def _record(self, name: str, ingredients: Mapping[str, Any]) -> None:
+        if isinstance(self.store, Cache):
+            with contextlib.suppress(OSError):
+                self.store.write_explain_record(name, ingredients)
+
+    def _failure_message(self, graph_node: GraphNode, frame: int | None, outcome: _Outcome) -> str:
+        at = f" at frame {frame}" if frame is not None else ""
+        lines = [f"node {graph_node.name} ({graph_node.variant}) failed{at}: {outcome.error}"]
+        if outcome.where:
+            lines.append(f"  raised at {outcome.where}")
+        files = self._input_files(graph_node.name)
+        if files:
+            lines.append("  input files: " + ", ".join(files))
+        if frame is not None:
+            lines.append("  frames finished before it are cached: a rerun resumes from there")
+        return "\n".join(lines)
+
+
+def _common_frames(mapped: Sequence[_Multi], selection: list[int] | None) -> list[int]:
+    if not mapped:
+        return []
+    common = set(mapped[0].keys)
+    for value in mapped[1:]:
+        common &= set(value.keys)
+    if selection is not None:
+        common &= set(selection)
+    return sorted(common)
+
+
+def _file_stamps(paths: Sequence[str]) -> list[list[Any]]:
+    """``[path, size, mtime_ns]`` of files, to notice when a sink's output is gone or
+    overwritten (by another run)."""
+    stamps = []
+    for path in paths:
+        with contextlib.suppress(OSError):
+            stat = os.stat(path)
+            stamps.append([path, stat.st_size, stat.st_mtime_ns])
+    return stamps
+
+
+def _changed_files(stamps: Sequence[Sequence[Any]]) -> list[str]:
+    changed = []
+    for path, size, mtime in stamps:
+        try:
+            stat = os.stat(path)
+        except OSError:
+            changed.append(path)
+            continue
+        if (stat.st_size, stat.st_mtime_ns) != (size, mtime):
+            changed.append(path)
+    return changed
+
+
+def _written_files(result: Any) -> list[str]:
+    """The paths a sink reported (its returned dict's str / Path values and lists of them)."""
+    if not isinstance(result, Mapping):
+        return []
+    found = []
+    for value in result.values():
+        items = value if isinstance(value, (list, tuple)) else [value]
+        for item in items:
+            if isinstance(item, (str, Path)) and os.path.exists(item):
+                found.append(os.path.abspath(item))
+    return found
+
+
+class _NoBar:
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _progress_bar(name: str, total: int, enabled: bool) -> Any:
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total, desc=name, unit="frame", file=sys.stderr, delay=PROGRESS_DELAY, leave=False
+    )
+
+
+def explain_change(previous: Mapping[str, Any] | None, current: Mapping[str, Any]) -> str:
+    """Why a result's key changed since the recorded ingredients ("" if unknown or same)."""
+    if previous is None:
+        return ""
+    reasons: list[str] = []
+    if previous.get("format") != current.get("format"):
+        reasons.append("cache format changed")
+    if previous.get("node") != current.get("node"):
+        reasons.append(f"node changed: {previous.get('node')} -> {current.get('node')}")
+    elif previous.get("version") != current.get("version"):
+        reasons.append(f"version changed: {previous.get('version')} -> {current.get('version')}")
+    old_sources, new_sources = previous.get("sources", {}), current.get("sources", {})
+    for module in sorted(old_sources.keys() | new_sources.keys()):
+        if module not in old_sources:
+            reasons.append(f"now imports {module}")
+        elif module not in new_sources:
+            reasons.append(f"no longer imports {module}")
+        elif old_sources[module] != new_sources[module]:
+            reasons.append(f"source of {module} changed")
+    old_libs, new_libs = previous.get("libraries", {}), current.get("libraries", {})
+    for library in sorted(old_libs.keys() | new_libs.keys()):
+        if old_libs.get(library) != new_libs.get(library):
+            reasons.append(f"{library} {old_libs.get(library)} -> {new_libs.get(library)}")
+    old_params, new_params = previous.get("params", {}), current.get("params", {})
+    changed = [
+        f"{p} {_short(old_params.get(p, '(unset)'))} -> {_short(new_params.get(p, '(unset)'))}"
+        for p in sorted(old_params.keys() | new_params.keys())
+        if old_params.get(p, "(unset)") != new_params.get(p, "(unset)")
+    ]
+    if changed:
+        reasons.append("params changed: " + ", ".join(changed))
+    old_files, new_files = previous.get("files", {}), current.get("files", {})
+    for param in sorted(old_files.keys() | new_files.keys()):
+        if old_files.get(param) != new_files.get(param):
+            old = {n: d for n, d in old_files.get(param, [])}
+            new = {n: d for n, d in new_files.get(param, [])}
+            names = sorted(n for n in old.keys() | new.keys() if old.get(n) != new.get(n))
+            shown = ", ".join(names[:3]) + (f" (+{len(names) - 3})" if len(names) > 3 else "")
+            reasons.append(f"files of {param} changed: {shown}")
+    old_inputs = {**previous.get("inputs", {}), **previous.get("mapped", {})}
+    new_inputs = {**current.get("inputs", {}), **current.get("mapped", {})}
+    for port in sorted(old_inputs.keys() | new_inputs.keys()):
+        if old_inputs.get(port) != new_inputs.get(port):
+            reasons.append(f"input {port} changed")
+    return "; ".join(reasons)
+
+
+def _short(value: Any) -> str:
+    text = repr(value) if isinstance(value, str) else canonical(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def format_summary(result: RunResult | Mapping[str, NodeSummary], *, explain: bool = False) -> str:
+    """The end-of-run table: node, variant, frames computed, from cache, seconds[, why]."""
+    summary = result.summary if isinstance(result, RunResult) else result
+    rows = [("node", "variant", "computed", "cached", "seconds") + (("why",) if explain else ())]
+    for s in summary.values():
+        row = (s.name, s.variant, str(s.computed), str(s.cached), f"{s.seconds:.2f}")
+        rows.append(row + ((s.why,) if explain else ()))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    right = {2, 3, 4}
+    lines = []
+    for row in rows:
+        cells = [
+            c.rjust(w) if i in right else c.ljust(w)
+            for i, (c, w) in enumerate(zip(row, widths, strict=True))
+        ]
+        lines.append("  ".join(cells).rstrip())
+    total = sum(s.seconds for s in summary.values())
+    lines.append(f"{len(summary)} nodes, {total:.2f} s")
+    return "\n".join(lines)
