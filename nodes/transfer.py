@@ -185,9 +185,12 @@ class GradientSystem:
         self._free = np.setdiff1d(np.arange(A.shape[1]), pinned)
         A_free = A[:, self._free].tocsc()
         # 3. weighted normal equations, factorized once: (A^T W A) x = A^T W C
-        row_weights = sp.diags(np.repeat(weights[self.faces], 3))
-        self._AtW = (A_free.T @ row_weights).tocsr()
-        self._solve = factorize((self._AtW @ A_free).tocsr(), solver)
+        # (as (sqrt(W) A)^T (sqrt(W) A), symmetric by construction: exact zeros stay zeros,
+        # which keeps SuperLU's fill-reducing ordering good)
+        root_weights = np.repeat(np.sqrt(weights[self.faces]), 3)
+        scaled = (sp.diags(root_weights) @ A_free).tocsc()
+        self._AtW = (scaled.T @ sp.diags(root_weights)).tocsr()
+        self._solve = factorize((scaled.T @ scaled).tocsr(), solver)
         self.unknowns = A.shape[1]
         self._reference_centroids = self.component_centroids(V_ref)
 
