@@ -35,6 +35,7 @@ from scipy.spatial import cKDTree
 
 from ebdt.nodes.geometry import (
     bbox_diagonal,
+    best_rotation,
     edge_lengths,
     face_adjacency,
     face_areas,
@@ -53,18 +54,26 @@ MIN_MARKERS = 3
 W_SMOOTH = 1.0
 """Default w_S (Sumner & Popović 2004 §5)."""
 
-W_IDENTITY = 1.0
-"""Default w_I. The paper's 0.001 leaves the fit too soft between sparse markers (on
-cat → lion: mean error 0.0089 of the lion's diagonal); 0.3–3 measured best there."""
+W_IDENTITY = 3.0
+"""Default w_I. The paper's 0.001 leaves the fit too soft between sparse markers: on
+Sumner's cat → lion the transfer's mean error against his lion is 0.0083 of the lion's
+diagonal with 0.001, 0.0074 with 0.1, 0.0072 with 0.3, 0.0070 with 1 and 0.0066 with 3."""
 
 W_CLOSEST = (0.0, 1.0, 20.0, 300.0, 5000.0)
 """Default w_C schedule: markers only first, then 1 → 5000 (§5: "over four steps")."""
 
+ALIGNMENTS = ("rigid", "similarity", "none")
+ALIGN = "rigid"
+"""Default pre-alignment of the source to the markers: a rotation and a translation (E_I
+penalizes rotations; a scale would make E_I favour the target's size, which fits Sumner's
+cat → lion worse: mean 0.0072 against 0.0066)."""
+
 CANDIDATES = 12
 """Target triangles (nearest centroids) examined per closest-point query."""
 
-THRESHOLD = 1.0
-"""Default triangle-pairing radius, in mean edge lengths of the target."""
+THRESHOLD = 0.75
+"""Default triangle-pairing radius, in mean edge lengths of the target (on cat → lion:
+mean error 0.0069 at 0.5, 0.0066 at 0.75, 0.0070 at 1, 0.0073 at 1.25, 0.0091 at 3)."""
 
 
 class MarkerError(ValueError):
@@ -349,6 +358,43 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- the fit (§5)
 
 
+def align_to_markers(
+    V: np.ndarray, markers: np.ndarray, target_V: np.ndarray, kind: str = ALIGN
+) -> np.ndarray:
+    """The source moved by the rigid motion that best maps its markers onto the target's.
+
+    Least squares over rotation R (det +1), translation t and (``kind="similarity"``)
+    scale s of Σ_m ||s R p_m + t − q_m||² (Besl–McKay / Kabsch for R, Umeyama for s).
+
+    Parameters
+    ----------
+    V : (V, 3) float64
+        Source vertices.
+    markers : (M, 2) int
+        (source vertex, target vertex) pairs.
+    target_V : (V', 3) float64
+        Target vertices.
+    kind : {"rigid", "similarity", "none"}
+        What to fit; "none" returns ``V`` unchanged.
+
+    Returns
+    -------
+    (V, 3) float64, s R V + t (s = 1 unless "similarity").
+    """
+    if kind not in ALIGNMENTS:
+        raise ValueError(f"unknown alignment {kind!r}; choose one of {ALIGNMENTS}")
+    if kind == "none":
+        return V
+    P, Q = V[markers[:, 0]], target_V[markers[:, 1]]
+    p0, q0 = P.mean(axis=0), Q.mean(axis=0)
+    R = best_rotation(P, Q)
+    spread = float(np.sum((P - p0) ** 2))
+    s = 1.0
+    if kind == "similarity" and spread > 0:
+        s = float(np.sum((Q - q0) * ((P - p0) @ R.T)) / spread)
+    return s * (V - p0) @ R.T + q0
+
+
 def fit_source_to_target(
     source: Mesh,
     target: Mesh,
@@ -357,6 +403,7 @@ def fit_source_to_target(
     w_smooth: float = W_SMOOTH,
     w_identity: float = W_IDENTITY,
     w_closest: tuple[float, ...] | list[float] = W_CLOSEST,
+    align: str = ALIGN,
     candidates: int = CANDIDATES,
     records: list[dict[str, Any]] | None = None,
 ) -> np.ndarray:
@@ -383,6 +430,11 @@ def fit_source_to_target(
     w_closest : sequence of float
         w_C per step (E_C = Σ_i ||ṽ_i − c_i||² / L², L = target bbox diagonal).
         A 0 step uses the markers alone.
+    align : {"rigid", "similarity", "none"}
+        First move the source by the rigid motion (or similarity) that best maps its
+        markers onto the target's (``align_to_markers``), and measure E_S and E_I from
+        that pose: E_I penalizes any rotation, so without this the fit fails when the two
+        meshes are not modelled in the same orientation.
     candidates : int
         Nearest target triangles examined per closest-point query.
     records : list, optional
@@ -402,7 +454,8 @@ def fit_source_to_target(
         A source triangle has zero area.
     """
     markers = _require_markers(markers, source, target)
-    V0, F = source.vertices, source.faces
+    F = source.faces
+    V0 = align_to_markers(source.vertices, markers, target.vertices, align)
     scale = bbox_diagonal(target.vertices) or 1.0
     nv, nf = len(V0), len(F)
     n = nv + nf
@@ -554,7 +607,7 @@ def correspondence_markers(
     markers: Annotated[InputFile, "marker file: 'source target' vertex pairs per line"],
     index_base: Annotated[int, "0 if the marker file's indices are 0-based, 1 if 1-based"] = 0,
     weights: Annotated[
-        dict[str, float] | None, "{smooth: w_S, identity: w_I}; default {smooth: 1, identity: 1}"
+        dict[str, float] | None, "{smooth: w_S, identity: w_I}; default {smooth: 1, identity: 3}"
     ] = None,
     schedule: Annotated[
         list[float] | None, "w_C per fitting step; default [0, 1, 20, 300, 5000]"
