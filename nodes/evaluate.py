@@ -217,30 +217,25 @@ def _quality_over_frames(result: Frames[Vertices], reference: Mesh) -> dict[str,
 
 
 @node("evaluate.quality", version=1)
-def evaluate_quality(result: Frames[Vertices], reference: Mesh) -> Metrics:
-    """Mesh quality per frame without ground truth: flips, edge/angle distortion, smoothness.
+def evaluate_quality(
+    result: Frames[Vertices],
+    reference: Mesh,
+    examples: Frames[Vertices] = None,  # type: ignore[assignment]  # optional port
+) -> Metrics:
+    """Mesh quality per frame without ground truth: flips, distortion, smoothness, fidelity.
 
     ``flipped``: faces turned over relative to the local rigid motion around them;
     ``edge_distortion``: mean |l/l0 − 1|; ``angle_distortion``: mean |angle − angle0| in
     degrees; ``smoothness``: mean ||Q_f − Q_g||_F over adjacent faces (Eq. 1 gradients
-    from ``reference``). With examples, use evaluate.quality_examples.
-    """
-    return _quality_over_frames(result, reference)
-
-
-@node("evaluate.quality_examples", version=1)
-def evaluate_quality_examples(
-    result: Frames[Vertices], reference: Mesh, examples: Frames[Vertices]
-) -> Metrics:
-    """evaluate.quality plus fidelity: error against the examples at their key frames.
-
-    ``fidelity``: per key frame, mean/max vertex error of the result against the example
-    after removing the best translation, relative to the reference bbox diagonal.
+    from ``reference``). When ``examples`` is wired, ``fidelity``: per key frame, the
+    mean/max error of the result against the example after removing the best
+    translation, relative to the reference bbox diagonal.
     """
     metrics = _quality_over_frames(result, reference)
-    fidelity = _errors_over_frames(result, examples, reference, "example")
-    metrics["fidelity"] = fidelity
-    metrics["overall_fidelity_mean"] = float(np.mean(fidelity["mean"]))
-    metrics["overall_fidelity_max"] = float(np.max(fidelity["max"]))
-    metrics["units"] = UNITS
+    if examples is not None:
+        fidelity = _errors_over_frames(result, examples, reference, "example")
+        metrics["fidelity"] = fidelity
+        metrics["overall_fidelity_mean"] = float(np.mean(fidelity["mean"]))
+        metrics["overall_fidelity_max"] = float(np.max(fidelity["max"]))
+    metrics["units"] = UNITS + "; angles in degrees"
     return metrics

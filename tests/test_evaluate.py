@@ -9,7 +9,6 @@ import trimesh
 from ebdt.nodes.evaluate import (
     QualityReference,
     evaluate_quality,
-    evaluate_quality_examples,
     evaluate_truth,
     flipped_faces,
     frame_quality,
@@ -120,8 +119,9 @@ def test_quality_nodes_and_fidelity(sphere: Mesh) -> None:
     assert metrics["frames"] == [1, 2, 3]
     assert metrics["edge_distortion"][2] == pytest.approx(1.0)
     assert metrics["overall_flipped_max"] == 0
+    assert "fidelity" not in metrics
     examples = Frames({2: moved + [5.0, 0, 0]})  # the example, translated
-    with_examples = evaluate_quality_examples(result, sphere, examples)
+    with_examples = evaluate_quality(result, sphere, examples)
     assert with_examples["fidelity"]["frames"] == [2]
     assert with_examples["overall_fidelity_max"] == pytest.approx(0, abs=1e-15)
     assert with_examples["smoothness"] == metrics["smoothness"]
