@@ -98,11 +98,16 @@ def degenerate_faces(
     return np.flatnonzero(face_areas(V, F) <= tolerance * scale)
 
 
-def require_nondegenerate(V: np.ndarray, F: np.ndarray, where: str = "") -> None:
-    """Raise ``DegenerateFaceError`` naming the faces (and ``where``) if any has zero area."""
+def require_nondegenerate(
+    V: np.ndarray, F: np.ndarray, where: str = "", face_ids: np.ndarray | None = None
+) -> None:
+    """Raise ``DegenerateFaceError`` naming the faces (and ``where``) if any has zero area.
+
+    ``face_ids`` (F,) gives the faces' indices in the whole mesh when ``F`` is a subset.
+    """
     bad = degenerate_faces(V, F)
     if bad.size:
-        raise DegenerateFaceError(bad, where)
+        raise DegenerateFaceError(bad if face_ids is None else np.asarray(face_ids)[bad], where)
 
 
 def require_vertices(V: np.ndarray, count: int, where: str) -> np.ndarray:
@@ -122,9 +127,15 @@ def require_vertices(V: np.ndarray, count: int, where: str) -> np.ndarray:
     return V
 
 
-def inverse_frames(V: np.ndarray, F: np.ndarray, where: str = "") -> np.ndarray:
-    """V_f^−1 for every face, (F, 3, 3); ``DegenerateFaceError`` on zero-area faces."""
-    require_nondegenerate(V, F, where)
+def inverse_frames(
+    V: np.ndarray, F: np.ndarray, where: str = "", face_ids: np.ndarray | None = None
+) -> np.ndarray:
+    """V_f^−1 for every face, (F, 3, 3) in 1 / vertex unit.
+
+    Raises ``DegenerateFaceError`` on zero-area faces, naming them by ``face_ids`` (their
+    indices in the whole mesh, when ``F`` is a subset) and ``where``.
+    """
+    require_nondegenerate(V, F, where, face_ids)
     return np.linalg.inv(frames(V, F))
 
 

@@ -94,11 +94,13 @@ def factorize(A: sp.spmatrix, solver: str = "auto") -> Solve:
 # --------------------------------------------------------------------------------------
 
 
-def gradient_operator(V_ref: np.ndarray, F: np.ndarray, where: str = "") -> sp.csr_matrix:
+def gradient_operator(
+    V_ref: np.ndarray, F: np.ndarray, where: str = "", face_ids: np.ndarray | None = None
+) -> sp.csr_matrix:
     """The linear map x -> T_f(x) of Sumner's formulation, with 4th vertices as unknowns.
 
     For face f with unknown corners x1, x2, x3 and unknown 4th vertex x4,
-    T_f(x) = [x2 − x1, x3 − x1, x4 − x1] V_f(ref)^−1 (Sumner & Popović 2004, Eq. 4;
+    T_f(x) = [x2 − x1, x3 − x1, x4 − x1] V_f(ref)^−1 (Sumner & Popović 2004 §3–4;
     seed Eq. 1). Row r of T_f involves only coordinate r of the unknowns, so with
     X (N, 3) the unknown positions (the V mesh vertices, then one 4th vertex per face),
     T_f[r, c] = (A X)[3 f + c, r] for the (3F, N) sparse matrix A returned here; the three
@@ -111,12 +113,14 @@ def gradient_operator(V_ref: np.ndarray, F: np.ndarray, where: str = "") -> sp.c
     F : (F, 3) int64
     where : str
         Name of the mesh for error messages.
+    face_ids : (F,) int64, optional
+        Indices of ``F``'s faces in the whole mesh (``F`` a subset), for error messages.
 
     Returns
     -------
     (3F, V + F) scipy.sparse.csr_matrix, units 1 / vertex unit.
     """
-    inverse = inverse_frames(V_ref, F, where)  # (F, 3, 3) V_f(ref)^-1
+    inverse = inverse_frames(V_ref, F, where, face_ids)  # (F, 3, 3) V_f(ref)^-1
     count, vertex_count = len(F), len(V_ref)
     # T[r, c] = sum_k (x_{k+1} - x_1)[r] inv[k, c]: coefficient of x_{k+1} is inv[k, c],
     # coefficient of x_1 is -sum_k inv[k, c].
@@ -177,8 +181,8 @@ class GradientSystem:
                 f"{len(loose)} vertices of {mesh.name or 'the target'} lie in no constrained "
                 f"face (unreferenced, or only in faces without correspondence): {shown}"
             )
-        # 1. the gradient operator of the constrained faces (Sumner & Popovic 2004 Eq. 4)
-        A = gradient_operator(V_ref, F[self.faces], mesh.name)
+        # 1. the gradient operator of the constrained faces (Sumner & Popovic 2004 §4)
+        A = gradient_operator(V_ref, F[self.faces], mesh.name, self.faces)
         # 2. pin the first vertex of every connected component (translation is free)
         self.component_count, self.labels = components(F[self.faces], n)
         pinned = np.unique(self.labels, return_index=True)[1]
@@ -314,6 +318,7 @@ class DeformationTransfer:
             source_ref.vertices,
             source_ref.faces[self.source_faces],
             source_ref.name or "source reference",
+            self.source_faces,
         )
         self._scale = bbox_diagonal(target.vertices) / bbox_diagonal(source_ref.vertices)
         self._source_centroid = source_ref.vertices.mean(axis=0)

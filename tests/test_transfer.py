@@ -164,6 +164,21 @@ def test_degenerate_target_face_is_named(capsule: Mesh) -> None:
         DeformationTransfer(capsule, Mesh(V, capsule.faces, "flat"))
 
 
+def test_degenerate_faces_are_named_by_their_mesh_index_under_partial_pairs(
+    capsule: Mesh,
+) -> None:
+    V = capsule.vertices.copy()
+    f = capsule.faces[40]
+    V[f[2]] = 0.5 * (V[f[0]] + V[f[1]])  # face 40 (and its neighbours' shapes) change
+    flat = Mesh(V, capsule.faces, "flat")
+    kept = np.setdiff1d(np.arange(len(capsule.faces)), np.arange(0, len(capsule.faces), 7))
+    pairs = np.column_stack([kept, kept])  # face 40 is the 35th pair
+    with pytest.raises(DegenerateFaceError, match="flat: face 40"):  # target side
+        DeformationTransfer(capsule, flat, pairs)
+    with pytest.raises(DegenerateFaceError, match="flat: face 40"):  # source side
+        DeformationTransfer(flat, capsule, pairs)
+
+
 def test_frame_with_the_wrong_vertex_count_is_named(capsule: Mesh) -> None:
     spec = registry.get("transfer.sumner")
     inputs = {
