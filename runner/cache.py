@@ -9,7 +9,13 @@ through ``FORMAT``); the versions of numpy / scipy / trimesh; the canonical para
 the keys of the inputs (Merkle); the bytes of the files named by ``InputFile`` /
 ``InputGlob`` parameters (glob expanded, sorted); and, for per-frame nodes, the frame.
 
-**Entries.** ``<cache>/<key[:2]>/<key>.joblib``: one header line of JSON (format, the
+**Entries.** A node result (a whole node, or one frame of a per-frame node) is a small
+manifest stored at its key, naming for each output port the *content key* of the value
+(the hash of its serialized bytes), stored once per content. So when a recomputed
+result comes out identical (a comment edited, a loader given one more file), everything
+downstream of it stays cached.
+
+Each entry is ``<cache>/<key[:2]>/<key>.joblib``: one header line of JSON (format, the
 xxh3-128 checksum of the payload, the producing node) followed by the ``joblib.dump``
 payload. Written to a temporary file in the same folder then ``os.replace``d (atomic, so
 two runs may share a folder and Ctrl-C never leaves a partial entry); the checksum is
@@ -256,6 +262,7 @@ class EntryInfo:
     size: int
     mtime: float
     node: str
+    kind: str  # "result" (a manifest at a result key) or "value" (content-addressed)
 
 
 class Cache:
@@ -335,13 +342,35 @@ class Cache:
 
     # Writing -----------------------------------------------------------------------
 
-    def store(self, key: str, value: Any, *, node: str = "") -> None:
+    def store(self, key: str, value: Any, *, node: str = "", kind: str = "result") -> None:
         """Write ``value`` under ``key`` atomically (temporary file, then rename)."""
         buffer = io.BytesIO()
         joblib.dump(value, buffer)
         payload = buffer.getbuffer()
-        header = {"format": _MAGIC, "version": FORMAT, "xxh3": digest(payload), "node": node}
+        header = {
+            "format": _MAGIC,
+            "version": FORMAT,
+            "xxh3": digest(payload),
+            "node": node,
+            "kind": kind,
+        }
         self._write(self.path(key), (json.dumps(header) + "\n").encode(), payload)
+
+    def put(self, value: Any, *, node: str = "") -> str:
+        """Store ``value`` under its content key (the hash of its serialized bytes).
+
+        Identical values share one entry, and a recomputed result that comes out the same
+        keeps its key, so what depends on it stays cached (early cutoff).
+        """
+        buffer = io.BytesIO()
+        joblib.dump(value, buffer)
+        payload = buffer.getbuffer()
+        key = digest(payload)
+        if self.contains(key):
+            return key
+        header = {"format": _MAGIC, "version": FORMAT, "xxh3": key, "node": node, "kind": "value"}
+        self._write(self.path(key), (json.dumps(header) + "\n").encode(), payload)
+        return key
 
     def _write(self, path: Path, *chunks: bytes | memoryview) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -394,7 +423,8 @@ class Cache:
                     continue
                 header = self.header(path) or {}
                 node = str(header.get("node") or "?")
-                found.append(EntryInfo(path.stem, path, stat.st_size, stat.st_mtime, node))
+                kind = str(header.get("kind") or "?")
+                found.append(EntryInfo(path.stem, path, stat.st_size, stat.st_mtime, node, kind))
         return found
 
     def temporary_files(self) -> list[Path]:
@@ -478,6 +508,11 @@ class MemoryStore:
 
     def store(self, key: str, value: Any, *, node: str = "") -> None:
         self.values[key] = value
+
+    def put(self, value: Any, *, node: str = "") -> str:
+        key = f"memory-{len(self.values)}-{id(value):x}"
+        self.values[key] = value
+        return key
 
 
 def _parse_header(line: bytes) -> dict[str, Any] | None:

@@ -224,10 +224,24 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_demo(args: argparse.Namespace) -> int:
     graph = load_graph("demo", args.set, out=args.out)
     result = _execute(graph, args)
-    print(f"demo results in {Path(args.out).resolve()}")
-    for name in sorted(_written(result)):
-        print(f"  {name}")
+    print(f"demo results in {Path(args.out).resolve()}:")
+    for line in _file_listing(_written(result)):
+        print(f"  {line}")
     return 0
+
+
+def _file_listing(files: Sequence[str]) -> list[str]:
+    """Files for people: one line per file, or per folder when it holds more than 3."""
+    folders: dict[str, list[str]] = {}
+    for file in sorted(files):
+        folders.setdefault(os.path.dirname(file), []).append(os.path.basename(file))
+    lines = []
+    for folder, names in folders.items():
+        if len(names) > 3:
+            lines.append(f"{folder}/  {len(names)} files ({names[0]} .. {names[-1]})")
+        else:
+            lines += [os.path.join(folder, n) for n in names]
+    return lines
 
 
 def _cmd_transfer(args: argparse.Namespace) -> int:
@@ -264,8 +278,9 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
             overrides.append(template.format(json.dumps(value)) if "{}" in template else template)
     graph = load_graph(method, [*overrides, *args.set], out=args.out)
     result = _execute(graph, args)
-    written = _written(result)
-    print(f"{method}: {len(written)} files in {Path(args.out).resolve()}")
+    print(f"{method}: results in {Path(args.out).resolve()}:")
+    for line in _file_listing(_written(result)):
+        print(f"  {line}")
     return 0
 
 
@@ -273,7 +288,8 @@ def _execute(graph: Graph, args: argparse.Namespace) -> RunResult:
     frames = None
     if getattr(args, "frames", None):
         try:
-            frames = parse_frames(_scalar(args.frames))
+            text = args.frames.strip()
+            frames = parse_frames(_scalar(text) if text.startswith("[") else text)
         except ValueError as error:
             raise GraphError(f"--frames {args.frames}", None, str(error)) from None
     result = run(
@@ -312,9 +328,10 @@ def _written(result: RunResult) -> list[str]:
     for name, graph_node in result.graph.nodes.items():
         if not graph_node.spec.sink:
             continue
-        value = result.value(name, next(iter(graph_node.spec.outputs)))
-        for item in value.values() if isinstance(value, Frames) else [value]:
-            files += _written_files(item)
+        for port in graph_node.spec.outputs:
+            value = result.value(name, port)
+            for item in value.values() if isinstance(value, Frames) else [value]:
+                files += _written_files(item)
     return sorted(set(files))
 
 

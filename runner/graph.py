@@ -225,6 +225,8 @@ def _names_at(key: PathKey) -> bool:
 
 def _is_reference(key: PathKey) -> bool:
     """Whether the scalar at ``key`` is a name or a node reference (kept as written)."""
+    if key == ("frames",):  # "1:48" unquoted would be YAML 1.1 base-60 (108)
+        return True
     if len(key) == 2 and key[0] == "outputs":
         return True
     if key[:1] == ("include",):
@@ -320,7 +322,8 @@ def _apply_override(doc: _Doc, text: str) -> None:
     dotted, raw = text.split("=", 1)
     parts = dotted.strip().split(".")
     if parts == ["frames"]:
-        doc.data["frames"] = _yaml_scalar(raw, where)
+        text = raw.strip()
+        doc.data["frames"] = _yaml_scalar(text, where) if text.startswith("[") else text
         doc.where[("frames",)] = where
         return
     nodes = doc.data.setdefault("nodes", {})

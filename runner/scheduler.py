@@ -53,7 +53,6 @@ PROGRESS_DELAY = 1.0
 """Seconds of work before a progress bar appears."""
 
 Store = Cache | MemoryStore
-_STAMPS = "__files__"  # pseudo-output of a per-frame sink: the files it wrote, stamped
 
 
 class RunError(Exception):
@@ -196,15 +195,17 @@ class _Batch:
     params: dict[str, Any]
     setup_inputs: dict[str, Any]  # port -> ref | {frame: ref}
     broadcast: dict[str, Any]
-    frames: list[tuple[int, dict[str, str], dict[str, Any]]]  # frame, port -> out key, refs
+    frames: list[tuple[int, str, dict[str, Any]]]  # frame, result key, port -> ref
     folder: str | None  # cache folder, or None: return the values
+    sink: bool = False
 
 
 @dataclass
 class _Outcome:
     frame: int
     seconds: float
-    values: dict[str, Any] | None = None
+    values: dict[str, Any] | None = None  # --no-cache: the outputs
+    manifest: dict[str, Any] | None = None  # with a cache: where they were stored
     error: str | None = None
     where: str = ""
     details: str = ""
@@ -242,7 +243,8 @@ def _run_batch(batch: _Batch) -> list[_Outcome]:
         }
     except Exception as error:
         return [_failure(batch.frames[0][0], 0.0, error, "setup: ")]
-    for frame, out_keys, refs in batch.frames:
+    cache = Cache(batch.folder) if batch.folder is not None else None
+    for frame, result_key, refs in batch.frames:
         start = time.perf_counter()
         try:
             inputs = {**broadcast, **{p: r() for p, r in refs.items()}}
@@ -250,16 +252,20 @@ def _run_batch(batch: _Batch) -> list[_Outcome]:
         except Exception as error:
             outcomes.append(_failure(frame, time.perf_counter() - start, error))
             break
-        if _STAMPS in out_keys:  # a sink: remember what it wrote, to check it on a hit
-            values[_STAMPS] = _file_stamps(_written_files(values.get("out")))
-        if batch.folder is not None:
-            cache = Cache(batch.folder)
-            for port, value in values.items():
-                cache.store(out_keys[port], value, node=batch.variant)
-            outcomes.append(_Outcome(frame, time.perf_counter() - start))
-        else:
-            outcomes.append(_Outcome(frame, time.perf_counter() - start, values))
+        if cache is None:
+            outcomes.append(_Outcome(frame, time.perf_counter() - start, values=values))
+            continue
+        manifest = _manifest(cache, values, batch.variant, batch.sink)
+        cache.store(result_key, manifest, node=batch.variant)
+        outcomes.append(_Outcome(frame, time.perf_counter() - start, manifest=manifest))
     return outcomes
+
+
+def _manifest(store: Store, values: Mapping[str, Any], node: str, sink: bool) -> dict[str, Any]:
+    """Store one result's output values by content; the manifest that names them."""
+    ports = {p: {"kind": "value", "key": store.put(v, node=node)} for p, v in values.items()}
+    files = _file_stamps(_written_files(dict(values))) if sink else []
+    return {"ports": ports, "files": files}
 
 
 def _failure(frame: int, seconds: float, error: BaseException, prefix: str = "") -> _Outcome:
@@ -439,7 +445,7 @@ class _Runner:
         ingredients = self._ingredients(graph_node, {p: v.digest() for p, v in upstream.items()})
         key = key_of(ingredients)
         previous = self._previous(graph_node.name)
-        manifest, miss_reason = self._whole_hit(key, graph_node)
+        manifest, miss_reason = self._result_hit(key)
         if manifest is not None:
             summary.cached, summary.why = 1, "cached"
         else:
@@ -468,7 +474,8 @@ class _Runner:
         self.used.add(key)
         self._record(graph_node.name, ingredients)
 
-    def _whole_hit(self, key: str, graph_node: GraphNode) -> tuple[dict[str, Any] | None, str]:
+    def _result_hit(self, key: str) -> tuple[dict[str, Any] | None, str]:
+        """The manifest of a cached result, if it and every value it names are intact."""
         if not self.store.contains(key):
             return None, "no entry"
         try:
@@ -498,18 +505,11 @@ class _Runner:
                         f"{type(value).__name__}",
                         node=graph_node.name,
                     )
-                keys = {}
-                for frame in sorted(value):
-                    frame_key = sub_key(key, port, int(frame))
-                    self.store.store(frame_key, value[frame], node=spec.name)
-                    keys[int(frame)] = frame_key
+                keys = {int(f): self.store.put(value[f], node=spec.name) for f in sorted(value)}
                 ports[port] = {"kind": "frames", "keys": keys}
             else:
-                port_key = sub_key(key, port)
-                self.store.store(port_key, value, node=spec.name)
-                ports[port] = {"kind": "value", "key": port_key}
-        written = [f for value in result.values() for f in _written_files(value)]
-        files = _file_stamps(written) if spec.sink else []
+                ports[port] = {"kind": "value", "key": self.store.put(value, node=spec.name)}
+        files = _file_stamps(_written_files(result)) if spec.sink else []
         manifest = {"ports": ports, "files": files}
         self.store.store(key, manifest, node=spec.name)
         return manifest
@@ -535,17 +535,16 @@ class _Runner:
             {p: (v.digest() if p in broadcast else "mapped") for p, v in upstream.items()},
         )
         base_key = key_of(ingredients)
-        ports = list(spec.outputs)
-        out_keys: dict[int, dict[str, str]] = {}
-        input_keys: dict[int, dict[str, str]] = {}
+        result_keys: dict[int, str] = {}
         for frame in frames:
             per_port = {p: v.keys[frame] for p, v in mapped.items()}  # type: ignore[union-attr]
-            frame_key = sub_key(base_key, "frame", frame, sorted(per_port.items()))
-            out_keys[frame] = {p: sub_key(frame_key, p) for p in ports}
-            if spec.sink:
-                out_keys[frame][_STAMPS] = sub_key(frame_key, _STAMPS)
-            input_keys[frame] = per_port
-        todo = [f for f in frames if not self._frame_hit(out_keys[f], spec.sink)]
+            result_keys[frame] = sub_key(base_key, "frame", frame, sorted(per_port.items()))
+        manifests: dict[int, dict[str, Any]] = {}
+        for frame in frames:
+            manifest, _ = self._result_hit(result_keys[frame])
+            if manifest is not None:
+                manifests[frame] = manifest
+        todo = [f for f in frames if f not in manifests]
         summary.cached = len(frames) - len(todo)
         record = dict(ingredients)
         record["mapped"] = {p: v.digest() for p, v in mapped.items()}
@@ -556,22 +555,16 @@ class _Runner:
             if summary.cached:
                 why += f" ({summary.cached} of {len(frames)} frames cached)"
             summary.why = why
-            self._compute_frames(graph_node, base_key, broadcast, mapped, todo, out_keys, summary)
-        for port in ports:
-            self.values[(name, port)] = _Multi({f: out_keys[f][port] for f in frames})
-        self.used.update(k for f in frames for k in out_keys[f].values())
+            self._compute_frames(
+                graph_node, base_key, broadcast, mapped, todo, result_keys, manifests, summary
+            )
+        for port in spec.outputs:
+            self.values[(name, port)] = _Multi(
+                {f: manifests[f]["ports"][port]["key"] for f in frames}
+            )
+        self.used.update(result_keys.values())
+        self.used.update(e["key"] for m in manifests.values() for e in m["ports"].values())
         self._record(name, record)
-
-    def _frame_hit(self, keys: Mapping[str, str], sink: bool) -> bool:
-        if not all(self.store.contains(k) for k in keys.values()):
-            return False
-        if sink:
-            try:
-                stamps = self.store.load(keys[_STAMPS])
-            except (CacheMissError, KeyError):
-                return False
-            return not _changed_files(stamps)
-        return True
 
     def _ref(self, key: str) -> Any:
         if isinstance(self.store, Cache):
@@ -590,7 +583,8 @@ class _Runner:
         broadcast: Mapping[str, _Value],
         mapped: Mapping[str, _Value],
         todo: list[int],
-        out_keys: Mapping[int, Mapping[str, str]],
+        result_keys: Mapping[int, str],
+        manifests: dict[int, dict[str, Any]],
         summary: NodeSummary,
     ) -> None:
         spec = graph_node.spec
@@ -617,12 +611,13 @@ class _Runner:
                     frames=[
                         (
                             f,
-                            dict(out_keys[f]),
+                            result_keys[f],
                             {p: self._ref(v.keys[f]) for p, v in mapped.items()},  # type: ignore[union-attr]
                         )
                         for f in chunk
                     ],
                     folder=folder,
+                    sink=spec.sink,
                 )
             )
         bar = _progress_bar(graph_node.name, len(todo), self.progress)
@@ -636,9 +631,12 @@ class _Runner:
                             frame=outcome.frame,
                             details=outcome.details,
                         )
-                    if outcome.values is not None:
-                        for port, value in outcome.values.items():
-                            self.store.store(out_keys[outcome.frame][port], value, node=spec.name)
+                    manifest = outcome.manifest
+                    if manifest is None:  # --no-cache: the values came back
+                        assert outcome.values is not None
+                        manifest = _manifest(self.store, outcome.values, spec.name, spec.sink)
+                        self.store.store(result_keys[outcome.frame], manifest, node=spec.name)
+                    manifests[outcome.frame] = manifest
                     summary.computed += 1
                     bar.update(1)
         finally:
@@ -722,17 +720,20 @@ def _changed_files(stamps: Sequence[Sequence[Any]]) -> list[str]:
     return changed
 
 
-def _written_files(result: Any) -> list[str]:
-    """The paths a sink reported (its returned dict's str / Path values and lists of them)."""
-    if not isinstance(result, Mapping):
+def _written_files(result: Any, depth: int = 0) -> list[str]:
+    """The existing files a sink reported: str / Path values of its returned dict, lists of
+    them, and the same one level down (absolute paths)."""
+    if isinstance(result, (str, Path)):
+        return [os.path.abspath(result)] if os.path.isfile(result) else []
+    if depth > 2:
         return []
-    found = []
-    for value in result.values():
-        items = value if isinstance(value, (list, tuple)) else [value]
-        for item in items:
-            if isinstance(item, (str, Path)) and os.path.exists(item):
-                found.append(os.path.abspath(item))
-    return found
+    if isinstance(result, Mapping):
+        items = list(result.values())
+    elif isinstance(result, (list, tuple)):
+        items = list(result)
+    else:
+        return []
+    return [f for item in items for f in _written_files(item, depth + 1)]
 
 
 class _NoBar:

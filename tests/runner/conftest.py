@@ -1,0 +1,78 @@
+"""Shared helpers of the runner's tests: the toy nodes, an in-process CLI, a subprocess CLI."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+import ebdt_toy_nodes  # noqa: E402,F401  (registers the toy nodes)
+
+
+@pytest.fixture
+def write_graph(tmp_path):
+    """Write a YAML file (dedented) under tmp_path; returns its path."""
+
+    def write(name: str, text: str) -> Path:
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(textwrap.dedent(text).lstrip("\n"))
+        return path
+
+    return write
+
+
+@pytest.fixture
+def cli(tmp_path):
+    """Call ``ebdt`` in-process: returns (exit status, stdout, stderr)."""
+    from ebdt.runner.cli import main
+
+    def call(*args: str, cwd: Path | None = None) -> tuple[int, str, str]:
+        out, err = io.StringIO(), io.StringIO()
+        with (
+            contextlib.redirect_stdout(out),
+            contextlib.redirect_stderr(err),
+            contextlib.chdir(cwd or tmp_path),
+        ):
+            try:
+                main([str(a) for a in args])
+                status = 0
+            except SystemExit as exit:
+                status = exit.code if isinstance(exit.code, int) else 1
+        return status, out.getvalue(), err.getvalue()
+
+    return call
+
+
+def toy_environment(*extra_paths: Path, plugins: str = "ebdt_toy_nodes") -> dict[str, str]:
+    """Environment for an ``ebdt`` subprocess that knows the toy nodes."""
+    env = dict(os.environ)
+    paths = [str(p) for p in (*extra_paths, HERE)]
+    env["PYTHONPATH"] = os.pathsep.join(paths + [env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env["EBDT_PLUGINS"] = plugins
+    env.pop("EBDT_DEBUG", None)
+    return env
+
+
+def run_ebdt(
+    *args: str, cwd: Path, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """Run the ``ebdt`` CLI in a fresh Python process."""
+    return subprocess.run(
+        [sys.executable, "-m", "ebdt.runner.cli", *map(str, args)],
+        cwd=cwd,
+        env=env or toy_environment(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
