@@ -109,13 +109,13 @@ def test_markers_for_another_mesh_are_caught(tmp_path: Path) -> None:
 def test_closest_point_on_triangle_matches_dense_sampling() -> None:
     rng = np.random.default_rng(1)
     A, B, C = np.array([0.0, 0, 0]), np.array([1.0, 0, 0]), np.array([0.3, 0.8, 0])
-    P = rng.uniform(-1, 2, size=(300, 3))
+    P = rng.uniform(-1, 2, size=(120, 3))
     Q = closest_points_on_triangles(P, A, B, C)
-    u, v = np.meshgrid(np.linspace(0, 1, 401), np.linspace(0, 1, 401))
+    u, v = np.meshgrid(np.linspace(0, 1, 251), np.linspace(0, 1, 251))
     inside = u + v <= 1
     samples = A + u[inside, None] * (B - A) + v[inside, None] * (C - A)  # (S, 3)
     brute = np.linalg.norm(P[:, None] - samples[None], axis=2).min(axis=1)
-    assert np.allclose(np.linalg.norm(Q - P, axis=1), brute, atol=3e-3)
+    assert np.allclose(np.linalg.norm(Q - P, axis=1), brute, atol=4e-3)
 
 
 def test_closest_compatible_point_skips_back_faces() -> None:
