@@ -57,12 +57,24 @@ def frames(V: np.ndarray, F: np.ndarray) -> np.ndarray:
         Degenerate triangles give a singular frame (zero third column); see
         ``degenerate_faces``.
     """
-    e1, e2 = _edges(np.asarray(V, dtype=np.float64), np.asarray(F))
-    n = np.cross(e1, e2)
-    length = np.sqrt(np.linalg.norm(n, axis=-1, keepdims=True))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        e3 = np.where(length > 0, n / np.where(length > 0, length, 1.0), 0.0)  # v4 − v1, §4
-    return np.stack([e1, e2, e3], axis=-1)
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F)
+    O = np.empty(V.shape[:-2] + (len(F), 3, 3))
+    v1 = V[..., F[:, 0], :]
+    np.subtract(V[..., F[:, 1], :], v1, out=O[..., 0])  # columns: O[..., k] is edge k
+    np.subtract(V[..., F[:, 2], :], v1, out=O[..., 1])
+    _cross(O[..., 0], O[..., 1], out=O[..., 2])  # n = (v2 − v1) × (v3 − v1)
+    length = np.sqrt(np.sqrt(np.einsum("...i,...i->...", O[..., 2], O[..., 2])))  # sqrt|n|
+    np.divide(O[..., 2], length[..., None], out=O[..., 2], where=length[..., None] > 0)
+    return O  # third column v4 − v1 = n / sqrt(|n|), seed §4
+
+
+def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (..., 3) arrays into ``out`` (faster than np.cross)."""
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:

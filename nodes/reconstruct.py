@@ -8,6 +8,8 @@ transfer with unit weights (``ebdt.nodes.transfer.GradientSystem``), factorized 
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import numpy as np
 
 from ebdt.nodes.geometry import require_vertices
@@ -68,8 +70,12 @@ class GradientSolver:
         return self.system.solve(G, placement)  # seed Eq. 9 (unconstrained least squares)
 
 
-def _poisson_setup(target: Mesh) -> GradientSolver:
-    return GradientSolver(target)
+def _poisson_setup(
+    target: Mesh,
+    *,
+    solver: Annotated[str, "sparse factorization: 'auto', 'cholespy' or 'splu'"] = "auto",
+) -> GradientSolver:
+    return GradientSolver(target, solver=solver)
 
 
 @node("reconstruct.poisson", version=1, setup=_poisson_setup)

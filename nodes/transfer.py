@@ -222,14 +222,37 @@ class GradientSystem:
         targets = np.asarray(targets, dtype=np.float64)
         if targets.shape != (len(self.faces), 3, 3):
             raise ValueError(f"expected ({len(self.faces)}, 3, 3) targets, got {targets.shape}")
-        B = targets.transpose(0, 2, 1).reshape(-1, 3)  # B[3f + c, r] = C_f[r, c]
+        return self.solve_normal(self._AtW @ stack_columns(targets), placement)
+
+    def combined_operator(self, averaging: sp.spmatrix) -> sp.csr_matrix:
+        """The right-hand-side operator of targets given as ``averaging @ sources``.
+
+        Parameters
+        ----------
+        averaging : (C, S) sparse
+            Row f mixes S source matrices into the target of constrained face f.
+
+        Returns
+        -------
+        (N_free, 3S) sparse: ``solve_normal(operator @ stack_columns(sources))`` equals
+        ``solve(averaging @ sources)``, with one sparse product per frame instead of two.
+        """
+        return (self._AtW @ sp.kron(averaging, sp.identity(3), format="csr")).tocsr()
+
+    def solve_normal(self, rhs: np.ndarray, placement: np.ndarray | None = None) -> np.ndarray:
+        """Back-substitution for a right-hand side A^T W B (N_free, 3); see ``solve``."""
         X = np.zeros((self.unknowns, 3))
-        X[self._free] = self._solve(self._AtW @ B)
+        X[self._free] = self._solve(rhs)
         X = X[: len(self.mesh.vertices)]
         goal = (
             self._reference_centroids if placement is None else self.component_centroids(placement)
         )
         return X + (goal - self.component_centroids(X))[self.labels]
+
+
+def stack_columns(M: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) -> (3K, 3) with row 3k + c = column c of M_k (the system's RHS layout)."""
+    return M.transpose(0, 2, 1).reshape(-1, 3)  # B[3k + c, r] = M_k[r, c]
 
 
 # --------------------------------------------------------------------------------------
@@ -309,10 +332,11 @@ class DeformationTransfer:
         self.system = GradientSystem(target, counts, solver=solver)
         self.source_faces, source_column = np.unique(pairs[:, 0], return_inverse=True)
         target_row = np.searchsorted(self.system.faces, pairs[:, 1])
-        self._mean = sp.csr_matrix(
+        mean = sp.csr_matrix(
             (1.0 / counts[pairs[:, 1]], (target_row, source_column.ravel())),
             shape=(len(self.system.faces), len(self.source_faces)),
         )  # Qbar_t = (1/n_t) sum_s Q_s
+        self._rhs = self.system.combined_operator(mean)
         # 2. inverse reference frames of the source faces that are needed (seed Eq. 1)
         self._source_inverse = inverse_frames(
             source_ref.vertices,
@@ -363,8 +387,9 @@ class DeformationTransfer:
         return self._place(self._solve_sources(Q[self.source_faces]), np.asarray(displacement))
 
     def _solve_sources(self, Q_needed: np.ndarray) -> np.ndarray:
-        targets = (self._mean @ Q_needed.reshape(len(Q_needed), 9)).reshape(-1, 3, 3)
-        return self.system.solve(targets)  # each component's centroid at its reference
+        # RHS = A^T W (mean of the paired Q_s per target face); each component's centroid
+        # stays at its reference centroid
+        return self.system.solve_normal(self._rhs @ stack_columns(Q_needed))
 
     def _place(self, X: np.ndarray, source_displacement: np.ndarray) -> np.ndarray:
         if self.anchor == "centroid":
@@ -383,8 +408,9 @@ def _sumner_setup(
     anchor: Annotated[
         str, "translation: 'centroid' (follows the source, scaled), 'vertex:<i>' or 'none'"
     ] = "centroid",
+    solver: Annotated[str, "sparse factorization: 'auto', 'cholespy' or 'splu'"] = "auto",
 ) -> DeformationTransfer:
-    return DeformationTransfer(source_ref, target, correspondence.pairs, anchor)
+    return DeformationTransfer(source_ref, target, correspondence.pairs, anchor, solver=solver)
 
 
 @node("transfer.sumner", version=1, setup=_sumner_setup)

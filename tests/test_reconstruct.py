@@ -80,7 +80,7 @@ def test_placement_sets_only_the_translation(cylinder: Mesh) -> None:
 
 def test_node_reproduces_the_example_at_a_key_frame(cylinder: Mesh) -> None:
     spec = registry.get("reconstruct.poisson")
-    state = spec.prepare({"target": cylinder}, {})
+    state = spec.prepare({"target": cylinder}, {"solver": "auto"})
     example = bend(cylinder.vertices)
     transferred = example + 0.01 * RNG.normal(size=example.shape)  # placement only
     G = gradients(cylinder.vertices, example, cylinder.faces)

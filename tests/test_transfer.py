@@ -186,7 +186,7 @@ def test_frame_with_the_wrong_vertex_count_is_named(capsule: Mesh) -> None:
         "target": capsule,
         "correspondence": Correspondence(np.column_stack([np.arange(len(capsule.faces))] * 2)),
     }
-    state = spec.prepare(inputs, {"anchor": "centroid"})
+    state = spec.prepare(inputs, {"anchor": "centroid", "solver": "auto"})
     with pytest.raises(MeshError, match="source frame 12"):
         spec.run_frame(
             state, {**inputs, "source": capsule.vertices[:-1]}, {"anchor": "centroid"}, 12
