@@ -273,7 +273,7 @@ class _Panel:
     face_colors: np.ndarray | None = None
     vertex_values: np.ndarray | None = None
     patch_labels: np.ndarray | None = None
-    group: Any = None  # panels of one group share their centre
+    group: Any = None  # panels of one group (a sheet row) share their vertical centre
     view: View | None = None
 
 
