@@ -166,6 +166,7 @@ def flipped_faces(reference: QualityReference, V: np.ndarray) -> np.ndarray:
     Face f is flipped when n_f(V) · (R_f n_f(ref)) < 0, R_f from ``local_rotations``: the
     triangle turned over relative to the rigid motion of the surface around it (a
     global rotation would miscount articulated poses, where limbs turn independently).
+    A face folded by more than 90° against its neighbours in a sharp crease counts too.
     """
     expected = np.einsum("fij,fj->fi", local_rotations(reference, V), reference.normals)
     normals = face_normals(V, reference.mesh.faces)
