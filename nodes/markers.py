@@ -56,8 +56,10 @@ W_SMOOTH = 1.0
 
 W_IDENTITY = 3.0
 """Default w_I. The paper's 0.001 leaves the fit too soft between sparse markers: on
-Sumner's cat → lion the transfer's mean error against his lion is 0.0083 of the lion's
-diagonal with 0.001, 0.0074 with 0.1, 0.0072 with 0.3, 0.0070 with 1 and 0.0066 with 3."""
+Sumner's cat → lion (defaults otherwise; bench/cat_lion.py) the transfer's mean / max
+error against his lion is 0.0083 / 0.067 of the lion's diagonal with 0.001, 0.0075 /
+0.063 with 0.1, 0.0073 / 0.061 with 0.3, 0.0069 / 0.059 with 1, 0.0067 / 0.060 with 3
+and 0.0068 / 0.060 with 10."""
 
 W_CLOSEST = (0.0, 1.0, 20.0, 300.0, 5000.0)
 """Default w_C schedule: markers only first, then 1 → 5000 (§5: "over four steps")."""
@@ -66,14 +68,15 @@ ALIGNMENTS = ("rigid", "similarity", "none")
 ALIGN = "rigid"
 """Default pre-alignment of the source to the markers: a rotation and a translation (E_I
 penalizes rotations; a scale would make E_I favour the target's size, which fits Sumner's
-cat → lion worse: mean 0.0072 against 0.0066)."""
+cat → lion worse: mean 0.0072 against 0.0067)."""
 
 CANDIDATES = 12
 """Target triangles (nearest centroids) examined per closest-point query."""
 
 THRESHOLD = 0.75
-"""Default triangle-pairing radius, in mean edge lengths of the target (on cat → lion:
-mean error 0.0069 at 0.5, 0.0066 at 0.75, 0.0070 at 1, 0.0073 at 1.25, 0.0091 at 3)."""
+"""Default triangle-pairing radius, in mean edge lengths of the target. On cat → lion:
+mean / max error 0.0071 / 0.065 at 0 (closest pairs only), 0.0071 / 0.059 at 0.5,
+0.0067 / 0.060 at 0.75, 0.0070 / 0.058 at 1, 0.0075 / 0.054 at 1.5 (600k pairs)."""
 
 
 class MarkerError(ValueError):
@@ -613,6 +616,9 @@ def correspondence_markers(
         list[float] | None, "w_C per fitting step; default [0, 1, 20, 300, 5000]"
     ] = None,
     threshold: Annotated[float, "triangle pairing radius, in mean target edge lengths"] = THRESHOLD,
+    align: Annotated[
+        str, "pre-align the source to the markers: 'rigid', 'similarity' or 'none'"
+    ] = ALIGN,
 ) -> dict[str, Any]:
     """Triangle correspondence from markers: fit the source onto the target, then pair.
 
@@ -630,6 +636,7 @@ def correspondence_markers(
         w_smooth=w_smooth,
         w_identity=w_identity,
         w_closest=W_CLOSEST if schedule is None else tuple(schedule),
+        align=align,
     )
     fitted = Mesh(fitted_V, source.faces, f"{source.name} fitted to {target.name}")
     pairs = triangle_correspondence(fitted, target, threshold)
