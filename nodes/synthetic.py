@@ -16,8 +16,12 @@ Two characters share that connectivity (the same ``faces`` array) and differ in 
 Both are posed by one skeleton animation (the *same joint angles* every frame, each
 character with its own bone lengths): the torso turns and bends, the head nods, the tail
 sways, shoulders and hips swing by up to 40 degrees, elbows and knees bend from straight
-to 110 / 100 degrees, each limb on its own cycle, and both forearms twist by up to
-80 degrees. Skinning is dual-quaternion, with smooth weights across each joint.
+to 105-115 degrees, the limbs on cycles of their own (diagonal pairs in step, as in a
+walk), and both forearms twist by up to 80 degrees. Skinning is dual-quaternion, with
+smooth weights across each joint; the joints' pivots and falloffs scale with the limb's
+length, so that plain deformation transfer reproduces the skeletal motion on the target
+almost exactly (mean error < 0.1 % of the bounding-box diagonal with
+``characteristic=False``): what it gets wrong is the characteristic deformation.
 
 On top of the shared skeleton each character deforms *its own way* (its characteristic
 deformation, modelled in the rest frame of the bone so that it rides along with the limb):
@@ -102,11 +106,17 @@ _LIMB_AXES: dict[str, dict[str, Any]] = {
     "leg_R": {"dir": -_Z, "bend": -_Y, "side": _X, "bones": ("thigh_R", "shin_R")},
 }
 
-# Where the cage rings of a limb sit, as fractions of its upper / lower segment length.
-_UPPER_RINGS = (0.3, 0.6, 0.82, 1.0)  # of the part outside the torso
-_LOWER_RINGS = (0.3, 0.65, 1.0)
-_HINGE_SHIFT = 0.5
-_FALLOFF = 1.5
+# Joint geometry. Every length along a limb is a fraction of its upper segment's length,
+# so that the target's joints are the source's stretched with the limb: the skinning
+# weights (shared, per vertex) then fall off over the same rows of vertices and the
+# pivots sit at the same fractions, and plain deformation transfer reproduces the
+# skeletal part of the motion on the target almost exactly (the shear of each joint's
+# falloff matches). Scaling a pivot with the limb's radius instead leaves 9x more error.
+_UPPER_RINGS = (0.3, 0.6, 0.82, 1.0)  # cage rings, fractions of the part outside the torso
+_LOWER_RINGS = (0.3, 0.65, 1.0)  # cage rings, fractions of the lower segment
+_INSET = 0.15  # shoulder / hip pivot depth inside the torso, x upper length
+_HINGE_SHIFT = 0.12  # elbow / knee pivot towards the flexor side, x upper length
+_FALLOFF = 1.5  # elbow / knee falloff half-width, x the source's joint half-width
 
 TWIST_MAX_DEG = 80.0
 """Largest forearm twist of the animation (degrees)."""
@@ -293,7 +303,7 @@ def cage(shape: Proportions) -> Cage:
         arm_cell = (0, int(d[0] > 0), 1, 3)
         q = where[arm_cell if is_arm else (2, 0, 2 * int(limb.endswith("R")), 1)]
         surface = vertices[0][quads_arr[q]].mean(axis=0)
-        inset = 0.5 * half_u
+        inset = _INSET * upper
         origin = surface - inset * d
         off = np.abs(1 - np.abs(d))  # the two axes across the limb
         rings = []
@@ -309,7 +319,7 @@ def cage(shape: Proportions) -> Cage:
         bones = axes_info["bones"]
         joints[bones[0]] = origin
         # The hinge sits towards the flexor side, so that the inner skin does not collapse.
-        joints[bones[1]] = origin + upper * d + _HINGE_SHIFT * half_u * axes_info["bend"]
+        joints[bones[1]] = origin + upper * d + _HINGE_SHIFT * upper * axes_info["bend"]
         axes[limb] = {
             "origin": origin,
             "dir": d,
@@ -505,10 +515,11 @@ def skin_weights(region: np.ndarray, rest: np.ndarray, cage_: Cage, height: floa
 
     Returns
     -------
-    (V, B) float64 weights, rows sum to 1. The torso splits into pelvis / chest by height,
-    each limb into its upper / lower bone by a smoothstep across the elbow / knee (half
-    width a quarter of the upper length); the regions fade into each other across the
-    subdivided cage (a cubic B-spline falloff between the cage's first two rings).
+    (V, B) float64 weights, rows sum to 1. The torso splits into pelvis / chest by a
+    smoothstep over its middle quarter of height, each limb into its upper / lower bone by
+    a smoothstep across the elbow / knee (half-width 1.5 joint radii); the regions (torso,
+    head, tail, limbs) fade into each other through the cage: a limb's first ring belongs
+    half to the torso, and subdivision smooths that into a B-spline falloff.
     """
     W = np.zeros((len(rest), len(PARTS)))
     chest = _smoothstep(0.38 * height, 0.62 * height, rest[:, 2])
@@ -598,30 +609,30 @@ def key_frames(angles: dict[str, np.ndarray], count: int = 3) -> list[int]:
 
 
 def _local_rotations(angles: dict[str, np.ndarray], i: int) -> dict[str, Rotation]:
-    """Each bone's rotation relative to its parent at frame i (rest-aligned axes)."""
+    """Each bone's rotation relative to its parent at frame i (rest-aligned axes).
+
+    Positive angles: turn = about +z (up), tilt / bend / nod / lift = about +x; a limb's
+    swing carries it forward (+y), its raise towards its ``side``, its bend folds the
+    lower segment towards ``bend``.
+    """
     a = {k: np.radians(v[i]) for k, v in angles.items()}
+
+    def about(axis: np.ndarray, name: str) -> Rotation:
+        return Rotation.from_rotvec(a[name] * axis)
+
     rot = {
-        "pelvis": Rotation.from_rotvec(a["pelvis.turn"] * _Z)
-        * Rotation.from_rotvec(a["pelvis.tilt"] * _X),
-        "chest": Rotation.from_rotvec(a["chest.turn"] * _Z)
-        * Rotation.from_rotvec(a["chest.bend"] * _X),
-        "head": Rotation.from_rotvec(a["head.turn"] * _Z)
-        * Rotation.from_rotvec(a["head.nod"] * _X),
-        "tail": Rotation.from_rotvec(a["tail.sway"] * _Z)
-        * Rotation.from_rotvec(a["tail.lift"] * _X),
+        "pelvis": about(_Z, "pelvis.turn") * about(_X, "pelvis.tilt"),
+        "chest": about(_Z, "chest.turn") * about(_X, "chest.bend"),
+        "head": about(_Z, "head.turn") * about(_X, "head.nod"),
+        "tail": about(_Z, "tail.sway") * about(_X, "tail.lift"),
     }
     for limb in LIMBS:
         ax = _LIMB_AXES[limb]
         d = ax["dir"]
-        forward = _Y
-        swing_axis = np.cross(d, forward) if limb.startswith("arm") else np.cross(d, forward)
-        raise_axis = np.cross(d, ax["side"])
-        hinge = np.cross(d, ax["bend"])
         upper, lower = ax["bones"]
-        rot[upper] = Rotation.from_rotvec(a[f"{limb}.swing"] * swing_axis) * Rotation.from_rotvec(
-            a[f"{limb}.raise"] * raise_axis
-        )
-        rot[lower] = Rotation.from_rotvec(a[f"{limb}.bend"] * hinge)
+        swing = about(np.cross(d, _Y), f"{limb}.swing")
+        rot[upper] = swing * about(np.cross(d, ax["side"]), f"{limb}.raise")
+        rot[lower] = about(np.cross(d, ax["bend"]), f"{limb}.bend")
     return rot
 
 

@@ -378,3 +378,22 @@ def test_resolution_and_subdivide_scale_the_face_count():
 def test_bad_parameters_raise(kwargs, message):
     with pytest.raises(ValueError, match=message):
         synthetic.creature(**kwargs)
+
+
+def test_plain_transfer_error_is_the_characteristic_deformation():
+    """Deformation transfer carries the shared skeleton motion almost exactly; what it
+    gets wrong on this creature is the characteristic deformation (measured against the
+    ground truth, with and without it)."""
+    from ebdt.nodes.evaluate import truth_error
+    from ebdt.nodes.transfer import DeformationTransfer
+
+    errors = {}
+    for characteristic in (True, False):
+        c = synthetic.creature(frames=6, characteristic=characteristic)
+        dt = DeformationTransfer(c.source_ref, c.target)
+        errors[characteristic] = np.array(
+            [truth_error(dt.transfer(c.source[i]), c.truth[i], c.target.vertices) for i in c.source]
+        )
+    full, skeleton = errors[True][:, 0].mean(), errors[False][:, 0].mean()
+    assert skeleton < 0.001  # < 0.1 % of the bounding-box diagonal
+    assert full > 2 * skeleton
