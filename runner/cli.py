@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ebdt.runner import node as node_api
+from ebdt.runner import plugins
 from ebdt.runner.cache import Cache
 from ebdt.runner.graph import Graph, GraphError, describe, load_graph, parse_frames
 from ebdt.runner.scheduler import BACKENDS, RunError, RunResult, format_summary, run
@@ -364,14 +365,16 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_nodes(args: argparse.Namespace) -> int:
-    specs = node_api.registry()
+    specs = plugins.registry()
+    for module, error in plugins.broken().items():
+        print(f"warning: could not import {module}: {error}", file=sys.stderr)
     if args.name:
         selected = {
             n: s for n, s in specs.items() if n == args.name or n.startswith(args.name + ".")
         }
         if not selected:
             try:
-                node_api.get(args.name)
+                plugins.get(args.name)
             except node_api.UnknownNodeError as error:
                 raise UsageError(str(error)) from None
         specs = selected

@@ -48,6 +48,7 @@ import networkx as nx
 import yaml
 
 from ebdt.runner import node as node_api
+from ebdt.runner import plugins
 from ebdt.runner.types import InputFile, InputGlob, OutputPath, compatible, type_name
 
 TOP_KEYS = ("include", "frames", "nodes", "outputs")
@@ -472,7 +473,7 @@ def _validate(doc: _Doc, file: Path, out: Path) -> Graph:
             problems.add(here, f"node {name!r} needs node: <registered name>")
             continue
         try:
-            spec = node_api.get(variant)
+            spec = plugins.get(variant)
         except node_api.UnknownNodeError as error:
             problems.add(here + ("node",), str(error))
             continue

@@ -31,7 +31,7 @@ from typing import Any, get_origin
 import joblib
 
 from ebdt.runner import node as node_api
-from ebdt.runner import resources
+from ebdt.runner import plugins, resources
 from ebdt.runner.cache import (
     FORMAT,
     Cache,
@@ -216,7 +216,7 @@ def _resolve_spec(variant: str, modules: Sequence[str]) -> node_api.NodeSpec:
     if spec is None:
         for module in modules:
             importlib.import_module(module)
-        spec = node_api._REGISTRY.get(variant) or node_api.get(variant)
+        spec = node_api._REGISTRY.get(variant) or plugins.get(variant)
     return spec
 
 
@@ -621,26 +621,40 @@ class _Runner:
                 )
             )
         bar = _progress_bar(graph_node.name, len(todo), self.progress)
-        try:
-            for outcomes in self._execute(batches, in_process):
-                for outcome in outcomes:
-                    if outcome.error is not None:
-                        raise FrameError(
-                            self._failure_message(graph_node, outcome.frame, outcome),
-                            node=graph_node.name,
-                            frame=outcome.frame,
-                            details=outcome.details,
-                        )
-                    manifest = outcome.manifest
-                    if manifest is None:  # --no-cache: the values came back
-                        assert outcome.values is not None
-                        manifest = _manifest(self.store, outcome.values, spec.name, spec.sink)
-                        self.store.store(result_keys[outcome.frame], manifest, node=spec.name)
-                    manifests[outcome.frame] = manifest
-                    summary.computed += 1
-                    bar.update(1)
-        finally:
-            bar.close()
+        with warnings.catch_warnings(), contextlib.ExitStack() as stack:
+            # joblib warns that it cancelled the other batches after a failure: intended
+            warnings.filterwarnings("ignore", message=".*tasks which were still being processed")
+            stack.callback(bar.close)
+            self._collect(graph_node, batches, in_process, result_keys, manifests, summary, bar)
+
+    def _collect(
+        self,
+        graph_node: GraphNode,
+        batches: list[_Batch],
+        in_process: bool,
+        result_keys: Mapping[int, str],
+        manifests: dict[int, dict[str, Any]],
+        summary: NodeSummary,
+        bar: Any,
+    ) -> None:
+        spec = graph_node.spec
+        for outcomes in self._execute(batches, in_process):
+            for outcome in outcomes:
+                if outcome.error is not None:
+                    raise FrameError(
+                        self._failure_message(graph_node, outcome.frame, outcome),
+                        node=graph_node.name,
+                        frame=outcome.frame,
+                        details=outcome.details,
+                    )
+                manifest = outcome.manifest
+                if manifest is None:  # --no-cache: the values came back
+                    assert outcome.values is not None
+                    manifest = _manifest(self.store, outcome.values, spec.name, spec.sink)
+                    self.store.store(result_keys[outcome.frame], manifest, node=spec.name)
+                manifests[outcome.frame] = manifest
+                summary.computed += 1
+                bar.update(1)
 
     def _execute(self, batches: list[_Batch], in_process: bool) -> Iterator[list[_Outcome]]:
         if in_process:
@@ -654,11 +668,9 @@ class _Runner:
         try:
             yield from generator
         finally:
-            with warnings.catch_warnings():  # "n tasks ... have been cancelled": intended
-                warnings.simplefilter("ignore", UserWarning)
-                close = getattr(generator, "close", None)
-                if close is not None:
-                    close()
+            close = getattr(generator, "close", None)
+            if close is not None:
+                close()
 
     # Explanations --------------------------------------------------------------------
 

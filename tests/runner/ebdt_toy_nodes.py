@@ -133,3 +133,12 @@ def options(
 ) -> Number:
     """Parameters of every kind (for validation tests)."""
     return x + y + needed
+
+
+@node("toy.slow")
+def slow(x: Frame[Number], *, seconds: Annotated[float, "sleep per frame"] = 0.1) -> Number:
+    """x after a pause (for interruption tests)."""
+    import time
+
+    time.sleep(seconds)
+    return x
