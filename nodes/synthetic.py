@@ -693,11 +693,11 @@ def dual_quaternion_skinning(
     """
     dual = 0.5 * _qmul(np.concatenate([np.zeros((len(trans), 1)), trans], axis=1), quats)
     pivot = np.argmax(weights, axis=1)
-    signs = np.where(quats[pivot] @ quats.T < 0, -1.0, 1.0)  # (V, B) shortest path
-    w = weights * signs
+    hemisphere = np.where(quats @ quats.T < 0, -1.0, 1.0)  # (B, B)
+    w = weights * hemisphere[pivot]  # blend on the pivot bone's side: shortest paths
     b0 = w @ quats
     be = w @ dual
-    norm = np.linalg.norm(b0, axis=1, keepdims=True)
+    norm = np.sqrt(np.sum(b0 * b0, axis=1, keepdims=True))
     b0, be = b0 / norm, be / norm
     w0, v0 = b0[:, :1], b0[:, 1:]
     we, ve = be[:, :1], be[:, 1:]
@@ -712,27 +712,109 @@ def dual_quaternion_skinning(
 # --------------------------------------------------------------------------------------
 
 
-def own_deformation(
-    rest: np.ndarray,
-    region: np.ndarray,
-    cage_: Cage,
-    angles: dict[str, np.ndarray],
-    i: int,
-    *,
-    kind: str,
-    twist_sign: float = 1.0,
-) -> np.ndarray:
-    """A character's own deformation at frame i, applied to its rest positions.
+@dataclass(frozen=True)
+class LimbCoordinates:
+    """Rest-frame coordinates of one limb's vertices, and its own-deformation profiles.
+
+    Attributes
+    ----------
+    limb : name in ``LIMBS``
+    index : (n,) int, the vertices the limb's region touches
+    mask : (n, 1) float, the limb's share of each (1 inside, fading at the torso)
+    axial : (n, 3) float, origin + s d: each vertex's foot on the straight rest axis
+    radial : (n, 3) float, the offset from the axis (normal to d)
+    across : (n, 3) float, d x radial: the radial offset turned by 90 degrees about d
+    radius_profile : (n,) float, the radial scale per unit of bend: +BULGE x bump x lobe
+        on the upper segment (source), -CREASE x ring at the joint (target)
+    twist_profile : (n,) float, the share of the forearm twist (0 at the elbow, 1 at
+        the wrist and beyond); zeros on the legs
+    """
+
+    limb: str
+    index: np.ndarray
+    mask: np.ndarray
+    axial: np.ndarray
+    radial: np.ndarray
+    across: np.ndarray
+    radius_profile: np.ndarray
+    twist_profile: np.ndarray
+
+
+def limb_coordinates(
+    rest: np.ndarray, region: np.ndarray, cage_: Cage, *, kind: str
+) -> list[LimbCoordinates]:
+    """Measure every limb's vertices in its rest frame, with the character's profiles.
 
     Parameters
     ----------
     rest : (V, 3) float, the character's rest positions
     region : (V, R) float, subdivided cage regions (masks each limb)
     cage_ : the character's cage (limb axes)
-    angles : joint angles of the animation, see ``animation``
-    i : frame index
     kind : "source" (muscle bulge on upper segments, forearm twist near the wrist) or
         "target" (inward crease ring at elbows / knees, forearm twist along the forearm)
+
+    Returns
+    -------
+    one ``LimbCoordinates`` per limb of ``LIMBS``
+    """
+    if kind not in ("source", "target"):
+        raise ValueError(f"kind must be 'source' or 'target', got {kind!r}")
+    out = []
+    for r, limb in enumerate(LIMBS, start=3):
+        ax = cage_.axes[limb]
+        d, L_u, L_l = ax["dir"], ax["upper"], ax["lower"]
+        index = np.flatnonzero(region[:, r] > 1e-12)
+        rel = rest[index] - ax["origin"]
+        s = rel @ d
+        radial = rel - s[:, None] * d
+        if kind == "source":  # a muscle on the upper segment, biggest on the front
+            u = s / L_u
+            bump = np.where((u > 0.2) & (u < 0.85), np.sin(np.pi * (u - 0.2) / 0.65) ** 2, 0.0)
+            rho = np.linalg.norm(radial, axis=1)
+            front = radial @ _Y / np.maximum(rho, 1e-12)  # biceps, quadriceps
+            profile = BULGE * bump * (0.5 + 0.25 * (1 + front))
+        else:  # a ring folding in at the joint
+            width = 0.75 * ax["joint_radius"]
+            profile = -CREASE * np.exp(-(((s - L_u) / width) ** 2))
+        twist = np.zeros(len(index))
+        if limb.startswith("arm"):
+            u_l = (s - L_u) / L_l
+            twist = _smoothstep(0.35, 1.0, u_l) if kind == "source" else _smoothstep(0, 1, u_l)
+        out.append(
+            LimbCoordinates(
+                limb=limb,
+                index=index,
+                mask=region[index, r : r + 1],
+                axial=ax["origin"] + s[:, None] * d,
+                radial=radial,
+                across=np.cross(d, radial),
+                radius_profile=profile,
+                twist_profile=twist,
+            )
+        )
+    return out
+
+
+def own_deformation(
+    rest: np.ndarray,
+    limbs: list[LimbCoordinates],
+    angles: dict[str, np.ndarray],
+    i: int,
+    *,
+    twist_sign: float = 1.0,
+) -> np.ndarray:
+    """A character's own deformation at frame i, applied to its rest positions.
+
+    Each limb vertex is scaled away from (or towards) the limb's rest axis by
+    1 + profile x bend (bend = joint angle / largest joint angle) and turned about the
+    axis by twist_sign x twist angle x twist share; then skinning carries it along.
+
+    Parameters
+    ----------
+    rest : (V, 3) float, the character's rest positions
+    limbs : the character's ``limb_coordinates``
+    angles : joint angles of the animation, see ``animation``
+    i : frame index
     twist_sign : +1, or -1 for a forearm twisting the other way
 
     Returns
@@ -740,35 +822,15 @@ def own_deformation(
     (V, 3) float64 deformed rest positions, to be skinned.
     """
     out = rest.copy()
-    for r, limb in enumerate(LIMBS, start=3):
-        ax = cage_.axes[limb]
-        d, L_u, L_l = ax["dir"], ax["upper"], ax["lower"]
-        rel = rest - ax["origin"]
-        s = rel @ d
-        radial = rel - s[:, None] * d
-        kind_name = limb.split("_")[0]
-        bend = np.radians(angles[f"{limb}.bend"][i]) / np.radians(_BEND_MAX_DEG[kind_name])
-        if kind == "source":
-            u = s / L_u
-            bump = np.where((u > 0.2) & (u < 0.85), np.sin(np.pi * (u - 0.2) / 0.65) ** 2, 0.0)
-            rho = np.linalg.norm(radial, axis=1)
-            front = radial @ _Y / np.maximum(rho, 1e-12)  # biceps, quadriceps
-            lobe = 0.5 + 0.25 * (1 + front)
-            scale = 1 + BULGE * bend * bump * lobe
-        else:
-            width = 0.75 * ax["joint_radius"]
-            ring = np.exp(-(((s - L_u) / width) ** 2))
-            scale = 1 - CREASE * bend * ring
-        angle = np.zeros(len(rest))
-        if f"{limb}.twist" in angles:
-            u_l = (s - L_u) / L_l
-            share = _smoothstep(0.35, 1.0, u_l) if kind == "source" else _smoothstep(0, 1, u_l)
-            angle = twist_sign * np.radians(angles[f"{limb}.twist"][i]) * share
-        c, sn = np.cos(angle)[:, None], np.sin(angle)[:, None]
-        turned = radial * c + np.cross(d, radial) * sn  # Rodrigues, radial is normal to d
-        deformed = ax["origin"] + s[:, None] * d + scale[:, None] * turned
-        mask = region[:, r : r + 1]
-        out += mask * (deformed - rest)
+    for L in limbs:
+        bend = angles[f"{L.limb}.bend"][i] / _BEND_MAX_DEG[L.limb.split("_")[0]]
+        scale = 1 + bend * L.radius_profile
+        twist = angles.get(f"{L.limb}.twist")
+        angle = twist_sign * np.radians(twist[i]) * L.twist_profile if twist is not None else 0
+        c, sn = np.cos(angle), np.sin(angle)
+        # Rodrigues about the axis d; radial is normal to d
+        turned = L.radial * (scale * c)[:, None] + L.across * (scale * sn)[:, None]
+        out[L.index] += L.mask * (L.axial + turned - rest[L.index])
     return out
 
 
@@ -885,6 +947,7 @@ def creature(
     weights = skin_weights(region, rest["source"], cages["source"], SOURCE_PROPORTIONS.torso[3])
     labels = np.argmax(weights[faces].mean(axis=1), axis=1).astype(np.int64)
     sign = {"source": 1.0, "target": 1.0 if twist == "same" else -1.0}
+    limbs = {w: limb_coordinates(rest[w], region, cages[w], kind=w) for w in ("source", "target")}
     posed: dict[str, dict[int, np.ndarray]] = {"source": {}, "target": {}}
     for i in range(frames):
         local = _local_rotations(angles, i)
@@ -892,9 +955,7 @@ def creature(
             quats, trans = forward_kinematics(cages[who].joints, local)
             shaped = rest[who]
             if characteristic:
-                shaped = own_deformation(
-                    rest[who], region, cages[who], angles, i, kind=who, twist_sign=sign[who]
-                )
+                shaped = own_deformation(rest[who], limbs[who], angles, i, twist_sign=sign[who])
             posed[who][i] = dual_quaternion_skinning(shaped, weights, quats, trans)
     truth = Frames(posed["target"])
     return Creature(
