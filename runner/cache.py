@@ -127,17 +127,18 @@ def module_sources(modules: Iterable[str]) -> dict[str, str]:
         if name in result:
             continue
         origin = _origin(name)
-        if origin is None:
-            result[name] = "missing"
+        if origin is None:  # a namespace package or a compiled module: no source to hash
+            result[name] = ""
             continue
         source_digest, imported = _parse_module(name, origin)
         result[name] = source_digest
-        for other in imported:
+        parents = _with_parents(name)[:-1]  # importing a.b.c runs a/__init__, a/b/__init__
+        for other in parents + imported:
             top = other.split(".")[0]
             followed = (top in roots or top == "ebdt") and not _is_framework(other)
             if followed and other not in result:
                 todo.append(other)
-    return dict(sorted(result.items()))
+    return {name: value for name, value in sorted(result.items()) if value}
 
 
 def _is_framework(name: str) -> bool:

@@ -347,6 +347,8 @@ class _Runner:
         self.values: dict[tuple[str, str], _Value] = {}
         self.summary: dict[str, NodeSummary] = {}
         self.used: set[str] = set()
+        self._dask_started = False
+        self._stack: contextlib.ExitStack[Any] | None = None
 
     def run(self) -> RunResult:
         try:
@@ -377,8 +379,13 @@ class _Runner:
 
     @contextlib.contextmanager
     def _backend_context(self) -> Iterator[None]:
-        if self.backend != "dask":
+        """Owns what the backend starts (a dask cluster: only once work needs it)."""
+        with contextlib.ExitStack() as stack:
+            self._stack = stack
             yield
+
+    def _start_dask(self) -> None:
+        if self._dask_started:
             return
         try:
             from distributed import Client, LocalCluster
@@ -386,22 +393,16 @@ class _Runner:
             raise RunError(
                 "the dask backend needs dask.distributed: pip install 'ebdt[dask]'", node="-"
             ) from None
-        with contextlib.ExitStack() as stack:
-            if self.scheduler:
-                client = stack.enter_context(Client(self.scheduler))
-            else:
-                cluster = stack.enter_context(
-                    LocalCluster(
-                        n_workers=self.jobs,
-                        threads_per_worker=1,
-                        processes=True,
-                        dashboard_address=None,
-                    )
-                )
-                client = stack.enter_context(Client(cluster))
-            stack.enter_context(joblib.parallel_config(backend="dask"))
-            self.client = client
-            yield
+        if self.scheduler:
+            self._stack.enter_context(Client(self.scheduler))
+        else:
+            cluster = LocalCluster(
+                n_workers=self.jobs, threads_per_worker=1, processes=True, dashboard_address=None
+            )
+            self._stack.enter_context(cluster)
+            self._stack.enter_context(Client(cluster))
+        self._stack.enter_context(joblib.parallel_config(backend="dask"))
+        self._dask_started = True
 
     # Keys ----------------------------------------------------------------------------
 
@@ -661,6 +662,8 @@ class _Runner:
             for batch in batches:
                 yield _run_batch(batch)
             return
+        if self.backend == "dask":
+            self._start_dask()
         n_jobs = -1 if self.backend == "dask" else self.jobs
         backend = None if self.backend == "dask" else self.backend
         parallel = joblib.Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered")

@@ -1,0 +1,145 @@
+"""The cache store and the ingredients of keys."""
+
+from __future__ import annotations
+
+import sys
+import textwrap
+import threading
+
+import numpy as np
+import pytest
+
+from ebdt.runner.cache import (
+    Cache,
+    CacheMissError,
+    array_digest,
+    canonical,
+    expand_files,
+    module_sources,
+)
+
+
+def test_store_and_load_round_trip(tmp_path):
+    cache = Cache(tmp_path)
+    value = {"V": np.arange(12.0).reshape(4, 3), "name": "x"}
+    cache.store("ab" * 16, value, node="toy.x")
+    loaded = cache.load("ab" * 16)
+    assert loaded["name"] == "x" and np.array_equal(loaded["V"], value["V"])
+    assert cache.path("ab" * 16) == tmp_path / "ab" / f"{'ab' * 16}.joblib"
+    assert [e.node for e in cache.entries()] == ["toy.x"]
+    with pytest.raises(CacheMissError):
+        cache.load("cd" * 16)
+
+
+def test_content_keys_are_shared_by_equal_values(tmp_path):
+    cache = Cache(tmp_path)
+    first = cache.put(np.ones((3, 3)))
+    assert cache.put(np.ones((3, 3))) == first
+    assert cache.put(np.ones((3, 3), dtype=np.float32)) != first
+    assert len(cache.entries()) == 2
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda data: data[:-7],  # truncated
+        lambda data: data[:-3] + bytes([data[-3] ^ 1]) + data[-2:],  # one bit flipped
+        lambda data: b"garbage\n" + data,  # bad header
+        lambda data: b"",  # empty
+    ],
+)
+def test_damaged_entries_are_deleted_never_returned(tmp_path, damage):
+    cache = Cache(tmp_path)
+    key = cache.put(np.arange(100.0))
+    path = cache.path(key)
+    path.write_bytes(damage(path.read_bytes()))
+    assert not cache.contains(key)
+    assert not path.exists()
+    key = cache.put(np.arange(100.0))
+    path.write_bytes(damage(path.read_bytes()))
+    with pytest.raises(CacheMissError):
+        cache.load(key)
+    assert not path.exists()
+
+
+def test_concurrent_writers_of_one_key(tmp_path):
+    cache = Cache(tmp_path)
+    value = np.random.default_rng(0).standard_normal((200, 3))
+
+    def write() -> None:
+        for _ in range(20):
+            cache.store("ef" * 16, value)
+            assert np.array_equal(cache.load("ef" * 16), value)
+
+    threads = [threading.Thread(target=write) for _ in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert np.array_equal(cache.load("ef" * 16), value)
+    assert not cache.temporary_files()
+
+
+def test_array_digest_sees_dtype_and_shape():
+    a = np.zeros(6)
+    assert array_digest(a) != array_digest(a.reshape(2, 3))
+    assert array_digest(a) != array_digest(a.astype(np.float32))
+    assert array_digest(a) == array_digest(np.zeros(6))
+    assert canonical({"b": 1, "a": (1, 2)}) == '{"a":[1,2],"b":1}'
+
+
+def test_module_sources_follow_imports_transitively(tmp_path, monkeypatch):
+    package = tmp_path / "srcpkg"
+    (package / "sub").mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    (package / "sub" / "__init__.py").write_text("")
+    (package / "node.py").write_text(
+        textwrap.dedent(
+            """
+            import json
+            from ebdt.runner.types import Frames
+            from . import helper
+            from .sub.deep import thing
+            """
+        )
+    )
+    (package / "helper.py").write_text("def lazy():\n    from srcpkg import late\n")
+    (package / "late.py").write_text("X = 1\n")
+    (package / "sub" / "deep.py").write_text("from ..helper import lazy as thing\n")
+    (package / "unused.py").write_text("")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    sources = module_sources(["srcpkg.node"])
+    assert set(sources) == {
+        "srcpkg",
+        "srcpkg.node",
+        "srcpkg.helper",
+        "srcpkg.late",  # imported inside a function
+        "srcpkg.sub",
+        "srcpkg.sub.deep",
+    }
+    assert not any(name.startswith("ebdt.runner") for name in sources)  # the framework
+    before = sources["srcpkg.late"]
+    (package / "late.py").write_text("X = 2\n")
+    assert module_sources(["srcpkg.node"])["srcpkg.late"] != before
+    for name in list(sys.modules):
+        if name.startswith("srcpkg"):
+            del sys.modules[name]
+
+
+def test_ebdt_node_modules_include_their_ebdt_helpers():
+    import ebdt.nodes.types  # noqa: F401  (a module every node module imports)
+
+    sources = module_sources(["ebdt.nodes.types"])
+    assert "ebdt.nodes.types" in sources
+    assert "ebdt.nodes" in sources
+
+
+def test_expand_files_sorts_globs(tmp_path):
+    for name in ("b.txt", "a.txt", "c.dat"):
+        (tmp_path / name).write_text(name)
+    assert expand_files(str(tmp_path / "*.txt"), True) == [
+        str(tmp_path / "a.txt"),
+        str(tmp_path / "b.txt"),
+    ]
+    assert expand_files([str(tmp_path / "c.dat")], True) == [str(tmp_path / "c.dat")]
+    assert expand_files(None, False) == []
