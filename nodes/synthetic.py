@@ -10,8 +10,8 @@ every joint) refined by Catmull-Clark subdivision and triangulated.
 Two characters share that connectivity (the same ``faces`` array) and differ in shape:
 
 - the **source** has a compact torso, short limbs and a long neck;
-- the **target** has a 15 % bigger torso, 1.4x longer and 0.8x thinner limbs and a short
-  neck.
+- the **target** has a 15 % bigger torso, 1.4-1.45x longer and 0.8x thinner limbs, a
+  smaller head and a short neck.
 
 Both are posed by one skeleton animation (the *same joint angles* every frame, each
 character with its own bone lengths): the torso turns and bends, the head nods, the tail
@@ -134,7 +134,8 @@ _BEND_MAX_DEG = {"arm": 110.0, "leg": 105.0}
 
 @dataclass(frozen=True)
 class Proportions:
-    """The shape parameters of one character (lengths in model units, about 1 = 10 cm).
+    """The shape parameters of one character (lengths in model units; the source stands
+    about 9 units tall).
 
     Attributes
     ----------
@@ -193,8 +194,10 @@ class Cage:
     quads : (Q, 4) int64, counter-clockwise seen from outside
     region : (C, R) float64, share of each region of ``_REGIONS`` (rows sum to 1)
     joints : bone name -> (3,) rest pivot of the bone
-    axes : limb name -> dict(origin=(3,), dir=(3,), upper=float, lower=float,
-        radius=float) the straight rest chain of the limb
+    axes : limb name -> dict(origin=(3,) shoulder / hip pivot, dir=(3,) unit rest
+        direction, upper=float and lower=float segment lengths, radius=float and
+        joint_radius=float cage half-widths of the upper segment and at the joint): the
+        straight rest chain of the limb
     """
 
     vertices: np.ndarray
@@ -569,7 +572,7 @@ def animation(frames: int, seed: int) -> dict[str, np.ndarray]:
         "tail.lift": 15 * amp[7] * np.sin(phi + jitter[7]),
     }
     # Diagonal pairs move together, as in a walk: right arm with left leg.
-    phases = {"arm_L": 0.0, "arm_R": np.pi, "leg_L": 0.5, "leg_R": np.pi + 0.5}
+    phases = {"arm_L": 0.0, "arm_R": np.pi, "leg_L": np.pi + 0.5, "leg_R": 0.5}
     for k, limb in enumerate(LIMBS):
         p = phi + phases[limb] + jitter[8 + k]
         kind = limb.split("_")[0]
@@ -586,7 +589,9 @@ def key_frames(angles: dict[str, np.ndarray], count: int = 3) -> list[int]:
 
     A pose's strength is the sum over the limbs of (bend / largest bend)^2 plus half of
     (twist / largest twist)^2; frames are picked greedily by strength, at least a quarter
-    of the animation apart when possible.
+    of the loop apart when possible. With the walk-like cycle that gives the two poses
+    where each diagonal pair of limbs is most bent, and one in between: every limb is
+    both nearly straight and strongly bent in some example.
     """
     frames = len(next(iter(angles.values())))
     count = min(count, frames)

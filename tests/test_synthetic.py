@@ -237,7 +237,8 @@ def test_key_frames_are_strong_poses(creature):
     c = creature
     bends = np.array([bend_angles(c, c.source, limb) for limb in LIMBS])  # (4, frames)
     strength = (bends**2).sum(axis=0)
-    assert strength[list(c.key_frames)].mean() > np.median(strength)
+    strongest = int(np.argmax(strength))
+    assert min(abs(strongest - k) for k in c.key_frames) <= 1
     # each limb is strongly bent in at least one example
     assert (bends[:, list(c.key_frames)].max(axis=1) > 60).all()
 
