@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,14 +27,15 @@ from ebdt.runner.types import Frames
 DEFAULT_CACHE = ".ebdt-cache"
 
 # How `ebdt transfer` options become `--set` overrides of the packaged graph
-# `<method>.yaml`. `{}` is replaced by the option's value (quoted as a YAML string).
-# `--example N=PATH` (repeatable) is collected into one {N: PATH} mapping first.
+# `<method>.yaml`. `{}` is replaced by the option's value as YAML (JSON-quoted).
+# `--example N=PATH` (repeatable) becomes one list of paths: io.load_frames numbers a
+# frame by the last integer in its file name, so each PATH must carry its N.
 TRANSFER_OVERRIDES: dict[str, list[str]] = {
     "source_ref": ["load_source_ref.params.path={}"],
     "source": ["load_source.params.pattern={}"],
     "target": ["load_target.params.path={}"],
     "examples": ["load_examples.params.pattern={}"],
-    "example": ["load_examples.params.paths={}"],
+    "example": ["load_examples.params.pattern={}"],
     "markers": ["correspondence.node=correspondence.markers", "correspondence.params.markers={}"],
     "out": ["write.params.folder={}"],
     "format": ["write.params.format={}"],
@@ -260,14 +262,22 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
         "out": args.out,
         "format": args.format,
     }
+    if args.example and args.examples:
+        raise UsageError("give --examples GLOB or --example N=PATH, not both")
     if args.example:
-        mapping = {}
+        paths = []
         for item in args.example:
             number, sep, path = item.partition("=")
             if not sep or not number.strip().lstrip("-").isdigit() or not path:
                 raise UsageError(f"--example expects N=PATH, got {item!r}")
-            mapping[int(number)] = str(Path(path).resolve())
-        values["example"] = mapping
+            numbers = re.findall(r"\d+", Path(path).stem)
+            if not numbers or int(numbers[-1]) != int(number):
+                raise UsageError(
+                    f"--example {item}: examples are numbered by the last integer in their "
+                    f"file name; name it like pose_{int(number):03d}{Path(path).suffix}"
+                )
+            paths.append(str(Path(path).expanduser().absolute()))
+        values["example"] = paths
     overrides = []
     for option, templates in TRANSFER_OVERRIDES.items():
         value = values.get(option)

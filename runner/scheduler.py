@@ -15,7 +15,7 @@ the next run resumes where this one stopped.
 from __future__ import annotations
 
 import contextlib
-import importlib
+import json
 import math
 import os
 import sys
@@ -31,7 +31,7 @@ from typing import Any, get_origin
 import joblib
 
 from ebdt.runner import node as node_api
-from ebdt.runner import plugins, resources
+from ebdt.runner import resources
 from ebdt.runner.cache import (
     FORMAT,
     Cache,
@@ -190,7 +190,7 @@ class _InlineRef:
 class _Batch:
     node: str
     variant: str
-    modules: tuple[str, ...]
+    spec: node_api.NodeSpec  # pickled by reference (by value for nodes defined in __main__)
     setup_key: str
     params: dict[str, Any]
     setup_inputs: dict[str, Any]  # port -> ref | {frame: ref}
@@ -211,15 +211,6 @@ class _Outcome:
     details: str = ""
 
 
-def _resolve_spec(variant: str, modules: Sequence[str]) -> node_api.NodeSpec:
-    spec = node_api._REGISTRY.get(variant)
-    if spec is None:
-        for module in modules:
-            importlib.import_module(module)
-        spec = node_api._REGISTRY.get(variant) or plugins.get(variant)
-    return spec
-
-
 def _materialize(ref: Any) -> Any:
     if isinstance(ref, dict):
         return Frames(loaders=ref)
@@ -230,7 +221,7 @@ def _run_batch(batch: _Batch) -> list[_Outcome]:
     """Run a batch of frames of one per-frame node (in a worker or in-process)."""
     outcomes: list[_Outcome] = []
     try:
-        spec = _resolve_spec(batch.variant, batch.modules)
+        spec = batch.spec
         setup_values = lambda: {p: _materialize(r) for p, r in batch.setup_inputs.items()}  # noqa: E731
         state = (
             resources.state(batch.setup_key, lambda: spec.prepare(setup_values(), batch.params))
@@ -255,8 +246,12 @@ def _run_batch(batch: _Batch) -> list[_Outcome]:
         if cache is None:
             outcomes.append(_Outcome(frame, time.perf_counter() - start, values=values))
             continue
-        manifest = _manifest(cache, values, batch.variant, batch.sink)
-        cache.store(result_key, manifest, node=batch.variant)
+        try:
+            manifest = _manifest(cache, values, batch.variant, batch.sink)
+            cache.store(result_key, manifest, node=batch.variant)
+        except Exception as error:
+            outcomes.append(_failure(frame, 0.0, error, "cannot store the result: "))
+            break
         outcomes.append(_Outcome(frame, time.perf_counter() - start, manifest=manifest))
     return outcomes
 
@@ -414,8 +409,6 @@ class _Runner:
             if kind in (InputFile, InputGlob) and graph_node.params.get(name) is not None:
                 paths = expand_files(graph_node.params[name], kind is InputGlob)
                 files[name] = [[os.path.basename(p), file_digest(p)] for p in paths]
-        import json
-
         return {
             "format": FORMAT,
             "node": spec.name,
@@ -461,7 +454,16 @@ class _Runner:
                     node=graph_node.name,
                     details=outcome.details,
                 ) from None
-            manifest = self._store_whole(key, graph_node, result)
+            try:
+                manifest = self._store_whole(key, graph_node, result)
+            except NodeError:
+                raise
+            except Exception as error:
+                raise NodeError(
+                    f"node {graph_node.name} ({spec.name}): cannot store its result: "
+                    f"{type(error).__name__}: {error}",
+                    node=graph_node.name,
+                ) from None
             summary.computed = 1
         for port, entry in manifest["ports"].items():
             if entry["kind"] == "frames":
@@ -604,7 +606,7 @@ class _Runner:
                 _Batch(
                     node=graph_node.name,
                     variant=spec.name,
-                    modules=spec.modules,
+                    spec=spec,
                     setup_key=base_key,
                     params=graph_node.params,
                     setup_inputs=setup_inputs,

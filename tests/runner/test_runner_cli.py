@@ -260,11 +260,25 @@ def test_transfer_maps_options_to_overrides(monkeypatch, cli, tmp_path):
     assert "correspondence.node=correspondence.markers" in overrides
     assert f'correspondence.params.markers="{tmp_path / "m.txt"}"' in overrides
     assert 'write.params.format="glb"' in overrides
-    examples = [o for o in overrides if o.startswith("load_examples.params.paths=")]
-    assert json.loads(examples[0].split("=", 1)[1]) == {
-        "12": str(tmp_path / "e12.obj"),
-        "24": str(tmp_path / "e24.obj"),
-    }
+    examples = [o for o in overrides if o.startswith("load_examples.params.pattern=")]
+    assert json.loads(examples[0].split("=", 1)[1]) == [
+        str(tmp_path / "e12.obj"),
+        str(tmp_path / "e24.obj"),
+    ]
+    status, _, err = cli(
+        "transfer",
+        "--source-ref",
+        "a",
+        "--source",
+        "b",
+        "--target",
+        "c",
+        "--out",
+        "o",
+        "--example",
+        "12=pose.obj",
+    )
+    assert status == 2 and "name it like pose_012.obj" in err
     status, _, err = cli(
         "transfer",
         "--source-ref",

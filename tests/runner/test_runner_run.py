@@ -316,3 +316,45 @@ def test_cache_info_clear_prune(write_graph, cli, tmp_path):
     status, out, _ = cli("cache", "clear", "--cache", cache_dir)
     assert status == 0 and Cache(cache_dir).info()["entries"] == 0
     assert not any(Path(cache_dir).glob("*/*.tmp"))
+
+
+def test_nodes_defined_in_a_script_run_on_loky(tmp_path):
+    """A bench script can define nodes in __main__ and run them on worker processes."""
+    import subprocess
+    import sys
+    import textwrap
+
+    script = tmp_path / "bench.py"
+    script.write_text(
+        textwrap.dedent(
+            """
+            import os
+            from typing import Annotated
+            from ebdt.runner import run
+            from ebdt.runner.node import node
+            from ebdt.runner.types import Frame, Frames
+
+            @node("script.frames")
+            def frames(*, count: Annotated[int, "frames"] = 6) -> Frames[int]:
+                return Frames({f: f for f in range(count)})
+
+            @node("script.pid")
+            def pid(x: Frame[int]) -> int:
+                return os.getpid()
+
+            if __name__ == "__main__":
+                open("g.yaml", "w").write(
+                    "nodes:\\n  f: {node: script.frames}\\n"
+                    "  p: {node: script.pid, inputs: {x: f}}\\n"
+                )
+                result = run("g.yaml", cache=None, backend="loky", jobs=2)
+                pids = set(result.value("p").values())
+                print(os.getpid() not in pids and len(pids) >= 1)
+            """
+        )
+    )
+    done = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "True"
