@@ -65,6 +65,7 @@ class Where:
     file: str
     line: int | None = None
     folder: Path | None = None  # base folder for relative paths set there
+    text: str | None = None  # a parameter value as written, if YAML read it as non-text
 
     def __str__(self) -> str:
         return f"{self.file}:{self.line}" if self.line is not None else self.file
@@ -197,7 +198,10 @@ def _construct(
                 raise GraphError(path, line, "mapping keys must be plain names")
             if name in result:
                 raise GraphError(path, line, f"duplicate key {name!r}")
-            where[key + (name,)] = Where(str(path), line, path.parent)
+            text = None
+            if isinstance(value_node, yaml.ScalarNode) and value_node.style is None:
+                text = value_node.value  # plain: `1:30` is base-60 90 and `no` False in YAML
+            where[key + (name,)] = Where(str(path), line, path.parent, text)
             result[name] = _construct(loader, value_node, key + (name,), where, path)
         return result
     if isinstance(node, yaml.SequenceNode):
@@ -317,7 +321,7 @@ def _mark_inherited(
 
 
 def _apply_override(doc: _Doc, text: str) -> None:
-    where = Where(f"--set {text}", None, Path.cwd())
+    where = Where(f"--set {text}", None, Path.cwd(), text.partition("=")[2].strip())
     if "=" not in text:
         raise GraphError.at(where, "expected NODE.KEY=VALUE, e.g. weights.params.beta=2")
     dotted, raw = text.split("=", 1)
@@ -641,7 +645,12 @@ def _check_params(
         where = problems.where(*here, key)
         value = _expand(value, out)
         try:
-            value = coerce(value, param.type)
+            try:
+                value = coerce(value, param.type)
+            except TypeError:
+                if where.text is None or isinstance(value, str):
+                    raise
+                value = coerce(_expand(where.text, out), param.type)  # e.g. a str "1:30"
         except TypeError:
             problems.add(
                 here + (key,),

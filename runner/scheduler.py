@@ -318,7 +318,7 @@ def run(
         store,
         frames=list(frames) if frames is not None else graph.frames,
         backend=backend,
-        jobs=max(1, jobs or os.cpu_count() or 1),
+        jobs=max(1, jobs or joblib.cpu_count()),
         scheduler=scheduler,
         progress=sys.stderr.isatty() if progress is None else progress,
     )

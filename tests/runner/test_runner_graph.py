@@ -99,7 +99,7 @@ nodes:
         ("steps: [1, two]", "must be a list of int"),
         ("steps: 3", "must be a list of int"),
         ("flag: 1", "must be bool"),
-        ("label: 5", "must be str"),
+        ("label: [5]", "must be str"),
     ],
 )
 def test_parameter_kinds_rejected(write_graph, cli, param, expected):
@@ -438,3 +438,19 @@ def test_graph_error_fields(write_graph):
         load_graph(path)
     assert (caught.value.file, caught.value.line) == (str(path), 3)
     assert "unknown node 'toy.nothing'" in caught.value.message
+
+
+def test_text_parameters_keep_what_was_written(write_graph):
+    path = write_graph(
+        "g.yaml",
+        "nodes:\n  x:\n    node: toy.constant\n  o:\n    node: toy.options\n"
+        "    params: {needed: 1, label: 1:30}\n    inputs: {x: x}\n",
+    )
+    assert load_graph(path).nodes["o"].params["label"] == "1:30"  # not YAML's base-60 90
+    assert load_graph(path, ["o.params.label=no"]).nodes["o"].params["label"] == "no"
+    assert load_graph(path, ["o.params.flag=no"]).nodes["o"].params["flag"] is False
+
+
+def test_duplicate_keys_are_errors(write_graph, cli):
+    path = write_graph("g.yaml", "nodes:\n  a:\n    node: toy.constant\n  a:\n    node: toy.text\n")
+    check_error(cli, path, 4, "duplicate key 'a'")
