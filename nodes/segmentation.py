@@ -25,7 +25,6 @@ from typing import Annotated
 import networkx as nx
 import numpy as np
 import scipy.sparse as sp
-from scipy.cluster.vq import kmeans2
 from scipy.sparse import csgraph
 
 from ebdt.nodes.geometry import (
@@ -42,11 +41,12 @@ from ebdt.runner.types import Frames, InputFile
 MIN_FACES_FRACTION = 0.01
 """Automatic minimum patch size: this fraction of the face count (at least 1 face)."""
 
-MAD_FACTOR = 3.0
-"""Automatic threshold: median + MAD_FACTOR · (normalized MAD) of the per-face distances."""
+OTSU_BINS = 256
+"""Histogram bins of the automatic (Otsu) boundary threshold."""
 
-THRESHOLD_FLOOR = 0.05
-"""Automatic threshold never below this fraction of the largest per-face distance."""
+RIGID_DISTANCE = 1e-3
+"""Automatic threshold never below this: gradients (dimensionless) that differ by less
+are equal up to round-off and solver noise (0.1 % strain)."""
 
 ROTATION_TOLERANCE = 0.15
 """rotation_clusters: RMS rotation angle (radians) of a face from its cluster centre."""
@@ -95,27 +95,34 @@ def face_distances(distance: np.ndarray, pairs: np.ndarray, face_count: int) -> 
     return per_face
 
 
-def automatic_threshold(per_face: np.ndarray) -> float:
+def automatic_threshold(per_face: np.ndarray, bins: int = OTSU_BINS) -> float:
     """Boundary threshold from the distribution of per-face deformation distances.
 
-    Near-rigid regions are the bulk of the mesh and have small distances; joints are the
-    outliers. The threshold is the robust outlier bound median + 3 · 1.4826 · MAD, but at
-    least ``THRESHOLD_FLOOR`` of the largest distance (so that exactly rigid parts, whose
-    MAD is ~0, do not turn round-off into boundaries).
+    Otsu's threshold: the value that splits the histogram of the per-face distances
+    into two classes (near-rigid faces, joint faces) with the largest between-class
+    variance. It uses only the distribution itself (no per-dataset constant), but is
+    never below ``RIGID_DISTANCE`` (exactly rigid motions give round-off distances).
 
     Parameters
     ----------
     per_face : (F,) float64
+    bins : int, histogram bins
 
     Returns
     -------
-    float, same unit as ``per_face``.
+    float, same unit as ``per_face`` (0 when all distances are equal).
     """
-    if per_face.size == 0:
-        return 0.0
-    median = float(np.median(per_face))
-    mad = 1.4826 * float(np.median(np.abs(per_face - median)))
-    return max(median + MAD_FACTOR * mad, THRESHOLD_FLOOR * float(per_face.max()))
+    if per_face.size == 0 or float(per_face.max()) <= RIGID_DISTANCE:
+        return RIGID_DISTANCE
+    counts, edges = np.histogram(per_face, bins=bins)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    p = counts / counts.sum()
+    w0 = np.cumsum(p)[:-1]  # class "rigid": bins 0..t
+    m0 = np.cumsum(p * centres)[:-1]
+    mean = float((p * centres).sum())
+    with np.errstate(divide="ignore", invalid="ignore"):
+        between = (mean * w0 - m0) ** 2 / (w0 * (1.0 - w0))
+    return max(float(edges[int(np.nanargmax(between)) + 1]), RIGID_DISTANCE)
 
 
 def automatic_min_faces(face_count: int) -> int:
@@ -322,7 +329,7 @@ def deformation_distance(
         Transferred poses, each (V, 3); read one at a time.
     threshold : float
         Boundary threshold on the per-face deformation distance (dimensionless);
-        0 = median + 3·MAD of the per-face distances, at least 5 % of the largest.
+        0 = Otsu's threshold of the per-face distances (``automatic_threshold``).
     min_faces : int
         Minimum patch size in faces; 0 = 1 % of the face count.
 
@@ -362,50 +369,71 @@ def rotation_sequences(V_ref: np.ndarray, poses: Iterable[np.ndarray], F: np.nda
     return np.concatenate(columns, axis=1)
 
 
-def cluster_rotations(
-    X: np.ndarray, *, tolerance: float = ROTATION_TOLERANCE, seed: int = 0
+def agglomerate(
+    X: np.ndarray, pairs: np.ndarray, *, tolerance: float = ROTATION_TOLERANCE
 ) -> np.ndarray:
-    """k-means of rotation sequences with the smallest k that fits them within ``tolerance``.
+    """Connectivity-constrained Ward agglomeration of rotation sequences.
 
-    k doubles from 2 until 95 % of the faces lie within ``tolerance`` (RMS rotation angle
-    over the poses, radians) of their cluster centre, then is bisected down to the
-    smallest such k.
+    Every face starts as its own cluster; adjacent clusters (over the dual graph) merge in
+    order of Ward's cost n_a n_b / (n_a + n_b) · ||μ_a − μ_b||², as long as the merged
+    cluster's mean squared deviation per pose stays within the chordal equivalent of
+    ``tolerance`` (8 sin²(θ/2) for an RMS rotation angle θ). Merges are made in rounds
+    of reciprocal nearest neighbours (each cluster's cheapest admissible neighbour; the
+    mutual pairs merge at once), which for Ward's cost gives the same hierarchy as
+    one-at-a-time merging; clusters are connected by construction.
 
     Parameters
     ----------
     X : (F, 9·N) float64, flattened rotation matrices (``rotation_sequences``)
+    pairs : (E, 2) int64, adjacent face pairs
     tolerance : float, radians
-    seed : int, k-means initialization
 
     Returns
     -------
-    (F,) int64 cluster labels (not necessarily connected).
+    (F,) int64 labels 0..P-1, each patch connected.
     """
     face_count, width = X.shape
     poses = max(width // 9, 1)
-    # chordal distance ||R − R'||_F = 2√2 sin(θ/2): the squared tolerance per pose
-    limit = poses * (2.0 * math.sqrt(2.0) * math.sin(tolerance / 2.0)) ** 2
-
-    def fit(k: int) -> tuple[bool, np.ndarray]:
-        centres, labels = kmeans2(X, k, minit="++", seed=seed)
-        residual = ((X - centres[labels]) ** 2).sum(axis=1)
-        return bool(np.quantile(residual, 0.95) <= limit), labels.astype(np.int64)
-
-    if face_count <= 2 or width == 0:
-        return np.zeros(face_count, dtype=np.int64)
-    low, k = 1, 2
-    good, labels = fit(k)
-    while not good and k < face_count // 2:
-        low, k = k, min(2 * k, face_count // 2)
-        good, labels = fit(k)
-    while k - low > 1:  # smallest k that fits: bisect (low fails, k fits)
-        middle = (low + k) // 2
-        middle_good, middle_labels = fit(middle)
-        if middle_good:
-            k, labels = middle, middle_labels
-        else:
-            low = middle
-    return labels
+    limit = poses * 8.0 * math.sin(tolerance / 2.0) ** 2
+    n = np.ones(face_count)
+    total = X.astype(np.float64).copy()
+    sse = np.zeros(face_count)
+    labels = np.arange(face_count)
+    edges = pairs.copy()
+    while True:  # rounds of reciprocal-nearest-neighbour merges (tens, not per face)
+        edges = np.unique(np.sort(edges, axis=1), axis=0)
+        edges = edges[edges[:, 0] != edges[:, 1]]
+        if len(edges) == 0:
+            break
+        a, b = edges[:, 0], edges[:, 1]
+        mean_a, mean_b = total[a] / n[a, None], total[b] / n[b, None]
+        ward = n[a] * n[b] / (n[a] + n[b]) * ((mean_a - mean_b) ** 2).sum(axis=1)
+        admissible = (sse[a] + sse[b] + ward) / (n[a] + n[b]) <= limit
+        if not admissible.any():
+            break
+        src = np.concatenate([a[admissible], b[admissible]])
+        dst = np.concatenate([b[admissible], a[admissible]])
+        cost = np.concatenate([ward[admissible], ward[admissible]])
+        order = np.lexsort((dst, cost, src))
+        clusters, first = np.unique(src[order], return_index=True)
+        best = np.full(face_count, -1)
+        best[clusters] = dst[order][first]
+        mutual = (best[best[clusters]] == clusters) & (clusters < best[clusters])
+        keep, gone = clusters[mutual], best[clusters][mutual]
+        merged_ward = (
+            n[keep]
+            * n[gone]
+            / (n[keep] + n[gone])
+            * ((total[keep] / n[keep, None] - total[gone] / n[gone, None]) ** 2).sum(axis=1)
+        )
+        sse[keep] += sse[gone] + merged_ward
+        n[keep] += n[gone]
+        total[keep] += total[gone]
+        n[gone], total[gone], sse[gone] = 1.0, 0.0, 0.0  # dead clusters, never referenced
+        mapping = np.arange(face_count)
+        mapping[gone] = keep
+        labels, edges = mapping[labels], mapping[edges]
+    return _renumber(labels)
 
 
 @node("segmentation.rotation_clusters", version=1)
@@ -417,15 +445,14 @@ def rotation_clusters(
         ROTATION_TOLERANCE
     ),
     min_faces: Annotated[int, "smaller patches merge into a neighbour; 0 = 1% of faces"] = 0,
-    seed: Annotated[int, "k-means initialization seed"] = 0,
 ) -> Segmentation:
     """Patches of faces that rotate alike over all poses, made connected.
 
     Each face is described by its rotation sequence (polar factor of its gradient
-    relative to the target reference in every transferred pose); k-means with an
-    automatic k (``cluster_rotations``) groups them; each cluster splits into its
-    connected pieces over the dual graph, and pieces smaller than ``min_faces`` merge
-    into the neighbour whose rotation sequence is closest.
+    relative to the target reference in every transferred pose); connectivity-constrained
+    Ward agglomeration (``agglomerate``) groups adjacent faces while each group's RMS
+    rotation deviation stays within ``tolerance``; groups smaller than ``min_faces``
+    merge into the neighbour whose mean rotation sequence is closest.
 
     Parameters
     ----------
@@ -433,7 +460,6 @@ def rotation_clusters(
     transferred : Frames[Vertices], each (V, 3)
     tolerance : float, radians
     min_faces : int, 0 = 1 % of the face count
-    seed : int
 
     Returns
     -------
@@ -442,19 +468,14 @@ def rotation_clusters(
     F = target.faces
     pairs = face_adjacency(F)
     X = rotation_sequences(target.vertices, _poses(transferred, len(target.vertices)), F)
-    clusters = cluster_rotations(X, tolerance=tolerance, seed=seed)
-    # connectivity: a patch is one connected piece of one cluster
-    same = clusters[pairs[:, 0]] == clusters[pairs[:, 1]]
-    graph = sp.coo_matrix(
-        (np.ones(int(same.sum())), (pairs[same, 0], pairs[same, 1])), shape=(len(F), len(F))
-    )
-    _, labels = csgraph.connected_components(graph, directed=False)
+    labels = agglomerate(X, pairs, tolerance=tolerance)
+    clusters = int(labels.max()) + 1 if labels.size else 0
     cost = np.linalg.norm(X[pairs[:, 0]] - X[pairs[:, 1]], axis=1)
     smallest = int(min_faces) if min_faces > 0 else automatic_min_faces(len(F))
-    labels = _merge_small(labels.astype(np.int64), pairs, cost, smallest)
+    labels = _merge_small(labels, pairs, cost, smallest)
     info = {
         "method": "segmentation.rotation_clusters",
-        "clusters": int(clusters.max()) + 1 if clusters.size else 0,
+        "clusters": clusters,
         "patches": int(labels.max()) + 1 if labels.size else 0,
         "min_faces": smallest,
         "tolerance": float(tolerance),
