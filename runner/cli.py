@@ -182,6 +182,13 @@ def _run_options(
     )
     p.add_argument("--backend", choices=BACKENDS, default="loky")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (--backend dask)")
+    p.add_argument(
+        "--no-adaptive",
+        dest="adaptive",
+        action="store_false",
+        help="always use worker processes (loky/dask), even when timing the first frame "
+        "says running in-process is faster",
+    )
     group = p.add_mutually_exclusive_group()
     group.add_argument(
         "--cache",
@@ -311,6 +318,7 @@ def _execute(graph: Graph, args: argparse.Namespace) -> RunResult:
         jobs=args.jobs,
         scheduler=args.scheduler,
         progress=False if args.quiet else None,
+        adaptive=args.adaptive,
     )
     if not args.quiet or args.explain:
         print(format_summary(result, explain=args.explain), file=sys.stderr)

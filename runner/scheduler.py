@@ -49,6 +49,9 @@ from ebdt.runner.graph import Graph, GraphNode, _path_kind
 from ebdt.runner.types import Frames, InputFile, InputGlob
 
 BACKENDS = ("loky", "threading", "sequential", "dask")
+STARTUP_SECONDS = {"loky": 1.0, "dask": 2.0}
+"""Rough start-up cost of the process backends: with ``adaptive`` runs, frames go to
+worker processes only when the time saved (estimated from a first frame) exceeds it."""
 PROGRESS_DELAY = 1.0
 """Seconds of work before a progress bar appears."""
 
@@ -204,6 +207,7 @@ class _Batch:
 class _Outcome:
     frame: int
     seconds: float
+    setup_seconds: float = 0.0  # the setup's time, on a batch's first frame
     values: dict[str, Any] | None = None  # --no-cache: the outputs
     manifest: dict[str, Any] | None = None  # with a cache: where they were stored
     error: str | None = None
@@ -223,11 +227,13 @@ def _run_batch(batch: _Batch) -> list[_Outcome]:
     try:
         spec = batch.spec
         setup_values = lambda: {p: _materialize(r) for p, r in batch.setup_inputs.items()}  # noqa: E731
+        started = time.perf_counter()
         state = (
             resources.state(batch.setup_key, lambda: spec.prepare(setup_values(), batch.params))
             if spec.setup is not None
             else None
         )
+        setup_seconds = time.perf_counter() - started
         broadcast = {
             p: resources.value(r.key, r) if not isinstance(r, dict) else _materialize(r)
             for p, r in batch.broadcast.items()
@@ -253,6 +259,8 @@ def _run_batch(batch: _Batch) -> list[_Outcome]:
             outcomes.append(_failure(frame, 0.0, error, "cannot store the result: "))
             break
         outcomes.append(_Outcome(frame, time.perf_counter() - start, manifest=manifest))
+    if outcomes:
+        outcomes[0].setup_seconds = setup_seconds
     return outcomes
 
 
@@ -291,6 +299,7 @@ def run(
     jobs: int | None = None,
     scheduler: str | None = None,
     progress: bool | None = None,
+    adaptive: bool = True,
 ) -> RunResult:
     """Run a graph; returns its outputs and per-node summary.
 
@@ -305,6 +314,9 @@ def run(
     jobs : worker count (default: the number of CPUs)
     scheduler : a dask scheduler address (``backend="dask"``; default: a LocalCluster)
     progress : show progress bars (default: when stderr is a terminal)
+    adaptive : with "loky" / "dask", time a node's first frame in-process and use worker
+        processes only if they would save more than their start-up (``STARTUP_SECONDS``)
+        and setup; False always uses the workers. Results are identical either way.
     """
     if not isinstance(graph, Graph):
         from ebdt.runner.graph import load_graph
@@ -321,6 +333,7 @@ def run(
         jobs=max(1, jobs or joblib.cpu_count()),
         scheduler=scheduler,
         progress=sys.stderr.isatty() if progress is None else progress,
+        adaptive=adaptive,
     )
     return runner.run()
 
@@ -336,7 +349,9 @@ class _Runner:
         jobs: int,
         scheduler: str | None,
         progress: bool,
+        adaptive: bool = True,
     ) -> None:
+        self.adaptive = adaptive
         self.graph, self.store, self.selection = graph, store, frames
         self.backend, self.jobs, self.scheduler, self.progress = backend, jobs, scheduler, progress
         self.values: dict[tuple[str, str], _Value] = {}
@@ -597,12 +612,10 @@ class _Runner:
             p: self._refs(v) for p, v in broadcast.items() if p not in spec.setup_inputs
         }
         in_process = self.backend == "sequential" or self.jobs == 1 or len(todo) == 1
-        workers = 1 if in_process else self.jobs
-        size = max(1, math.ceil(len(todo) / (workers * 4)))
-        batches = []
-        for start in range(0, len(todo), size):
-            chunk = todo[start : start + size]
-            batches.append(
+
+        def batches_of(frames: list[int], workers: int) -> list[_Batch]:
+            size = max(1, math.ceil(len(frames) / (workers * 4)))
+            return [
                 _Batch(
                     node=graph_node.name,
                     variant=spec.name,
@@ -612,22 +625,31 @@ class _Runner:
                     setup_inputs=setup_inputs,
                     broadcast=other_inputs,
                     frames=[
-                        (
-                            f,
-                            result_keys[f],
-                            {p: self._ref(v.keys[f]) for p, v in mapped.items()},  # type: ignore[union-attr]
-                        )
-                        for f in chunk
+                        (f, result_keys[f], {p: self._ref(v.keys[f]) for p, v in mapped.items()})  # type: ignore[union-attr]
+                        for f in frames[start : start + size]
                     ],
                     folder=folder,
                     sink=spec.sink,
                 )
-            )
+                for start in range(0, len(frames), size)
+            ]
+
         bar = _progress_bar(graph_node.name, len(todo), self.progress)
         with warnings.catch_warnings(), contextlib.ExitStack() as stack:
             # joblib warns that it cancelled the other batches after a failure: intended
             warnings.filterwarnings("ignore", message=".*tasks which were still being processed")
             stack.callback(bar.close)
+            if not in_process and self.adaptive and self.backend in STARTUP_SECONDS:
+                # Time the first frame here: worker processes only pay off when the time
+                # they would save exceeds their start-up and their own setup.
+                first = batches_of(todo[:1], 1)
+                outcome = self._collect(
+                    graph_node, first, True, result_keys, manifests, summary, bar
+                )
+                todo = todo[1:]
+                saved = outcome.seconds * len(todo) * (1 - 1 / self.jobs)
+                in_process = saved < STARTUP_SECONDS[self.backend] + outcome.setup_seconds
+            batches = batches_of(todo, 1 if in_process else self.jobs)
             self._collect(graph_node, batches, in_process, result_keys, manifests, summary, bar)
 
     def _collect(
@@ -639,8 +661,9 @@ class _Runner:
         manifests: dict[int, dict[str, Any]],
         summary: NodeSummary,
         bar: Any,
-    ) -> None:
+    ) -> _Outcome | None:
         spec = graph_node.spec
+        last = None
         for outcomes in self._execute(batches, in_process):
             for outcome in outcomes:
                 if outcome.error is not None:
@@ -658,6 +681,8 @@ class _Runner:
                 manifests[outcome.frame] = manifest
                 summary.computed += 1
                 bar.update(1)
+                last = outcome
+        return last
 
     def _execute(self, batches: list[_Batch], in_process: bool) -> Iterator[list[_Outcome]]:
         if in_process:

@@ -136,9 +136,14 @@ def options(
 
 
 @node("toy.slow")
-def slow(x: Frame[Number], *, seconds: Annotated[float, "sleep per frame"] = 0.1) -> Number:
-    """x after a pause (for interruption tests)."""
+def slow(
+    x: Frame[Number],
+    *,
+    seconds: Annotated[float, "sleep per frame"] = 0.1,
+    pid: Annotated[bool, "return the process id instead of x"] = False,
+) -> Number:
+    """x after a pause (for interruption and scheduling tests)."""
     import time
 
     time.sleep(seconds)
-    return x
+    return float(os.getpid()) if pid else x

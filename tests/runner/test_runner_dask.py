@@ -32,7 +32,7 @@ def test_dask_equals_sequential_and_reuses_the_cache(write_graph, tmp_path):
     log = tmp_path / "pids.txt"
     path = write_graph("g.yaml", GRAPH.format(log=log))
     reference = run(path, cache=None, backend="sequential")
-    result = run(path, cache=tmp_path / "c", backend="dask", jobs=2)
+    result = run(path, cache=tmp_path / "c", backend="dask", jobs=2, adaptive=False)
     for node in ("noise", "scale"):
         expected, got = reference.value(node), result.value(node)
         assert expected.numbers == got.numbers == list(range(1, 9))
@@ -55,6 +55,7 @@ def test_dask_equals_sequential_and_reuses_the_cache(write_graph, tmp_path):
             cache=tmp_path / "c",
             backend="dask",
             scheduler=cluster.scheduler_address,
+            adaptive=False,
         )
     assert {n for n, s in again.summary.items() if s.computed} == {"more"}
     assert again.summary["more"].computed == 8

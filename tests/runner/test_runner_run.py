@@ -153,7 +153,7 @@ def test_loky_equals_sequential_bit_for_bit(write_graph, tmp_path):
     """
     path = write_graph("g.yaml", text)
     sequential = run(path, cache=tmp_path / "a", backend="sequential").value("noise")
-    loky = run(path, cache=tmp_path / "b", backend="loky", jobs=2).value("noise")
+    loky = run(path, cache=tmp_path / "b", backend="loky", jobs=2, adaptive=False).value("noise")
     threads = run(path, cache=None, backend="threading", jobs=2).value("noise")
     assert sequential.numbers == loky.numbers == threads.numbers == list(range(1, 13))
     for frame in sequential:
@@ -176,7 +176,9 @@ def test_setup_runs_once_per_process(write_graph, tmp_path):
         params: {{log: {log}}}
         inputs: {{x: seq, offset: other}}
     """
-    result = run(write_graph("g.yaml", text), cache=tmp_path / "c", backend="loky", jobs=2)
+    result = run(
+        write_graph("g.yaml", text), cache=tmp_path / "c", backend="loky", jobs=2, adaptive=False
+    )
     assert result.summary["scale"].computed == 24
     pids = log.read_text().split()
     assert 1 <= len(pids) <= 2
@@ -231,7 +233,7 @@ def test_sink_reruns_when_its_files_are_gone(write_graph, tmp_path):
 
 def test_no_cache_keeps_results_in_memory(write_graph, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    result = run(write_graph("g.yaml", CHAIN), cache=None, backend="loky", jobs=2)
+    result = run(write_graph("g.yaml", CHAIN), cache=None, backend="loky", jobs=2, adaptive=False)
     assert result.outputs["total"] == sum(2 * (f + 10) + 1 for f in range(1, 7))
     assert not (tmp_path / ".ebdt-cache").exists()
 
@@ -347,7 +349,7 @@ def test_nodes_defined_in_a_script_run_on_loky(tmp_path):
                     "nodes:\\n  f: {node: script.frames}\\n"
                     "  p: {node: script.pid, inputs: {x: f}}\\n"
                 )
-                result = run("g.yaml", cache=None, backend="loky", jobs=2)
+                result = run("g.yaml", cache=None, backend="loky", jobs=2, adaptive=False)
                 pids = set(result.value("p").values())
                 print(os.getpid() not in pids and len(pids) >= 1)
             """
@@ -358,3 +360,17 @@ def test_nodes_defined_in_a_script_run_on_loky(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "True"
+
+
+def test_adaptive_scheduling_uses_workers_only_when_they_pay_off(write_graph, tmp_path):
+    text = """
+    nodes:
+      seq: {{node: toy.sequence, params: {{count: 8}}}}
+      slow: {{node: toy.slow, params: {{seconds: {seconds}, pid: true}}, inputs: {{x: seq}}}}
+    """
+    fast = run(write_graph("f.yaml", text.format(seconds=0.0)), cache=None, jobs=2)
+    assert set(fast.value("slow").values()) == {float(os.getpid())}  # all in-process
+    slow = run(write_graph("s.yaml", text.format(seconds=0.4)), cache=None, jobs=2)
+    pids = list(slow.value("slow").values())
+    assert pids[0] == float(os.getpid())  # the timed first frame
+    assert float(os.getpid()) not in pids[1:]  # 7 x 0.4 s: worth two workers
