@@ -180,3 +180,43 @@ def test_key_frame_reconstructs_the_example(side):
     G = blend.polar_exp(state, keys[8], np.array([[0.0, 1.0]]), frame=8)
     V = solver.solve(G, examples[8])  # centroid placed at the example's
     np.testing.assert_allclose(V, examples[8], atol=1e-8)
+
+
+def test_creature_example_based_beats_plain_transfer_and_displacement():
+    # Ground truth: the synthetic creature's target animation. Goal of the method:
+    # polar_exp (right side) error ≤ 0.6 × plain deformation transfer's, and below the
+    # displacement baseline's, on the frames without an example.
+    from ebdt.nodes import parameterize, segmentation, weights
+    from ebdt.nodes.evaluate import truth_error
+    from ebdt.nodes.reconstruct import GradientSolver
+    from ebdt.nodes.synthetic import creature
+    from ebdt.nodes.transfer import DeformationTransfer
+
+    c = creature(seed=1, frames=12)
+    transfer = DeformationTransfer(c.source_ref, c.target)
+    T = Frames({k: transfer.transfer(c.source[k]) for k in c.source.numbers})
+    patches = segmentation.deformation_distance(c.target, T)
+    features_state = parameterize.prepare_patch_rotations(c.target, patches)
+    features = Frames(
+        {k: parameterize.patch_rotations(features_state, T[k], frame=k) for k in T.numbers}
+    )
+    W = weights.rbf(features, c.examples)
+    polar_state = blend.prepare_polar_exp(c.target, T, c.examples, patches, side="right")
+    shift_state = blend.prepare_displacement(c.target, T, c.examples, patches)
+    solver = GradientSolver(c.target)
+    others = [k for k in T.numbers if k not in c.examples]
+    reference = c.target.vertices
+
+    def error(result, k):
+        return truth_error(result, c.truth[k], reference)[0]
+
+    dt = np.mean([error(T[k], k) for k in others])
+    ebdt = np.mean(
+        [
+            error(solver.solve(blend.polar_exp(polar_state, T[k], W[k], frame=k), T[k]), k)
+            for k in others
+        ]
+    )
+    pyun = np.mean([error(blend.displacement(shift_state, T[k], W[k], frame=k), k) for k in others])
+    assert ebdt <= 0.6 * dt
+    assert ebdt < pyun
