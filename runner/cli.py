@@ -86,6 +86,14 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ebdt",
         description="Example-based deformation transfer as a memoizing node graph.",
+        epilog="examples:\n"
+        "  ebdt demo                                  the built-in synthetic creature\n"
+        "  ebdt run ebdt --set blend.node=blend.linear --explain\n"
+        "  ebdt transfer --source-ref s0.obj --source 'anim/*.obj' --target t0.obj "
+        "--out out\n"
+        "  ebdt nodes blend                           what the blend variants take\n\n"
+        "exit status: 0 ok, 1 a node failed, 2 a graph or usage error, 130 interrupted",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
 
@@ -180,7 +188,12 @@ def _run_options(
         metavar="N",
         help="parallel workers (default: number of CPUs)",
     )
-    p.add_argument("--backend", choices=BACKENDS, default="loky")
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="loky",
+        help="where per-frame nodes run (default loky: worker processes)",
+    )
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (--backend dask)")
     p.add_argument(
         "--no-adaptive",
@@ -227,7 +240,12 @@ def _positive(text: str) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     graph = load_graph(args.graph, args.set, out=args.out)
-    _execute(graph, args)
+    result = _execute(graph, args)
+    files = _written(result)
+    if files and not args.quiet:
+        print("files:", file=sys.stderr)
+        for line in _file_listing(files):
+            print(f"  {line}", file=sys.stderr)
     return 0
 
 
