@@ -112,11 +112,15 @@ _LIMB_AXES: dict[str, dict[str, Any]] = {
 # pivots sit at the same fractions, and plain deformation transfer reproduces the
 # skeletal part of the motion on the target almost exactly (the shear of each joint's
 # falloff matches). Scaling a pivot with the limb's radius instead leaves 9x more error.
-_UPPER_RINGS = (0.3, 0.6, 0.82, 1.0)  # cage rings, fractions of the part outside the torso
+_UPPER_RINGS = (0.35, 0.6, 0.82, 1.0)  # cage rings, fractions of the part outside the torso
 _LOWER_RINGS = (0.3, 0.65, 1.0)  # cage rings, fractions of the lower segment
 _INSET = 0.15  # shoulder / hip pivot depth inside the torso, x upper length
-_HINGE_SHIFT = 0.12  # elbow / knee pivot towards the flexor side, x upper length
-_FALLOFF = 1.5  # elbow / knee falloff half-width, x the source's joint half-width
+_HINGE_SHIFT = 0.9  # elbow / knee pivot to the flexor side, x the source's joint half-width
+_FALLOFF = 0.8  # elbow / knee falloff half-width, x the source's joint half-width
+_WAIST = 0.08  # pelvis / chest falloff half-width, x torso height
+# Share of its own region in an extrusion's first cage ring (the rest is the torso's):
+# 1 = the falloff lies between the torso surface and that ring.
+_FIRST_RING_SHARE = {"head": 1.0, "tail": 0.5, **dict.fromkeys(LIMBS, 1.0)}
 
 TWIST_MAX_DEG = 80.0
 """Largest forearm twist of the animation (degrees)."""
@@ -276,7 +280,8 @@ def cage(shape: Proportions) -> Cage:
     def extrude(q: int, rings: list[tuple[np.ndarray, np.ndarray]], name: str) -> None:
         """Replace quad q by a tube through ``rings`` (center, half-size vector) + a cap.
 
-        The first ring is shared half and half with the torso: the joint's falloff.
+        The first ring may be shared with the torso (``_FIRST_RING_SHARE``): the joint's
+        falloff.
         """
         nonlocal count
         previous = quads_arr[q]
@@ -286,7 +291,7 @@ def cage(shape: Proportions) -> Cage:
         for k, (center, half) in enumerate(rings):
             ring = np.arange(count, count + 4)
             vertices.append(center + signs * half)
-            share = 0.5 if k == 0 else 1.0
+            share = _FIRST_RING_SHARE[name] if k == 0 else 1.0
             region.append(np.tile(share * own + (1 - share) * np.eye(len(_REGIONS))[0], (4, 1)))
             count += 4
             for i in range(4):
@@ -321,8 +326,11 @@ def cage(shape: Proportions) -> Cage:
         extrude(q, rings, limb)
         bones = axes_info["bones"]
         joints[bones[0]] = origin
-        # The hinge sits towards the flexor side, so that the inner skin does not collapse.
-        joints[bones[1]] = origin + upper * d + _HINGE_SHIFT * upper * axes_info["bend"]
+        # The hinge sits towards the flexor side, so that the inner skin does not collapse:
+        # on the source's skin, and at the same fraction of the limb's length on others.
+        ref_upper, _, ref_half = (SOURCE_PROPORTIONS.arm if is_arm else SOURCE_PROPORTIONS.leg)[:3]
+        shift = _HINGE_SHIFT * 0.93 * ref_half * upper / ref_upper
+        joints[bones[1]] = origin + upper * d + shift * axes_info["bend"]
         axes[limb] = {
             "origin": origin,
             "dir": d,
@@ -519,13 +527,14 @@ def skin_weights(region: np.ndarray, rest: np.ndarray, cage_: Cage, height: floa
     Returns
     -------
     (V, B) float64 weights, rows sum to 1. The torso splits into pelvis / chest by a
-    smoothstep over its middle quarter of height, each limb into its upper / lower bone by
-    a smoothstep across the elbow / knee (half-width 1.5 joint radii); the regions (torso,
-    head, tail, limbs) fade into each other through the cage: a limb's first ring belongs
-    half to the torso, and subdivision smooths that into a B-spline falloff.
+    smoothstep over the middle sixth of its height, each limb into its upper / lower bone by
+    a smoothstep across the elbow / knee (half-width 0.8 joint radii); the regions (torso,
+    head, tail, limbs) fade into each other through the cage: the torso's ring around an
+    extrusion belongs to the torso, the extrusion's first ring (mostly) to it, and
+    subdivision smooths that step into a B-spline falloff.
     """
     W = np.zeros((len(rest), len(PARTS)))
-    chest = _smoothstep(0.38 * height, 0.62 * height, rest[:, 2])
+    chest = _smoothstep((0.5 - _WAIST) * height, (0.5 + _WAIST) * height, rest[:, 2])
     W[:, PARTS.index("pelvis")] = region[:, 0] * (1 - chest)
     W[:, PARTS.index("chest")] = region[:, 0] * chest
     W[:, PARTS.index("head")] = region[:, 1]
@@ -915,7 +924,7 @@ def creature(
         (bit for bit)
     frames : number of animation frames n >= 2, numbered 0..n-1; one motion loop
     examples : key frames of the examples; None = 3 strong poses spread over the loop
-    resolution : Catmull-Clark levels of the cage, 1..5 (faces ~ 7.7k * 4^(resolution-2))
+    resolution : Catmull-Clark levels of the cage, 1..5 (faces = 7232 * 4^(resolution-2))
     twist : "same" (the target's forearms twist the source's way) or "opposite"
     subdivide : extra 1-to-4 midpoint subdivisions of the triangles (flat; for scale tests)
     characteristic : False poses both characters by the skeleton alone (no bulge, crease
@@ -997,7 +1006,7 @@ def synthetic_creature(
     examples: Annotated[
         list[int] | None, "key frames of the examples; none = 3 strong poses spread out"
     ] = None,
-    resolution: Annotated[int, "Catmull-Clark levels, 1..5 (2 = ~7.7k faces, x4 per level)"] = 2,
+    resolution: Annotated[int, "Catmull-Clark levels, 1..5 (2 = 7.2k faces, x4 per level)"] = 2,
     twist: Annotated[str, "'same' or 'opposite': the target forearm twists the other way"] = "same",
     subdivide: Annotated[int, "extra 1-to-4 midpoint subdivisions (scale benchmark)"] = 0,
     characteristic: Annotated[
