@@ -72,6 +72,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         if os.environ.get("EBDT_DEBUG") and error.details:
             print(error.details, file=sys.stderr)
         status = 1
+    except OSError as error:  # the cache or output folder cannot be written, a file is gone
+        print(f"error: {error}", file=sys.stderr)
+        status = 1
     except KeyboardInterrupt:
         print("interrupted: finished results are cached; run again to resume", file=sys.stderr)
         status = 130
@@ -432,6 +435,8 @@ def describe_node(spec: node_api.NodeSpec) -> str:
     lines.append("  inputs:")
     for port in spec.inputs.values():
         mark = "  (one frame per call)" if port.mapped else ""
+        if port.name in spec.setup_inputs:
+            mark = "  (setup: once per process)"
         lines.append(f"    {port.name}: {port.type_name}{mark}")
     if not spec.inputs:
         lines.append("    none")

@@ -5,7 +5,9 @@ A graph file::
     include: base.yaml            # optional (or a list); relative to this file; this
                                   # file's keys deep-merge over the included graph
     frames: "1:48"                # optional frame selection: "start:stop[:step]"
-                                  # (inclusive), a number, or a list of numbers
+                                  # (inclusive), a number, or a list of numbers; per-frame
+                                  # nodes run on these frames only (whole nodes see what
+                                  # their inputs hold)
     nodes:
       transfer:
         node: transfer.sumner     # registered name (``ebdt nodes``)

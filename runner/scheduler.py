@@ -325,6 +325,14 @@ def run(
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r} (choose from {', '.join(BACKENDS)})")
     store: Store = Cache(cache) if cache is not None else MemoryStore()
+    if isinstance(store, Cache):
+        try:
+            store.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise RunError(
+                f"cannot use the cache folder {store.folder}: {error.strerror or error}",
+                node="-",
+            ) from None
     runner = _Runner(
         graph,
         store,
