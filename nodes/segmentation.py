@@ -41,9 +41,6 @@ from ebdt.runner.types import Frames, InputFile
 MIN_FACES_FRACTION = 0.01
 """Automatic minimum patch size: this fraction of the face count (at least 1 face)."""
 
-OTSU_BINS = 256
-"""Histogram bins of the automatic (Otsu) boundary threshold."""
-
 RIGID_DISTANCE = 1e-3
 """Automatic threshold never below this: gradients (dimensionless) that differ by less
 are equal up to round-off and solver noise (0.1 % strain)."""
@@ -95,34 +92,27 @@ def face_distances(distance: np.ndarray, pairs: np.ndarray, face_count: int) -> 
     return per_face
 
 
-def automatic_threshold(per_face: np.ndarray, bins: int = OTSU_BINS) -> float:
+def automatic_threshold(per_face: np.ndarray) -> float:
     """Boundary threshold from the distribution of per-face deformation distances.
 
-    Otsu's threshold: the value that splits the histogram of the per-face distances
-    into two classes (near-rigid faces, joint faces) with the largest between-class
-    variance. It uses only the distribution itself (no per-dataset constant), but is
-    never below ``RIGID_DISTANCE`` (exactly rigid motions give round-off distances).
+    The median of the per-face distances: near-rigid parts make up most of an
+    articulated surface, so faces deforming more than the typical face are boundary
+    candidates. A robust statistic of the distribution itself (no per-dataset
+    constant), but never below ``RIGID_DISTANCE``, so that exactly rigid regions (whose
+    distances are round-off) stay whole. (Otsu's threshold, tried too, sits in the long
+    tail of joint distances and merges weakly moving parts such as a head.)
 
     Parameters
     ----------
     per_face : (F,) float64
-    bins : int, histogram bins
 
     Returns
     -------
-    float, same unit as ``per_face`` (0 when all distances are equal).
+    float, same unit as ``per_face``.
     """
-    if per_face.size == 0 or float(per_face.max()) <= RIGID_DISTANCE:
+    if per_face.size == 0:
         return RIGID_DISTANCE
-    counts, edges = np.histogram(per_face, bins=bins)
-    centres = 0.5 * (edges[1:] + edges[:-1])
-    p = counts / counts.sum()
-    w0 = np.cumsum(p)[:-1]  # class "rigid": bins 0..t
-    m0 = np.cumsum(p * centres)[:-1]
-    mean = float((p * centres).sum())
-    with np.errstate(divide="ignore", invalid="ignore"):
-        between = (mean * w0 - m0) ** 2 / (w0 * (1.0 - w0))
-    return max(float(edges[int(np.nanargmax(between)) + 1]), RIGID_DISTANCE)
+    return max(float(np.median(per_face)), RIGID_DISTANCE)
 
 
 def automatic_min_faces(face_count: int) -> int:
@@ -329,7 +319,7 @@ def deformation_distance(
         Transferred poses, each (V, 3); read one at a time.
     threshold : float
         Boundary threshold on the per-face deformation distance (dimensionless);
-        0 = Otsu's threshold of the per-face distances (``automatic_threshold``).
+        0 = the median per-face distance, at least 1e-3 (``automatic_threshold``).
     min_faces : int
         Minimum patch size in faces; 0 = 1 % of the face count.
 
