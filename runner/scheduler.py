@@ -582,7 +582,7 @@ class _Runner:
                 why += f" ({summary.cached} of {len(frames)} frames cached)"
             summary.why = why
             self._compute_frames(
-                graph_node, base_key, broadcast, mapped, todo, result_keys, manifests, summary
+                graph_node, broadcast, mapped, todo, result_keys, manifests, summary
             )
         for port in spec.outputs:
             self.values[(name, port)] = _Multi(
@@ -605,7 +605,6 @@ class _Runner:
     def _compute_frames(
         self,
         graph_node: GraphNode,
-        base_key: str,
         broadcast: Mapping[str, _Value],
         mapped: Mapping[str, _Value],
         todo: list[int],
@@ -620,6 +619,19 @@ class _Runner:
             p: self._refs(v) for p, v in broadcast.items() if p not in spec.setup_inputs
         }
         in_process = self.backend == "sequential" or self.jobs == 1 or len(todo) == 1
+        # The setup's state depends on its own inputs and parameters only: tuning a
+        # parameter of the frame function reuses a worker's factorization.
+        setup_key = key_of(
+            {
+                "node": spec.name,
+                "version": spec.version,
+                "sources": module_sources(spec.modules),
+                "setup_params": {n: graph_node.params.get(n) for n in spec.setup_params},
+                "setup_inputs": {
+                    p: broadcast[p].digest() for p in spec.setup_inputs if p in broadcast
+                },
+            }
+        )
 
         def batches_of(frames: list[int], workers: int) -> list[_Batch]:
             size = max(1, math.ceil(len(frames) / (workers * 4)))
@@ -628,7 +640,7 @@ class _Runner:
                     node=graph_node.name,
                     variant=spec.name,
                     spec=spec,
-                    setup_key=base_key,
+                    setup_key=setup_key,
                     params=graph_node.params,
                     setup_inputs=setup_inputs,
                     broadcast=other_inputs,
