@@ -41,6 +41,9 @@ from ebdt.runner.types import Frames, InputFile
 MIN_FACES_FRACTION = 0.01
 """Automatic minimum patch size: this fraction of the face count (at least 1 face)."""
 
+BOUNDARY_RINGS = 1
+"""Rings of faces added around the boundary candidates before taking the patches."""
+
 RIGID_DISTANCE = 1e-3
 """Automatic threshold never below this: gradients (dimensionless) that differ by less
 are equal up to round-off and solver noise (0.1 % strain)."""
@@ -132,6 +135,17 @@ def _components(mask: np.ndarray, pairs: np.ndarray, face_count: int) -> np.ndar
     labels = np.full(face_count, -1, dtype=np.int64)
     _, labels[mask] = np.unique(component[mask], return_inverse=True)
     return labels
+
+
+def dilate(mask: np.ndarray, pairs: np.ndarray, rings: int) -> np.ndarray:
+    """Faces in ``mask`` plus every face within ``rings`` dual-graph steps of one, (F,) bool."""
+    mask = mask.copy()
+    for _ in range(rings):
+        grown = mask.copy()
+        grown[pairs[mask[pairs[:, 1]], 0]] = True
+        grown[pairs[mask[pairs[:, 0]], 1]] = True
+        mask = grown
+    return mask
 
 
 def _grow(labels: np.ndarray, pairs: np.ndarray, cost: np.ndarray) -> np.ndarray:
@@ -251,6 +265,7 @@ def segment_by_distance(
     *,
     threshold: float = 0.0,
     min_faces: int = 0,
+    rings: int = BOUNDARY_RINGS,
 ) -> tuple[np.ndarray, dict]:
     """Near-rigid patches from the deformation distances of adjacent faces (Lee et al.).
 
@@ -267,6 +282,10 @@ def segment_by_distance(
     min_faces : int
         Patches with fewer faces merge into their most similar neighbour;
         0 = ``automatic_min_faces``.
+    rings : int
+        The boundary candidates are widened by this many rings of faces before the
+        near-rigid regions are taken, so that a chance bridge of low-distance faces
+        across a joint does not weld two parts together.
 
     Returns
     -------
@@ -276,7 +295,7 @@ def segment_by_distance(
     per_face = face_distances(distance, pairs, face_count)
     used = float(threshold) if threshold > 0 else automatic_threshold(per_face)
     smallest = int(min_faces) if min_faces > 0 else automatic_min_faces(face_count)
-    boundary = per_face > used
+    boundary = dilate(per_face > used, pairs, rings)  # boundary candidates (Lee et al.)
     labels = _components(~boundary, pairs, face_count)
     cores = int(labels.max()) + 1 if (labels >= 0).any() else 0
     if cores == 0:  # everything is boundary: one patch per dual component
@@ -291,6 +310,7 @@ def segment_by_distance(
     info = {
         "threshold": used,
         "min_faces": smallest,
+        "rings": int(rings),
         "boundary_faces": int(boundary.sum()),
         "core_patches": cores,
         "patches": int(labels.max()) + 1,
@@ -308,6 +328,9 @@ def deformation_distance(
         float, "boundary if a face's max deformation distance exceeds this; 0 = automatic"
     ] = 0.0,
     min_faces: Annotated[int, "smaller patches merge into a neighbour; 0 = 1% of faces"] = 0,
+    rings: Annotated[int, "widen the boundary candidates by this many face rings"] = (
+        BOUNDARY_RINGS
+    ),
 ) -> Segmentation:
     """Near-rigid patches by deformation distance (seed §5.1, Lee, Wang & Chen 2006).
 
@@ -322,6 +345,8 @@ def deformation_distance(
         0 = the median per-face distance, at least 1e-3 (``automatic_threshold``).
     min_faces : int
         Minimum patch size in faces; 0 = 1 % of the face count.
+    rings : int
+        Face rings added around the boundary candidates (closes one-face bridges).
 
     Returns
     -------
@@ -334,7 +359,7 @@ def deformation_distance(
         target.vertices, _poses(transferred, len(target.vertices)), F, pairs
     )
     labels, info = segment_by_distance(
-        distance, pairs, len(F), threshold=threshold, min_faces=min_faces
+        distance, pairs, len(F), threshold=threshold, min_faces=min_faces, rings=rings
     )
     info["method"] = "segmentation.deformation_distance"
     info["frames"] = len(transferred)

@@ -145,7 +145,7 @@ def test_bad_frame_is_named(bent_tube):
 def test_creature_segmentation_follows_the_parts():
     # Ground truth: the generator's part labels. The creature's smooth skinning, muscle
     # bulges and forearm twist make its limbs far from rigid; measured ARI of the
-    # automatic defaults is ~0.73 (deformation_distance) and ~0.85 (rotation_clusters),
+    # automatic defaults is ~0.83 (deformation_distance) and ~0.85 (rotation_clusters),
     # short of the brief's 0.9 (see the method report). These bars guard against
     # regressions only.
     from ebdt.nodes.synthetic import creature
@@ -155,7 +155,7 @@ def test_creature_segmentation_follows_the_parts():
     transfer = DeformationTransfer(c.source_ref, c.target)
     poses = Frames({k: transfer.transfer(c.source[k]) for k in c.source.numbers})
     by_distance = seg.deformation_distance(c.target, poses)
-    assert adjusted_rand_score(c.labels, by_distance.labels) >= 0.65
+    assert adjusted_rand_score(c.labels, by_distance.labels) >= 0.75
     assert by_distance.count >= 6
     by_rotation = seg.rotation_clusters(c.target, poses)
     assert adjusted_rand_score(c.labels, by_rotation.labels) >= 0.75
