@@ -323,6 +323,7 @@ class Cache:
             return None
 
     def touch(self, key: str) -> None:
+        """Mark an entry as used now (``prune --older-than`` counts from the last use)."""
         with contextlib.suppress(OSError):
             os.utime(self.path(key))
 
@@ -398,6 +399,7 @@ class Cache:
             return None
 
     def write_explain_record(self, graph_node: str, record: Mapping[str, Any]) -> None:
+        """Record the ingredients of a graph node's key, for the next run's ``--explain``."""
         text = json.dumps(record, sort_keys=True, indent=1, default=_json_default)
         self._write(self.folder / "explain" / f"{graph_node}.json", text.encode())
 
@@ -429,6 +431,7 @@ class Cache:
         return found
 
     def temporary_files(self) -> list[Path]:
+        """Leftover temporary files (of interrupted writes, or of writes in progress)."""
         if not self.folder.is_dir():
             return []
         return sorted(self.folder.glob(f"*/*{TEMP_SUFFIX}"))
@@ -499,18 +502,22 @@ class MemoryStore:
         self.values: dict[str, Any] = {}
 
     def load(self, key: str) -> Any:
+        """The value under ``key``; ``CacheMissError`` if absent."""
         try:
             return self.values[key]
         except KeyError:
             raise CacheMissError(key) from None
 
     def contains(self, key: str) -> bool:
+        """Whether ``key`` holds a value."""
         return key in self.values
 
     def store(self, key: str, value: Any, *, node: str = "") -> None:
+        """Keep ``value`` under ``key``."""
         self.values[key] = value
 
     def put(self, value: Any, *, node: str = "") -> str:
+        """Keep ``value`` under a new key (no content hashing in memory); returns it."""
         key = f"memory-{len(self.values)}-{id(value):x}"
         self.values[key] = value
         return key

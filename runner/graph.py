@@ -91,10 +91,12 @@ class GraphError(Exception):
 
     @classmethod
     def at(cls, where: Where, message: str) -> GraphError:
+        """The error of one problem at ``where``."""
         return cls(where.file, where.line, message)
 
     @classmethod
     def collect(cls, problems: list[tuple[Where, str]]) -> GraphError:
+        """One error reporting several problems (the first one gives file, line, message)."""
         (first, message), rest = problems[0], problems[1:]
         return cls(first.file, first.line, message, more=rest)
 
@@ -125,6 +127,7 @@ class GraphNode:
 
     @property
     def variant(self) -> str:
+        """The registered node name this graph node runs."""
         return self.spec.name
 
 
