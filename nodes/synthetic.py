@@ -17,11 +17,14 @@ Both are posed by one skeleton animation (the *same joint angles* every frame, e
 character with its own bone lengths): the torso turns and bends, the head nods, the tail
 sways, shoulders and hips swing by up to 40 degrees, elbows and knees bend from straight
 to 105-115 degrees, the limbs on cycles of their own (diagonal pairs in step, as in a
-walk), and both forearms twist by up to 80 degrees. Skinning is dual-quaternion, with
-smooth weights across each joint; the joints' pivots and falloffs scale with the limb's
-length, so that plain deformation transfer reproduces the skeletal motion on the target
-almost exactly (mean error < 0.1 % of the bounding-box diagonal with
-``characteristic=False``): what it gets wrong is the characteristic deformation.
+walk), and both forearms twist by up to 80 degrees. Skinning is dual-quaternion with
+smooth weights across narrow joints, so that every part has a rigid core: the shoulder
+and hip fall off between the torso and the limb's first cage ring, the elbow and knee
+over +-0.8 limb radii around a hinge on the flexor-side skin (the inner skin does not
+collapse at full bend). The joints' pivots and falloffs scale with the limb's length, so
+that plain deformation transfer reproduces the skeletal motion on the target almost
+exactly (mean error < 0.1 % of the bounding-box diagonal with ``characteristic=False``):
+what it gets wrong is the characteristic deformation.
 
 On top of the shared skeleton each character deforms *its own way* (its characteristic
 deformation, modelled in the rest frame of the bone so that it rides along with the limb):
@@ -111,7 +114,8 @@ _LIMB_AXES: dict[str, dict[str, Any]] = {
 # weights (shared, per vertex) then fall off over the same rows of vertices and the
 # pivots sit at the same fractions, and plain deformation transfer reproduces the
 # skeletal part of the motion on the target almost exactly (the shear of each joint's
-# falloff matches). Scaling a pivot with the limb's radius instead leaves 9x more error.
+# falloff matches). Placing the pivots by the limb's radius instead leaves 10x the error
+# (skeleton only: 0.76 % instead of 0.08 % of the bounding-box diagonal).
 _UPPER_RINGS = (0.35, 0.6, 0.82, 1.0)  # cage rings, fractions of the part outside the torso
 _LOWER_RINGS = (0.3, 0.65, 1.0)  # cage rings, fractions of the lower segment
 _INSET = 0.15  # shoulder / hip pivot depth inside the torso, x upper length
