@@ -12,7 +12,7 @@ Variants: ``segmentation.deformation_distance`` (the seed), ``segmentation.rotat
 ``segmentation.from_file`` (labels from a file).
 
 Everything is vectorized over faces and dual edges; loops run over frames, over merge
-rounds (a handful) or over k-means candidates, never over faces.
+rounds (a handful; agglomeration: tens), never over faces.
 """
 
 from __future__ import annotations
