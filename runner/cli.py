@@ -136,9 +136,8 @@ def _parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_cmd_cache)
 
     p = commands.add_parser("demo", help="run the built-in demo (synthetic creature)")
+    _graph_options(p)
     _run_options(p, out_default="ebdt-demo")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--frames", metavar="SEL")
     p.set_defaults(handler=_cmd_demo)
 
     p = commands.add_parser("transfer", help="transfer a source animation onto a target")
@@ -161,8 +160,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--markers", metavar="FILE", help="marker file: correspondence.markers")
     p.add_argument("--format", choices=("obj", "npz", "ply", "pc2", "glb"), default=None)
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--frames", metavar="SEL")
+    _graph_options(p)
     _run_options(p, out_required=True)
     p.set_defaults(handler=_cmd_transfer)
     return parser
@@ -181,8 +179,7 @@ def _graph_options(p: argparse.ArgumentParser) -> None:
 def _run_options(
     p: argparse.ArgumentParser, *, out_default: str = ".", out_required: bool = False
 ) -> None:
-    if p.prog.split()[-1] == "run":
-        p.add_argument("--frames", metavar="SEL", help="frame selection: 1:48, 5, [1,4,9]")
+    p.add_argument("--frames", metavar="SEL", help="frame selection: 1:48, 5, [1,4,9]")
     p.add_argument(
         "--jobs",
         "-j",
@@ -464,6 +461,8 @@ def _cmd_show(args: argparse.Namespace) -> int:
 def format_graph(graph: Graph) -> str:
     """The DAG as text: nodes in run order with variant, kind, parameters and inputs."""
     lines = [f"graph {graph.path}"]
+    if graph.description:
+        lines.append(f"  {graph.description}")
     if len(graph.files) > 1:
         lines.append("  from " + " <- ".join(p.name for p in reversed(graph.files)))
     if graph.frames is not None:

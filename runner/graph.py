@@ -2,6 +2,7 @@
 
 A graph file::
 
+    description: what it is for   # optional, shown by `ebdt show`
     include: base.yaml            # optional (or a list); relative to this file; this
                                   # file's keys deep-merge over the included graph
     frames: "1:48"                # optional frame selection: "start:stop[:step]"
@@ -53,7 +54,7 @@ from ebdt.runner import node as node_api
 from ebdt.runner import plugins
 from ebdt.runner.types import InputFile, InputGlob, OutputPath, compatible, type_name
 
-TOP_KEYS = ("include", "frames", "nodes", "outputs")
+TOP_KEYS = ("include", "description", "frames", "nodes", "outputs")
 NODE_KEYS = ("node", "params", "inputs")
 NODE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")
 
@@ -142,6 +143,7 @@ class Graph:
     dag: nx.DiGraph
     out: Path
     files: list[Path] = field(default_factory=list)  # the YAML files read (includes first)
+    description: str = ""
 
     def upstream(self, name: str) -> list[str]:
         """The graph nodes ``name`` depends on, transitively, in topological order."""
@@ -574,6 +576,7 @@ def _validate(doc: _Doc, file: Path, out: Path) -> Graph:
         outputs=outputs,
         dag=dag,
         out=out,
+        description=str(data.get("description") or ""),
     )
 
 
