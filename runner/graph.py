@@ -675,7 +675,7 @@ def _check_params(
                 problems.add(
                     here,
                     f"{name}: {spec.name} needs parameter {key!r} ({describe(param.type)}: "
-                    f"{param.doc})",
+                    f"{param.doc}); set it in the graph or with --set {name}.params.{key}=...",
                 )
             continue
         default = param.default

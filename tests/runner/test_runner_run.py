@@ -299,6 +299,8 @@ def test_cache_info_clear_prune(write_graph, cli, tmp_path):
     assert status == 0 and "toy.add" in out and "entries" in out
     info = Cache(cache_dir).info()
     assert info["nodes"]["toy.add"]["entries"] == 12  # 6 results + their 6 values
+    status, out, _ = cli("cache", "info", "--json", "--cache", cache_dir)
+    assert status == 0 and json.loads(out) == info
     # A second run with another parameter; then keep only what the last run used.
     run(load_graph(path, ["other.params.value=5"]), cache=cache_dir, backend="sequential")
     before = Cache(cache_dir).info()["entries"]
