@@ -889,6 +889,20 @@ class Creature:
     joints: dict[str, dict[str, np.ndarray]]
 
 
+class CreatureError(ValueError):
+    """A parameter of the synthetic creature is out of range (names the parameter)."""
+
+
+def _check_int(name: str, value: object, low: int, high: int | None) -> None:
+    """Raise ``CreatureError`` unless ``value`` is an integer in [low, high]."""
+    is_int = isinstance(value, int | np.integer) and not isinstance(value, bool)
+    if not is_int or value < low or (high is not None and value > high):  # type: ignore[operator]
+        bounds = f"{low}..{high}" if high is not None else f">= {low}"
+        raise CreatureError(
+            f"synthetic.creature: {name} must be an integer {bounds}, got {value!r}"
+        )
+
+
 def _template(resolution: int, subdivide: int) -> dict[str, Any]:
     """Both characters' cages refined to the final shared triangle mesh."""
     cages = {"source": cage(SOURCE_PROPORTIONS), "target": cage(TARGET_PROPORTIONS)}
@@ -939,26 +953,30 @@ def creature(
     -------
     Creature
     """
-    if not isinstance(frames, int | np.integer) or frames < 2:
-        raise ValueError(f"synthetic.creature: frames must be an integer >= 2, got {frames!r}")
-    if not 1 <= resolution <= 5:
-        raise ValueError(f"synthetic.creature: resolution must be in 1..5, got {resolution!r}")
-    if not 0 <= subdivide <= 4:
-        raise ValueError(f"synthetic.creature: subdivide must be in 0..4, got {subdivide!r}")
+    _check_int("frames", frames, 2, None)
+    _check_int("resolution", resolution, 1, 5)
+    _check_int("subdivide", subdivide, 0, 4)
+    _check_int("seed", seed, 0, None)
     if twist not in ("same", "opposite"):
-        raise ValueError(f"synthetic.creature: twist must be 'same' or 'opposite', got {twist!r}")
+        raise CreatureError(
+            f"synthetic.creature: twist must be 'same' or 'opposite', got {twist!r}"
+        )
     angles = animation(frames, seed)
     if examples is None:
         keys = key_frames(angles)
     else:
+        if any(isinstance(k, bool) or not isinstance(k, int | np.integer) for k in examples):
+            raise CreatureError(
+                f"synthetic.creature: examples must be frame numbers, got {examples!r}"
+            )
         keys = sorted({int(k) for k in examples})
         bad = [k for k in examples if not 0 <= int(k) < frames]
         if bad:
-            raise ValueError(
+            raise CreatureError(
                 f"synthetic.creature: example frame {bad[0]} is outside 0..{frames - 1}"
             )
         if not keys:
-            raise ValueError("synthetic.creature: examples must name at least one frame")
+            raise CreatureError("synthetic.creature: examples must name at least one frame")
 
     t = _template(resolution, subdivide)
     cages, faces, rest, region = t["cages"], t["faces"], t["rest"], t["region"]

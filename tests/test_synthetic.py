@@ -373,12 +373,16 @@ def test_resolution_and_subdivide_scale_the_face_count():
         ({"examples": []}, "at least one"),
         ({"twist": "sideways"}, "twist"),
         ({"resolution": 0}, "resolution"),
+        ({"resolution": 2.5}, "resolution"),
         ({"subdivide": -1}, "subdivide"),
+        ({"seed": -1}, "seed"),
+        ({"examples": [1.5]}, "examples"),
     ],
 )
 def test_bad_parameters_raise(kwargs, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(synthetic.CreatureError, match=message):
         synthetic.creature(**kwargs)
+    assert issubclass(synthetic.CreatureError, ValueError)
 
 
 def test_plain_transfer_error_is_the_characteristic_deformation():
