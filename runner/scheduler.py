@@ -828,6 +828,8 @@ def explain_change(previous: Mapping[str, Any] | None, current: Mapping[str, Any
     elif previous.get("version") != current.get("version"):
         reasons.append(f"version changed: {previous.get('version')} -> {current.get('version')}")
     old_sources, new_sources = previous.get("sources", {}), current.get("sources", {})
+    if previous.get("node") != current.get("node"):
+        old_sources = new_sources  # another variant: its modules differ, say nothing more
     for module in sorted(old_sources.keys() | new_sources.keys()):
         if module not in old_sources:
             reasons.append(f"now imports {module}")
