@@ -172,7 +172,8 @@ def _graph_options(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override: NODE.node=NAME, NODE.params.P=VALUE, NODE.inputs.PORT=SRC, frames=SEL",
+        help="override: NODE.node=NAME, NODE.params.P=VALUE, NODE.inputs.PORT=SRC, "
+        "frames=SEL, outputs.NAME=NODE[.PORT] (printed after the run)",
     )
 
 

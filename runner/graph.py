@@ -338,6 +338,13 @@ def _apply_override(doc: _Doc, text: str) -> None:
         doc.data["frames"] = _yaml_scalar(text, where) if text.startswith("[") else text
         doc.where[("frames",)] = where
         return
+    if parts[0] == "outputs" and len(parts) == 2 and parts[1]:
+        outputs = doc.data.setdefault("outputs", {})
+        if not isinstance(outputs, dict):
+            raise GraphError.at(where, "the graph's outputs: is not a mapping")
+        outputs[parts[1]] = raw.strip()
+        doc.where[("outputs", parts[1])] = where
+        return
     nodes = doc.data.setdefault("nodes", {})
     if not isinstance(nodes, dict):
         raise GraphError.at(where, "the graph's nodes: is not a mapping")

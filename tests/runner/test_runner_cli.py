@@ -159,7 +159,7 @@ def test_interrupt_keeps_finished_frames_and_no_partial_files(write_graph, tmp_p
         """
         nodes:
           seq: {node: toy.sequence, params: {count: 20}}
-          slow: {node: toy.slow, params: {seconds: 0.05}, inputs: {x: seq}}
+          slow: {node: toy.slow, params: {seconds: 0.1}, inputs: {x: seq}}
         """,
     )
     command = [

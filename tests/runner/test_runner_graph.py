@@ -302,8 +302,10 @@ def test_overrides_change_variant_params_and_inputs(write_graph):
             "other.params.value=hi",
             "add.inputs.offset=offset",
             "frames=2:3",
+            "outputs.sum=add",
         ],
     )
+    assert str(graph.outputs["sum"]) == "add.out"
     assert graph.nodes["seq"].params["count"] == 7
     assert graph.nodes["offset"].params["value"] == 2.5
     assert graph.nodes["other"].variant == "toy.text"
