@@ -425,6 +425,14 @@ class _Runner:
     # Keys ----------------------------------------------------------------------------
 
     def _ingredients(self, graph_node: GraphNode, inputs: Mapping[str, str]) -> dict[str, Any]:
+        try:
+            return self._key_ingredients(graph_node, inputs)
+        except TypeError as error:  # a parameter value that has no canonical form
+            raise NodeError(
+                f"node {graph_node.name} ({graph_node.variant}): {error}", node=graph_node.name
+            ) from None
+
+    def _key_ingredients(self, graph_node: GraphNode, inputs: Mapping[str, str]) -> dict[str, Any]:
         spec = graph_node.spec
         files: dict[str, list[list[str]]] = {}
         for name, param in spec.params.items():
@@ -531,7 +539,18 @@ class _Runner:
                         f"{type(value).__name__}",
                         node=graph_node.name,
                     )
-                keys = {int(f): self.store.put(value[f], node=spec.name) for f in sorted(value)}
+                keys = {}
+                for frame in sorted(value):
+                    try:
+                        item = value[frame]  # a lazy Frames loads here
+                    except Exception as error:
+                        outcome = _failure(int(frame), 0.0, error)
+                        raise NodeError(
+                            self._failure_message(graph_node, int(frame), outcome, loading=port),
+                            node=graph_node.name,
+                            details=outcome.details,
+                        ) from None
+                    keys[int(frame)] = self.store.put(item, node=spec.name)
                 ports[port] = {"kind": "frames", "keys": keys}
             else:
                 ports[port] = {"kind": "value", "key": self.store.put(value, node=spec.name)}
@@ -734,15 +753,20 @@ class _Runner:
             with contextlib.suppress(OSError):
                 self.store.write_explain_record(name, ingredients)
 
-    def _failure_message(self, graph_node: GraphNode, frame: int | None, outcome: _Outcome) -> str:
-        at = f" at frame {frame}" if frame is not None else ""
+    def _failure_message(
+        self, graph_node: GraphNode, frame: int | None, outcome: _Outcome, *, loading: str = ""
+    ) -> str:
+        if loading:  # a whole node's lazy Frames output failed to produce a frame
+            at = f" producing frame {frame} of its output {loading!r}"
+        else:
+            at = f" at frame {frame}" if frame is not None else ""
         lines = [f"node {graph_node.name} ({graph_node.variant}) failed{at}: {outcome.error}"]
         if outcome.where:
             lines.append(f"  raised at {outcome.where}")
         files = self._input_files(graph_node.name)
         if files:
             lines.append("  input files: " + ", ".join(files))
-        if frame is not None:
+        if frame is not None and not loading:
             lines.append("  frames finished before it are cached: a rerun resumes from there")
         return "\n".join(lines)
 

@@ -147,3 +147,17 @@ def slow(
 
     time.sleep(seconds)
     return float(os.getpid()) if pid else x
+
+
+@node("toy.lazy")
+def lazy(
+    *, count: Annotated[int, "frames"] = 4, broken: Annotated[int, "frame that fails"] = -1
+) -> Frames[Number]:
+    """Lazy frames (like a loader reading files on access); one may fail to load."""
+
+    def load(f: int) -> float:
+        if f == broken:
+            raise OSError(f"cannot read frame {f}")
+        return float(f)
+
+    return Frames(loaders={f: (lambda f=f: load(f)) for f in range(count)})

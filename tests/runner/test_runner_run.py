@@ -376,3 +376,16 @@ def test_adaptive_scheduling_uses_workers_only_when_they_pay_off(write_graph, tm
     pids = list(slow.value("slow").values())
     assert pids[0] == float(os.getpid())  # the timed first frame
     assert float(os.getpid()) not in pids[1:]  # 7 x 0.4 s: worth two workers
+
+
+def test_lazy_whole_output_failing_names_the_frame(write_graph, tmp_path):
+    from ebdt.runner import NodeError
+
+    path = write_graph("g.yaml", "nodes:\n  l: {node: toy.lazy, params: {broken: 2}}\n")
+    with pytest.raises(NodeError) as caught:
+        run(path, cache=tmp_path / "c", backend="sequential")
+    assert str(caught.value).startswith(
+        "node l (toy.lazy) failed producing frame 2 of its output 'out': OSError: cannot read"
+    )
+    result = run(load_graph(path, ["l.params.broken=-1"]), cache=tmp_path / "c")
+    assert dict(result.value("l")) == {0: 0.0, 1: 1.0, 2: 2.0, 3: 3.0}
