@@ -1,15 +1,21 @@
 """Running a validated graph: keys, cache hits, batching over frames, streaming, summary.
 
-Nodes run in topological order. A whole node runs in the main process; its outputs are
-stored one entry per port, and a ``Frames`` output one entry per frame, under a small
-manifest entry at the node's key. A per-frame node runs on the frames common to its
-mapped inputs (intersected with the frame selection); frames found in the cache are not
-recomputed, the others are cut into batches and run with joblib (``loky``, ``threading``,
-``sequential`` or ``dask``). Workers write each frame's outputs to the cache as soon as it
-is computed and return only timings, and downstream nodes see lazy ``Frames`` whose
-loaders read the entries, so memory does not grow with the number of frames. A failing
-frame stops the run with a ``FrameError``; the frames finished before it stay cached, so
-the next run resumes where this one stopped.
+Nodes run in topological order. A whole node runs in the main process. Every result (a
+whole node, or one frame of a per-frame node) is a small manifest at its key naming the
+content keys of its output values (see ``ebdt.runner.cache``); a ``Frames`` output of a
+whole node is stored one entry per frame.
+
+A per-frame node runs on the frames common to its mapped inputs, intersected with the
+frame selection. Frames found in the cache are not recomputed; the others are cut into
+batches and run with joblib (``loky``, ``threading``, ``sequential`` or ``dask``). With
+the process backends the first frame is timed in-process first, and the rest go to the
+workers only if that saves more than their start-up (``adaptive``; results are the same
+function calls either way, so they are bit-identical). Workers write each frame's outputs
+to the cache as soon as it is computed and return only the manifest; downstream nodes see
+lazy ``Frames`` whose loaders read the entries, so memory does not grow with the number
+of frames. A failing frame stops the run with a ``FrameError`` naming the node, the frame
+and the graph's input files; the frames finished before it stay cached, so the next run
+resumes where this one stopped.
 """
 
 from __future__ import annotations
