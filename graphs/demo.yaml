@@ -55,3 +55,32 @@ nodes:
     node: io.write_metrics
     params: {path: "${OUT}/metrics-ebdt.json"}
     inputs: {metrics: evaluate_ebdt}
+  quality:
+    node: evaluate.quality
+    inputs: {result: reconstruct, reference: creature.target, examples: creature.examples}
+  write_quality:
+    node: io.write_metrics
+    params: {path: "${OUT}/quality-ebdt.json"}
+    inputs: {metrics: quality}
+  picture_comparison:
+    node: render.comparison_truth
+    params: {path: "${OUT}/comparison.png", columns: 4, up: z}
+    inputs:
+      source: creature.source
+      source_mesh: creature.source_ref
+      transferred: transfer
+      result: reconstruct
+      target: creature.target
+      truth: creature.truth
+  picture_error_dt:
+    node: render.error_heatmap
+    params: {path: "${OUT}/error-dt.png", frame: 15, vmax: 0.012, up: z}
+    inputs: {result: transfer, truth: creature.truth, target: creature.target}
+  picture_error_ebdt:
+    node: render.error_heatmap
+    params: {path: "${OUT}/error-ebdt.png", frame: 15, vmax: 0.012, up: z}
+    inputs: {result: reconstruct, truth: creature.truth, target: creature.target}
+  picture_segmentation:
+    node: render.segmentation
+    params: {path: "${OUT}/segmentation.png", up: z}
+    inputs: {target: creature.target, segmentation: segmentation}
