@@ -1,11 +1,9 @@
-"""Shared helpers of the runner's tests: the toy nodes, an in-process CLI, a subprocess CLI."""
+"""Shared fixtures of the runner's tests: the toy nodes, graph files, an in-process CLI."""
 
 from __future__ import annotations
 
 import contextlib
 import io
-import os
-import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -52,27 +50,3 @@ def cli(tmp_path):
         return status, out.getvalue(), err.getvalue()
 
     return call
-
-
-def toy_environment(*extra_paths: Path, plugins: str = "ebdt_toy_nodes") -> dict[str, str]:
-    """Environment for an ``ebdt`` subprocess that knows the toy nodes."""
-    env = dict(os.environ)
-    paths = [str(p) for p in (*extra_paths, HERE)]
-    env["PYTHONPATH"] = os.pathsep.join(paths + [env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    env["EBDT_PLUGINS"] = plugins
-    env.pop("EBDT_DEBUG", None)
-    return env
-
-
-def run_ebdt(
-    *args: str, cwd: Path, env: dict[str, str] | None = None
-) -> subprocess.CompletedProcess:
-    """Run the ``ebdt`` CLI in a fresh Python process."""
-    return subprocess.run(
-        [sys.executable, "-m", "ebdt.runner.cli", *map(str, args)],
-        cwd=cwd,
-        env=env or toy_environment(),
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )

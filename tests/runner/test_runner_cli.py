@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import run_ebdt, toy_environment
+from ebdt_runner_helpers import run_ebdt, toy_environment
 
 import ebdt.runner.cli as cli_module
 from ebdt.runner import run
