@@ -483,7 +483,8 @@ def format_graph(graph: Graph) -> str:
 
 
 def draw_graph(graph: Graph, path: Path) -> None:
-    """Draw the DAG into a PNG (layers left to right in topological order)."""
+    """Draw the DAG into a PNG: layers left to right in run order; per-frame nodes blue,
+    whole nodes grey, sinks green."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -491,28 +492,35 @@ def draw_graph(graph: Graph, path: Path) -> None:
     import networkx as nx
 
     dag = graph.dag.copy()
-    for layer, names in enumerate(nx.topological_generations(dag)):
+    layers = list(nx.topological_generations(dag))
+    for layer, names in enumerate(layers):
         for name in names:
             dag.nodes[name]["layer"] = layer
-    positions = nx.multipartite_layout(dag, subset_key="layer")
-    labels = {n: f"{n}\n{graph.nodes[n].variant}" for n in dag.nodes}
-    figure, axes = plt.subplots(
-        figsize=(
-            max(6, 2.2 * (max(nx.get_node_attributes(dag, "layer").values(), default=0) + 1)),
-            6,
-        )
-    )
-    nx.draw_networkx(
+    positions = nx.multipartite_layout(dag, subset_key="layer", scale=1.0)
+    tallest = max((len(names) for names in layers), default=1)
+    figure, axes = plt.subplots(figsize=(max(6.0, 2.6 * len(layers)), max(3.0, 0.9 * tallest)))
+    nx.draw_networkx_edges(
         dag,
         positions,
         ax=axes,
-        labels=labels,
-        node_color="#dde8f5",
-        node_size=2600,
-        font_size=7,
+        edge_color="#999999",
         arrows=True,
-        edge_color="#777777",
+        arrowsize=10,
+        node_size=2200,
+        connectionstyle="arc3,rad=0.05",
     )
+    for name, (x, y) in positions.items():
+        spec = graph.nodes[name].spec
+        colour = "#d8f0d8" if spec.sink else "#dbe8f7" if spec.per_frame else "#eeeeee"
+        axes.text(
+            x,
+            y,
+            f"{name}\n{spec.name}",
+            ha="center",
+            va="center",
+            fontsize=7,
+            bbox={"boxstyle": "round,pad=0.4", "facecolor": colour, "edgecolor": "#666666"},
+        )
     axes.set_axis_off()
     figure.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
