@@ -260,13 +260,13 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _file_listing(files: Sequence[str]) -> list[str]:
-    """Files for people: one line per file, or per folder when it holds more than 3."""
+    """Files for people: one line per file, or per folder when it holds more than 8."""
     folders: dict[str, list[str]] = {}
     for file in sorted(files):
         folders.setdefault(os.path.dirname(file), []).append(os.path.basename(file))
     lines = []
     for folder, names in folders.items():
-        if len(names) > 3:
+        if len(names) > 8:
             lines.append(f"{folder}/  {len(names)} files ({names[0]} .. {names[-1]})")
         else:
             lines += [os.path.join(folder, n) for n in names]
