@@ -465,11 +465,15 @@ class Cache:
 
     def prune(self, older_than_days: float | None = None, keep_runs: int | None = None) -> int:
         """Delete entries unused for ``older_than_days`` and/or unused by the last
-        ``keep_runs`` runs, plus temporary files older than an hour; returns the count."""
+        ``keep_runs`` runs (entries used since the last recorded run are kept: a run may
+        be going on), plus temporary files older than an hour; returns the count."""
         now = time.time()
         keep: set[str] | None = None
+        newest = now
         if keep_runs is not None:
             runs = self._run_files()
+            # entries used after the last recorded run belong to a run still going on
+            newest = max((r.stat().st_mtime for r in runs), default=0.0)
             keep = set()
             for run_file in runs[-keep_runs:] if keep_runs > 0 else []:
                 keep.update(run_file.read_text().split())
@@ -478,7 +482,7 @@ class Cache:
         removed = 0
         for entry in self.entries():
             old = older_than_days is not None and now - entry.mtime > older_than_days * 86400
-            unused = keep is not None and entry.key not in keep
+            unused = keep is not None and entry.key not in keep and entry.mtime <= newest
             if old or unused:
                 entry.path.unlink(missing_ok=True)
                 removed += 1
