@@ -74,11 +74,11 @@ nodes:
       truth: creature.truth
   picture_error_dt:
     node: render.error_heatmap
-    params: {path: "${OUT}/error-dt.png", frame: 15, vmax: 0.012, up: z}
+    params: {path: "${OUT}/error-dt.png", vmax: 0.012, up: z}
     inputs: {result: transfer, truth: creature.truth, target: creature.target}
   picture_error_ebdt:
     node: render.error_heatmap
-    params: {path: "${OUT}/error-ebdt.png", frame: 15, vmax: 0.012, up: z}
+    params: {path: "${OUT}/error-ebdt.png", vmax: 0.012, up: z}
     inputs: {result: reconstruct, truth: creature.truth, target: creature.target}
   picture_segmentation:
     node: render.segmentation
