@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
@@ -29,6 +30,7 @@ from scipy.sparse import csgraph
 
 from ebdt.nodes.geometry import (
     face_adjacency,
+    face_areas,
     gradients,
     polar,
     require_vertices,
@@ -47,6 +49,9 @@ BOUNDARY_RINGS = 1
 RIGID_DISTANCE = 1e-3
 """Automatic threshold never below this: gradients (dimensionless) that differ by less
 are equal up to round-off and solver noise (0.1 % strain)."""
+
+REFINE_ITERATIONS = 100
+"""Most rounds of ``refine_rigid`` (it stops earlier once no face moves)."""
 
 ROTATION_TOLERANCE = 0.15
 """rotation_clusters: RMS rotation angle (radians) of a face from its cluster centre."""
@@ -255,6 +260,229 @@ def _poses(transferred: Frames[Vertices], vertex_count: int) -> Iterable[np.ndar
         yield require_vertices(transferred[number], vertex_count, f"transferred frame {number}")
 
 
+# -- rigid motions of patches (seed Eq. 3) -------------------------------------------
+
+
+@dataclass(frozen=True)
+class RigidMoments:
+    """Area-weighted point moments of every face, from which any union of faces gets its
+    best rigid motion per pose (seed Eq. 3, Kabsch) and its residual without revisiting
+    the vertices.
+
+    Each face contributes its three corners with weight area / 3 (so a face counts by its
+    area, whatever the resolution). ``x`` are reference positions, ``y`` posed positions;
+    N = number of poses, F = number of faces (or of patches, after ``patch_moments``).
+
+    Attributes
+    ----------
+    n : (F,) float64, total weight (area, length²)
+    Sx : (F, 3) float64, Σ w x
+    Sxx : (F,) float64, Σ w |x|²
+    Sy : (N, F, 3) float64, Σ w y
+    Syy : (N, F) float64, Σ w |y|²
+    Syx : (N, F, 3, 3) float64, Σ w y xᵀ
+    """
+
+    n: np.ndarray
+    Sx: np.ndarray
+    Sxx: np.ndarray
+    Sy: np.ndarray
+    Syy: np.ndarray
+    Syx: np.ndarray
+
+    def take(self, index: np.ndarray) -> RigidMoments:
+        """The moments of the faces (or patches) ``index`` (int or bool array)."""
+        return RigidMoments(
+            self.n[index],
+            self.Sx[index],
+            self.Sxx[index],
+            self.Sy[:, index],
+            self.Syy[:, index],
+            self.Syx[:, index],
+        )
+
+
+def face_moments(V_ref: np.ndarray, poses: Iterable[np.ndarray], F: np.ndarray) -> RigidMoments:
+    """Per-face point moments over all poses (``RigidMoments``).
+
+    Parameters
+    ----------
+    V_ref : (V, 3) float64, reference vertices
+    poses : iterable of (V, 3) float64 posed vertices (read one at a time)
+    F : (F, 3) int64
+
+    Returns
+    -------
+    RigidMoments with N = number of poses.
+    """
+    w = face_areas(V_ref, F) / 3.0
+    X = V_ref[F]  # (F, 3 corners, 3)
+    Sy, Syy, Syx = [], [], []
+    for V in poses:
+        Y = V[F]
+        Sy.append(np.einsum("f,fcj->fj", w, Y))
+        Syy.append(np.einsum("f,fcj,fcj->f", w, Y, Y))
+        Syx.append(np.einsum("f,fci,fcj->fij", w, Y, X))
+    count = len(F)
+    return RigidMoments(
+        3.0 * w,
+        np.einsum("f,fcj->fj", w, X),
+        np.einsum("f,fcj,fcj->f", w, X, X),
+        np.array(Sy).reshape(-1, count, 3),
+        np.array(Syy).reshape(-1, count),
+        np.array(Syx).reshape(-1, count, 3, 3),
+    )
+
+
+def patch_moments(moments: RigidMoments, labels: np.ndarray, count: int) -> RigidMoments:
+    """Moments of every patch 0..count-1: the sums of its faces' moments.
+
+    Parameters
+    ----------
+    moments : RigidMoments of the F faces
+    labels : (F,) int64, patch of each face; faces with a negative label are left out
+    count : number of patches P
+
+    Returns
+    -------
+    RigidMoments over the P patches.
+    """
+    inside = labels >= 0
+    faces = np.flatnonzero(inside)
+    M = sp.csr_matrix((np.ones(faces.size), (labels[inside], faces)), shape=(count, len(labels)))
+    N = moments.Sy.shape[0]
+
+    def total(a: np.ndarray) -> np.ndarray:  # sum over faces on axis 1 of (N, F, ...)
+        flat = np.moveaxis(a, 1, 0).reshape(len(labels), -1)
+        return np.moveaxis((M @ flat).reshape((count, N) + a.shape[2:]), 0, 1)
+
+    return RigidMoments(
+        M @ moments.n,
+        M @ moments.Sx,
+        M @ moments.Sxx,
+        total(moments.Sy),
+        total(moments.Syy),
+        total(moments.Syx),
+    )
+
+
+def rigid_motions(moments: RigidMoments) -> tuple[np.ndarray, np.ndarray]:
+    """Best rigid motion y ≈ R x + t of every patch in every pose (seed Eq. 3, Kabsch).
+
+    Parameters
+    ----------
+    moments : RigidMoments of P patches (each with positive weight) over N poses
+
+    Returns
+    -------
+    R : (N, P, 3, 3) float64 rotations, det R = +1
+    t : (N, P, 3) float64 translations, the vertices' unit
+    """
+    x_mean = moments.Sx / moments.n[:, None]
+    y_mean = moments.Sy / moments.n[None, :, None]
+    H = moments.Syx - np.einsum("npi,pj->npij", moments.Sy, x_mean)  # cross-covariance
+    R, _ = polar(H)  # seed Eq. 3: the rotation factor of the cross-covariance (Kabsch)
+    t = y_mean - np.einsum("npij,pj->npi", R, x_mean)
+    return R, t
+
+
+def rigid_residuals(R: np.ndarray, t: np.ndarray, moments: RigidMoments) -> np.ndarray:
+    """Σ over frames of Σ w |R x + t − y|² / Σ w: mean squared misfit of each item under
+    the motion paired with it.
+
+    Parameters
+    ----------
+    R : (N, K, 3, 3), t : (N, K, 3)
+        One rigid motion per pose for each of K items.
+    moments : RigidMoments of the K items (faces or patches)
+
+    Returns
+    -------
+    (K,) float64, squared length (vertex unit²), summed over the N poses.
+    """
+    m = moments
+    squared = (
+        m.Sxx[None]
+        + m.Syy
+        + m.n[None] * (t * t).sum(-1)
+        - 2.0 * np.einsum("nkij,nkij->nk", R, m.Syx)
+        + 2.0 * np.einsum("nki,nkij,kj->nk", t, R, m.Sx)
+        - 2.0 * (t * m.Sy).sum(-1)
+    )
+    return np.maximum(squared, 0.0).sum(axis=0) / m.n
+
+
+def refine_rigid(
+    labels: np.ndarray,
+    pairs: np.ndarray,
+    moments: RigidMoments,
+    *,
+    iterations: int = REFINE_ITERATIONS,
+) -> np.ndarray:
+    """Move patch boundaries to where the patches' rigid motions stop explaining the faces.
+
+    Lloyd iteration with a connectivity constraint: fit every patch's rigid motion in
+    every pose (seed Eq. 3); a face on a patch boundary moves to the neighbouring patch
+    whose motions fit its corners better (smaller squared misfit summed over the poses)
+    than its own patch's; repeat until no face moves (or ``iterations``). Each step can
+    only lower the total misfit of the moved faces, so boundary bands that Lee et al.'s
+    threshold left to chance end up where one rigid part hands over to the next. Pieces
+    cut off from their patch by the moves rejoin a neighbour (``_grow``).
+
+    Parameters
+    ----------
+    labels : (F,) int64, patches 0..P-1 (every face labelled)
+    pairs : (E, 2) int64, adjacent face pairs
+    moments : RigidMoments of the F faces
+    iterations : int, most rounds
+
+    Returns
+    -------
+    (F,) int64 labels 0..P'-1 (P' ≤ P: a patch may vanish), each patch connected.
+    """
+    labels = _renumber(labels)
+    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    for _ in range(iterations):
+        R, t = rigid_motions(patch_moments(moments, labels, int(labels.max()) + 1))
+        crossing = labels[a] != labels[b]
+        candidates = np.unique(np.stack([a[crossing], labels[b[crossing]]], axis=1), axis=0)
+        if len(candidates) == 0:
+            break
+        face, other = candidates[:, 0], candidates[:, 1]
+        cost = rigid_residuals(R[:, other], t[:, other], moments.take(face))
+        own = rigid_residuals(R[:, labels[face]], t[:, labels[face]], moments.take(face))
+        order = np.lexsort((cost, face))  # per face, best neighbouring patch first
+        faces, first = np.unique(face[order], return_index=True)
+        best = order[first]
+        move = cost[best] < own[best]
+        if not move.any():
+            break
+        labels = labels.copy()
+        labels[faces[move]] = other[best][move]
+        labels = _renumber(labels)
+    return _connected(labels, pairs)
+
+
+def _connected(labels: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Keep each patch's largest connected piece; the other pieces join a neighbour."""
+    count = len(labels)
+    inside = labels[pairs[:, 0]] == labels[pairs[:, 1]]
+    a, b = pairs[inside, 0], pairs[inside, 1]
+    graph = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(count, count))
+    _, piece = csgraph.connected_components(graph, directed=False)
+    size = np.bincount(piece)
+    # per label, the piece with most faces (ties: lowest piece number)
+    order = np.lexsort((piece, -size[piece], labels))
+    _, first = np.unique(labels[order], return_index=True)
+    keep = np.zeros(len(size), dtype=bool)
+    keep[piece[order][first]] = True
+    out = np.where(keep[piece], labels, -1)
+    if (out < 0).any():
+        out = _grow(out, pairs, np.ones(len(pairs)))
+    return _renumber(out)
+
+
 # -- segmentation.deformation_distance -------------------------------------------------
 
 
@@ -266,8 +494,17 @@ def segment_by_distance(
     threshold: float = 0.0,
     min_faces: int = 0,
     rings: int = BOUNDARY_RINGS,
+    moments: RigidMoments | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Near-rigid patches from the deformation distances of adjacent faces (Lee et al.).
+
+    Steps: (1) faces whose largest incident distance exceeds ``threshold`` are boundary
+    candidates, widened by ``rings``; (2) the other faces, connected over the dual graph,
+    are the near-rigid cores; (3) boundary faces join the most similar neighbouring core
+    (front propagation over the cheapest dual edges); (4) patches smaller than
+    ``min_faces`` merge into their most similar neighbour; (5) with ``moments``, the patch
+    boundaries move to where the patches' rigid motions stop explaining the faces
+    (``refine_rigid``), and step (4) is repeated.
 
     Parameters
     ----------
@@ -286,6 +523,8 @@ def segment_by_distance(
         The boundary candidates are widened by this many rings of faces before the
         near-rigid regions are taken, so that a chance bridge of low-distance faces
         across a joint does not weld two parts together.
+    moments : RigidMoments of the faces, optional
+        Enables step (5); None = Lee et al.'s assignment by distance only.
 
     Returns
     -------
@@ -307,19 +546,25 @@ def segment_by_distance(
         extra = _components(orphan, pairs, face_count)
         labels[orphan] = labels.max() + 1 + extra[orphan]
     labels = _merge_small(labels, pairs, distance, smallest)
+    merged = int(labels.max()) + 1
+    if moments is not None:
+        labels = refine_rigid(labels, pairs, moments)
+        labels = _merge_small(labels, pairs, distance, smallest)  # a patch may have shrunk
     info = {
         "threshold": used,
         "min_faces": smallest,
         "rings": int(rings),
         "boundary_faces": int(boundary.sum()),
         "core_patches": cores,
+        "merged_patches": merged,
+        "rigid_refinement": moments is not None,
         "patches": int(labels.max()) + 1,
         "max_distance": float(per_face.max()) if per_face.size else 0.0,
     }
     return labels, info
 
 
-@node("segmentation.deformation_distance", version=1)
+@node("segmentation.deformation_distance", version=2)
 def deformation_distance(
     target: Mesh,
     transferred: Frames[Vertices],
@@ -331,8 +576,15 @@ def deformation_distance(
     rings: Annotated[int, "widen the boundary candidates by this many face rings"] = (
         BOUNDARY_RINGS
     ),
+    refine: Annotated[bool, "move boundaries to where the patches' rigid motions fit"] = True,
 ) -> Segmentation:
     """Near-rigid patches by deformation distance (seed §5.1, Lee, Wang & Chen 2006).
+
+    Lee et al.'s steps (``segment_by_distance``): boundary candidates where the deformation
+    distance is high, connected near-rigid cores, boundary faces to the most similar core,
+    small patches merged; between the last two, ``refine`` moves every boundary face to
+    the neighbouring patch whose best rigid motion per pose (seed Eq. 3) fits it best,
+    until nothing moves (``refine_rigid``).
 
     Parameters
     ----------
@@ -347,6 +599,8 @@ def deformation_distance(
         Minimum patch size in faces; 0 = 1 % of the face count.
     rings : int
         Face rings added around the boundary candidates (closes one-face bridges).
+    refine : bool
+        Rigid-motion refinement of the boundaries (False = Lee et al. as published).
 
     Returns
     -------
@@ -358,8 +612,17 @@ def deformation_distance(
     distance = deformation_distances(
         target.vertices, _poses(transferred, len(target.vertices)), F, pairs
     )
+    moments = None
+    if refine:
+        moments = face_moments(target.vertices, _poses(transferred, len(target.vertices)), F)
     labels, info = segment_by_distance(
-        distance, pairs, len(F), threshold=threshold, min_faces=min_faces, rings=rings
+        distance,
+        pairs,
+        len(F),
+        threshold=threshold,
+        min_faces=min_faces,
+        rings=rings,
+        moments=moments,
     )
     info["method"] = "segmentation.deformation_distance"
     info["frames"] = len(transferred)
