@@ -49,6 +49,7 @@ ground-truth part (bone) of each face.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Annotated, Any
 
 import numpy as np
@@ -508,6 +509,33 @@ def triangulate(quads: np.ndarray, *positions: np.ndarray) -> np.ndarray:
     return np.vstack([first, second]).astype(np.int64)
 
 
+def quad_centers(quads: np.ndarray, n_vertices: int) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Split each quad into 4 triangles around a new vertex at its center, as an operator.
+
+    Parameters
+    ----------
+    quads : (Q, 4) int, consistently oriented
+    n_vertices : number of vertices V
+
+    Returns
+    -------
+    C : (V + Q, V) sparse; new vertices = C @ old vertices (old ones, then quad centers,
+        the mean of the 4 corners), rows sum to 1
+    faces : (4Q, 3) int64 triangles, same orientation as the quads (twice the triangles
+        of ``triangulate``, with no diagonal to choose)
+    """
+    Q = len(quads)
+    centers = sp.csr_matrix(
+        (np.full(4 * Q, 0.25), (np.repeat(np.arange(Q), 4), quads.ravel())), shape=(Q, n_vertices)
+    )
+    C = sp.vstack([sp.identity(n_vertices, format="csr"), centers]).tocsr()
+    c = n_vertices + np.arange(Q)
+    faces = np.concatenate(
+        [np.column_stack([quads[:, i], quads[:, (i + 1) % 4], c]) for i in range(4)]
+    )
+    return C, faces.astype(np.int64)
+
+
 # --------------------------------------------------------------------------------------
 # Skeleton, animation, skinning
 # --------------------------------------------------------------------------------------
@@ -903,7 +931,7 @@ def _check_int(name: str, value: object, low: int, high: int | None) -> None:
         )
 
 
-def _template(resolution: int, subdivide: int) -> dict[str, Any]:
+def _template(resolution: int, subdivide: int, split: str = "diagonal") -> dict[str, Any]:
     """Both characters' cages refined to the final shared triangle mesh."""
     cages = {"source": cage(SOURCE_PROPORTIONS), "target": cage(TARGET_PROPORTIONS)}
     quads = cages["source"].quads
@@ -914,14 +942,63 @@ def _template(resolution: int, subdivide: int) -> dict[str, Any]:
     for _ in range(resolution):
         step, quads = catmull_clark(quads, S.shape[0])
         S = (step @ S).tocsr()
-    rest = {k: S @ c.vertices for k, c in cages.items()}
-    faces = triangulate(quads, *rest.values())
+    if split == "center":
+        step, faces = quad_centers(quads, S.shape[0])
+        S = (step @ S).tocsr()
+    else:
+        rest = {k: S @ c.vertices for k, c in cages.items()}
+        faces = triangulate(quads, *rest.values())
     for _ in range(subdivide):
         step, faces = midpoint(faces, S.shape[0])
         S = (step @ S).tocsr()
     rest = {k: S @ c.vertices for k, c in cages.items()}
     region = S @ cages["source"].region
     return {"cages": cages, "faces": faces, "rest": rest, "region": region}
+
+
+@dataclass(frozen=True, eq=False)
+class Poser:
+    """Poses one character at any frame on demand: the loader of a lazy creature.
+
+    Calling it with a frame index returns the same array, bit for bit, as the eager
+    creature holds for that frame (it is the same computation); nothing is cached.
+
+    Attributes
+    ----------
+    rest : (V, 3) float64, the character's rest positions
+    weights : (V, B) float64, skinning weights
+    joints : bone name -> (3,) rest pivot of the character's bones
+    angles : the animation's joint angles, see ``animation``
+    limbs : the character's ``limb_coordinates``, or None for the skeleton alone
+    twist_sign : +1, or -1 for forearms twisting the other way
+    """
+
+    rest: np.ndarray
+    weights: np.ndarray
+    joints: dict[str, np.ndarray]
+    angles: dict[str, np.ndarray]
+    limbs: list[LimbCoordinates] | None
+    twist_sign: float = 1.0
+
+    def __call__(self, i: int) -> np.ndarray:
+        """(V, 3) float64 positions of frame ``i`` (0 <= i < frames)."""
+        quats, trans = forward_kinematics(self.joints, _local_rotations(self.angles, i))
+        shaped = self.rest
+        if self.limbs is not None:
+            shaped = own_deformation(
+                self.rest, self.limbs, self.angles, i, twist_sign=self.twist_sign
+            )
+        return dual_quaternion_skinning(shaped, self.weights, quats, trans)
+
+    def frames(self, count: int, *, lazy: bool) -> Frames[Vertices]:
+        """Frames 0..count-1: posed now (``lazy=False``) or on each access (``lazy=True``)."""
+        if lazy:
+            return Frames(loaders={i: partial(self, i) for i in range(count)})
+        return Frames({i: self(i) for i in range(count)})
+
+
+SPLITS = ("diagonal", "center")
+"""How the subdivided quads become triangles, see ``creature``."""
 
 
 def creature(
@@ -933,6 +1010,8 @@ def creature(
     twist: str = "same",
     subdivide: int = 0,
     characteristic: bool = True,
+    split: str = "diagonal",
+    lazy: bool = False,
 ) -> Creature:
     """Build the synthetic creature (see the module text).
 
@@ -948,6 +1027,12 @@ def creature(
     characteristic : False poses both characters by the skeleton alone (no bulge, crease
         or own twist): what remains of deformation transfer's error is then due to the
         proportions alone (an error budget)
+    split : "diagonal" cuts each subdivided quad along its shorter diagonal (2 triangles);
+        "center" adds a vertex at its center (4 triangles: twice the faces, e.g. 231,424
+        at resolution 4, for scale tests between the powers of 4)
+    lazy : True: ``source``, ``truth`` and ``examples`` pose a frame each time it is
+        read (``Poser``), so that a long animation of a big mesh is never all in memory;
+        the values are identical to the eager ones
 
     Returns
     -------
@@ -960,6 +1045,10 @@ def creature(
     if twist not in ("same", "opposite"):
         raise CreatureError(
             f"synthetic.creature: twist must be 'same' or 'opposite', got {twist!r}"
+        )
+    if split not in SPLITS:
+        raise CreatureError(
+            f"synthetic.creature: split must be 'diagonal' or 'center', got {split!r}"
         )
     angles = animation(frames, seed)
     if examples is None:
@@ -978,25 +1067,28 @@ def creature(
         if not keys:
             raise CreatureError("synthetic.creature: examples must name at least one frame")
 
-    t = _template(resolution, subdivide)
+    t = _template(resolution, subdivide, split)
     cages, faces, rest, region = t["cages"], t["faces"], t["rest"], t["region"]
     weights = skin_weights(region, rest["source"], cages["source"], SOURCE_PROPORTIONS.torso[3])
     labels = np.argmax(weights[faces].mean(axis=1), axis=1).astype(np.int64)
     sign = {"source": 1.0, "target": 1.0 if twist == "same" else -1.0}
-    limbs = {w: limb_coordinates(rest[w], region, cages[w], kind=w) for w in ("source", "target")}
-    posed: dict[str, dict[int, np.ndarray]] = {"source": {}, "target": {}}
-    for i in range(frames):
-        local = _local_rotations(angles, i)
-        for who in ("source", "target"):
-            quats, trans = forward_kinematics(cages[who].joints, local)
-            shaped = rest[who]
-            if characteristic:
-                shaped = own_deformation(rest[who], limbs[who], angles, i, twist_sign=sign[who])
-            posed[who][i] = dual_quaternion_skinning(shaped, weights, quats, trans)
-    truth = Frames(posed["target"])
+    posers = {
+        who: Poser(
+            rest=rest[who],
+            weights=weights,
+            joints=cages[who].joints,
+            angles=angles,
+            limbs=limb_coordinates(rest[who], region, cages[who], kind=who)
+            if characteristic
+            else None,
+            twist_sign=sign[who],
+        )
+        for who in ("source", "target")
+    }
+    truth = posers["target"].frames(frames, lazy=lazy)
     return Creature(
         source_ref=Mesh(rest["source"], faces, f"synthetic source (seed {seed})"),
-        source=Frames(posed["source"]),
+        source=posers["source"].frames(frames, lazy=lazy),
         target=Mesh(rest["target"], faces, f"synthetic target (seed {seed}, twist {twist})"),
         truth=truth,
         examples=truth.select(keys),
@@ -1034,13 +1126,17 @@ def synthetic_creature(
     characteristic: Annotated[
         bool, "false: skeleton only, no bulge / crease / own twist (error budgets)"
     ] = True,
+    split: Annotated[str, "'diagonal' (2 triangles per quad) or 'center' (4, scale tests)"] = (
+        "diagonal"
+    ),
 ) -> dict[str, Any]:
     """The built-in synthetic creature: source animation, target, ground truth, examples.
 
     A two-armed, two-legged creature with a head and a tail whose source and target share
     connectivity and skeleton animation but differ in proportions and in characteristic
     deformation (source: muscle bulges, wrist twist; target: joint creases, forearm
-    twist). See ``ebdt.nodes.synthetic``.
+    twist). See ``ebdt.nodes.synthetic``. The animations are posed one frame at a time
+    as the runner stores them (``lazy=True``).
     """
     c = creature(
         seed=seed,
@@ -1050,6 +1146,8 @@ def synthetic_creature(
         twist=twist,
         subdivide=subdivide,
         characteristic=characteristic,
+        split=split,
+        lazy=True,
     )
     return {
         "source_ref": c.source_ref,

@@ -133,8 +133,13 @@ def test_source_and_target_share_connectivity(creature):
 @pytest.mark.parametrize("who", ["source_ref", "target"])
 def test_one_closed_connected_manifold_with_well_shaped_triangles(creature, who):
     mesh: Mesh = getattr(creature, who)
+    assert 6000 <= len(mesh.faces) <= 10000
+    check_closed_manifold(mesh, min_angle=15.0)
+
+
+def check_closed_manifold(mesh: Mesh, *, min_angle: float) -> None:
+    """One closed, connected, outward-oriented genus-0 surface, no sliver triangles."""
     V, F = mesh.vertices, mesh.faces
-    assert 6000 <= len(F) <= 10000
     directed = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
     # consistently oriented closed 2-manifold: every directed edge once, its reverse once
     assert len(np.unique(directed, axis=0)) == len(directed)
@@ -146,7 +151,7 @@ def test_one_closed_connected_manifold_with_well_shaped_triangles(creature, who)
     assert connected_components(graph, directed=False)[0] == 1
     area = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
     assert area.min() > 1e-3 * area.mean()
-    assert angles_deg(V, F).min() > 15.0
+    assert angles_deg(V, F).min() > min_angle
     # outward orientation: positive enclosed volume
     volume = np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6
     assert volume > 0
@@ -170,6 +175,47 @@ def test_deterministic_and_seeded():
     other = synthetic.creature(frames=4, seed=1)
     assert not np.allclose(a.source[1], other.source[1])
     assert np.array_equal(a.source_ref.faces, other.source_ref.faces)
+
+
+def test_lazy_creature_poses_on_demand_identically():
+    eager = synthetic.creature(frames=5, resolution=1, examples=[1, 3])
+    lazy = synthetic.creature(frames=5, resolution=1, examples=[1, 3], lazy=True)
+    for name in ("source", "truth", "examples"):
+        fe, fl = getattr(eager, name), getattr(lazy, name)
+        assert "lazy" in repr(fl) and "lazy" not in repr(fe)
+        assert fl.numbers == fe.numbers
+        assert all(np.array_equal(fl[i], fe[i]) for i in fe)  # bit for bit
+    # posed on each access, nothing retained: two reads are two arrays
+    assert lazy.source[2] is not lazy.source[2]
+    assert np.array_equal(lazy.source[4], lazy.source[4])
+    assert np.array_equal(lazy.labels, eager.labels)
+    assert np.array_equal(lazy.target.vertices, eager.target.vertices)
+
+
+def test_center_split_adds_quad_centers_and_keeps_the_corners():
+    """The center split has twice the triangles; its first vertices are the quad mesh's
+    corners, posed exactly as with the diagonal split, and every added vertex sits at the
+    mean of its four neighbours (the quad's corners)."""
+    diagonal = synthetic.creature(frames=3, resolution=1)
+    center = synthetic.creature(frames=3, resolution=1, split="center")
+    F = center.source_ref.faces
+    assert len(F) == 2 * len(diagonal.source_ref.faces)
+    check_closed_manifold(center.source_ref, min_angle=10.0)
+    check_closed_manifold(center.target, min_angle=10.0)
+    n = len(diagonal.source_ref.vertices)
+    for frames_c, frames_d in ((center.source, diagonal.source), (center.truth, diagonal.truth)):
+        for i in frames_d:
+            np.testing.assert_allclose(frames_c[i][:n], frames_d[i], rtol=0, atol=1e-12)
+    V = center.source_ref.vertices
+    added = np.arange(n, len(V))
+    # each added vertex is a fan center: the corners it touches are 4 distinct old vertices
+    touching = F[np.isin(F, added).any(axis=1)]
+    centers = touching.max(axis=1)
+    corners = np.sort(touching, axis=1)[:, :2]
+    for k in added[:50]:
+        ring = np.unique(corners[centers == k])
+        assert len(ring) == 4
+        np.testing.assert_allclose(V[k], V[ring].mean(axis=0), atol=1e-12)
 
 
 # --- parts and proportions -----------------------------------------------------------
@@ -376,6 +422,7 @@ def test_resolution_and_subdivide_scale_the_face_count():
         ({"resolution": 2.5}, "resolution"),
         ({"subdivide": -1}, "subdivide"),
         ({"seed": -1}, "seed"),
+        ({"split": "edge"}, "split"),
         ({"examples": [1.5]}, "examples"),
     ],
 )
