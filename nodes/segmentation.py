@@ -714,7 +714,7 @@ def agglomerate(
     return _renumber(labels)
 
 
-@node("segmentation.rotation_clusters", version=1)
+@node("segmentation.rotation_clusters", version=2)
 def rotation_clusters(
     target: Mesh,
     transferred: Frames[Vertices],
@@ -723,6 +723,7 @@ def rotation_clusters(
         ROTATION_TOLERANCE
     ),
     min_faces: Annotated[int, "smaller patches merge into a neighbour; 0 = 1% of faces"] = 0,
+    refine: Annotated[bool, "move boundaries to where the patches' rigid motions fit"] = True,
 ) -> Segmentation:
     """Patches of faces that rotate alike over all poses, made connected.
 
@@ -730,7 +731,9 @@ def rotation_clusters(
     relative to the target reference in every transferred pose); connectivity-constrained
     Ward agglomeration (``agglomerate``) groups adjacent faces while each group's RMS
     rotation deviation stays within ``tolerance``; groups smaller than ``min_faces``
-    merge into the neighbour whose mean rotation sequence is closest.
+    merge into the neighbour whose mean rotation sequence is closest; then, with
+    ``refine``, the boundaries move to where the patches' rigid motions per pose (seed
+    Eq. 3) fit the faces best (``refine_rigid``) and patches that became too small merge.
 
     Parameters
     ----------
@@ -738,6 +741,7 @@ def rotation_clusters(
     transferred : Frames[Vertices], each (V, 3)
     tolerance : float, radians
     min_faces : int, 0 = 1 % of the face count
+    refine : bool, rigid-motion refinement of the boundaries
 
     Returns
     -------
@@ -751,8 +755,15 @@ def rotation_clusters(
     cost = np.linalg.norm(X[pairs[:, 0]] - X[pairs[:, 1]], axis=1)
     smallest = int(min_faces) if min_faces > 0 else automatic_min_faces(len(F))
     labels = _merge_small(labels, pairs, cost, smallest)
+    merged = int(labels.max()) + 1 if labels.size else 0
+    if refine:
+        moments = face_moments(target.vertices, _poses(transferred, len(target.vertices)), F)
+        labels = refine_rigid(labels, pairs, moments)
+        labels = _merge_small(labels, pairs, cost, smallest)  # a patch may have shrunk
     info = {
         "method": "segmentation.rotation_clusters",
+        "merged_patches": merged,
+        "rigid_refinement": bool(refine),
         "clusters": clusters,
         "patches": int(labels.max()) + 1 if labels.size else 0,
         "min_faces": smallest,
