@@ -20,18 +20,19 @@ import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
-import matplotlib as mpl
 import numpy as np
-from matplotlib.colors import Normalize, to_rgb
-from matplotlib.figure import Figure
 
 from ebdt.nodes.geometry import bbox_diagonal, face_normals
 from ebdt.nodes.io import atomic_write
 from ebdt.nodes.types import Mesh, MeshError, Segmentation, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frames, OutputPath
+
+if TYPE_CHECKING:  # matplotlib is imported when a picture is drawn: fast CLI start
+    from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
 
 ERROR_UNITS = "vertex error (fraction of bbox diagonal)"
 CLAY = (0.74, 0.74, 0.78)
@@ -237,6 +238,9 @@ def shade(
 
     if vertex_values is not None:
         values = np.einsum("pk,pk->p", b, np.asarray(vertex_values, float)[F[f]])
+        import matplotlib as mpl
+        from matplotlib.colors import Normalize
+
         colormap = mpl.colormaps[cmap]
         base = colormap((norm or Normalize())(values))[:, :3]
         diffuse = 0.55 + 0.4 * key_light + 0.12 * fill_light  # flatter: data colours readable
@@ -348,6 +352,9 @@ def _grid(
     Either ``panel_size`` (pixels per panel; the picture grows around them) or ``size``
     (the exact PNG size; panels share what the margins leave) is given.
     """
+    import matplotlib as mpl
+    from matplotlib.figure import Figure
+
     rows = math.ceil(len(panels) / columns)
     row_labels = [textwrap.fill(label, 14) for label in row_labels]
     longest = max((len(line) for label in row_labels for line in label.split("\n")), default=0)
@@ -543,6 +550,8 @@ def error_heatmap(
     error = np.asarray(error, float)
     if error.shape != (len(V),):
         raise MeshError(f"error must have one value per vertex ({len(V)}), got {error.shape}")
+    from matplotlib.colors import Normalize
+
     top = float(vmax if vmax is not None else max(error.max(), 1e-12))
     norm = Normalize(0.0, top)
     panels = [
@@ -555,6 +564,9 @@ def error_heatmap(
 
 def patch_colors(count: int) -> np.ndarray:
     """(count, 3) distinct RGB colours: tab20 (dark shades, then light), then golden-ratio hues."""
+    import matplotlib as mpl
+    from matplotlib.colors import to_rgb
+
     tab = np.array([to_rgb(c) for c in mpl.colormaps["tab20"].colors])
     palette = np.vstack([tab[0::2], tab[1::2]])
     if count <= len(palette):
