@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-import trimesh
 
 from ebdt.nodes.types import MeshError
 
@@ -217,6 +216,8 @@ def face_adjacency(F: np.ndarray) -> np.ndarray:
     F = np.asarray(F, dtype=np.int64)
     if len(F) == 0:
         return np.zeros((0, 2), dtype=np.int64)
+    import trimesh  # imported on use: keeps the CLI start fast
+
     adjacency = np.asarray(trimesh.graph.face_adjacency(faces=F), dtype=np.int64).reshape(-1, 2)
     return np.sort(adjacency, axis=1)
 
