@@ -1,4 +1,5 @@
-"""Segmentation: analytic articulated tube (two rigid halves), file labels, error cases."""
+"""Segmentation: analytic articulated tubes (two halves; a four-segment chain with its own
+bulge and twist), the synthetic creature's part labels, file labels, error cases."""
 
 from __future__ import annotations
 
@@ -142,20 +143,126 @@ def test_bad_frame_is_named(bent_tube):
         seg.deformation_distance(mesh, Frames({3: np.zeros((4, 3))}))
 
 
-def test_creature_segmentation_follows_the_parts():
-    # Ground truth: the generator's part labels. The creature's smooth skinning, muscle
-    # bulges and forearm twist make its limbs far from rigid; measured ARI of the
-    # automatic defaults is ~0.83 (deformation_distance) and ~0.85 (rotation_clusters),
-    # short of the brief's 0.9 (see the method report). These bars guard against
-    # regressions only.
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_creature_segmentation_follows_the_parts(seed):
+    # Ground truth: the generator's part labels (dominant bone of each face, 12 parts).
+    # Segmentation input as in the pipeline: plain deformation transfer of the source
+    # animation onto the target. The transferred limbs are far from rigid (the source's
+    # muscle bulge and wrist twist, smooth skinning at the joints); the rigid-motion
+    # refinement of the boundaries brings ARI from ~0.83 (Lee et al. alone) to > 0.9.
     from ebdt.nodes.synthetic import creature
     from ebdt.nodes.transfer import DeformationTransfer
 
-    c = creature(seed=0)
+    c = creature(seed=seed)
     transfer = DeformationTransfer(c.source_ref, c.target)
     poses = Frames({k: transfer.transfer(c.source[k]) for k in c.source.numbers})
     by_distance = seg.deformation_distance(c.target, poses)
-    assert adjusted_rand_score(c.labels, by_distance.labels) >= 0.75
-    assert by_distance.count >= 6
-    by_rotation = seg.rotation_clusters(c.target, poses)
-    assert adjusted_rand_score(c.labels, by_rotation.labels) >= 0.75
+    assert adjusted_rand_score(c.labels, by_distance.labels) >= 0.9
+    assert 12 <= by_distance.count <= 18
+    if seed == 0:
+        by_rotation = seg.rotation_clusters(c.target, poses)
+        assert adjusted_rand_score(c.labels, by_rotation.labels) >= 0.9
+
+
+# -- a second articulated ground truth: a four-segment chain --------------------------
+
+CHAIN_JOINTS = np.array([-1.0, 0.0, 1.0])
+CHAIN_AXES = [(0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (1.0, 1.0, 0.0)]
+CHAIN_POSES = [  # joint angles (radians) and the twist of segment 2 (radians)
+    ((0.6, 0.0, -0.4), 0.8),
+    ((1.0, 0.5, 0.0), -0.5),
+    ((-0.3, 0.9, 0.7), 1.2),
+    ((0.2, -0.6, 1.1), 0.0),
+    ((0.0, 0.3, -0.8), -1.0),
+]
+
+
+def rotation(axis: tuple[float, float, float], angle: float) -> np.ndarray:
+    """Rotation matrix about ``axis`` by ``angle`` (Rodrigues)."""
+    k = np.asarray(axis) / np.linalg.norm(axis)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def chain_pose(
+    V: np.ndarray, angles: tuple, twist: float, *, own: float, width: float = 0.25
+) -> np.ndarray:
+    """Pose a tube along z as a chain of 4 rigid segments (joints at z = −1, 0, 1).
+
+    Forward kinematics: joint j rotates everything above it about ``CHAIN_AXES[j]``
+    through its pivot; linear-blend skinning with smoothstep weights over ±``width``
+    around each joint. With ``own`` > 0 each segment also deforms its own way in its
+    rest frame first (like the creature's limbs): segment 1 bulges by up to
+    25 % · own · |angle of joint 1| of the radius, segment 2 twists about its axis by up
+    to ``own`` · ``twist`` toward its far end.
+    """
+    z = V[:, 2]
+    X = V.copy()
+    u = np.clip(z + 1.0, 0.0, 1.0)
+    X[:, :2] *= (1 + 0.25 * own * abs(angles[1]) * np.sin(np.pi * u) ** 2)[:, None]
+    u = np.clip(z, 0.0, 1.0)
+    phi = own * twist * u * u * (3 - 2 * u)
+    c, s = np.cos(phi), np.sin(phi)
+    X[:, 0], X[:, 1] = c * X[:, 0] - s * X[:, 1], s * X[:, 0] + c * X[:, 1]
+    blend = np.clip((z[:, None] - CHAIN_JOINTS + width) / (2 * width), 0.0, 1.0)
+    blend = blend * blend * (3 - 2 * blend)
+    ones, zeros = np.ones((len(V), 1)), np.zeros((len(V), 1))
+    w = np.concatenate([ones, blend], axis=1) - np.concatenate([blend, zeros], axis=1)
+    R, t = np.eye(3), np.zeros(3)
+    out = w[:, :1] * X
+    for j, (axis, angle) in enumerate(zip(CHAIN_AXES, angles, strict=True)):
+        pivot = np.array([0.0, 0.0, CHAIN_JOINTS[j]])
+        Rj = rotation(axis, angle)
+        t = R @ (pivot - Rj @ pivot) + t  # x ↦ R (Rj (x − pivot) + pivot) + t
+        R = R @ Rj
+        out += w[:, j + 1 : j + 2] * (X @ R.T + t)
+    return out
+
+
+@pytest.fixture(scope="module")
+def chain():
+    mesh = tube(rings=81, segments=16, length=4.0, radius=0.2)
+    truth = np.searchsorted(CHAIN_JOINTS, mesh.vertices[mesh.faces].mean(axis=1)[:, 2])
+    return mesh, truth
+
+
+def chain_frames(mesh: Mesh, own: float) -> Frames:
+    return Frames(
+        {k: chain_pose(mesh.vertices, a, tw, own=own) for k, (a, tw) in enumerate(CHAIN_POSES)}
+    )
+
+
+def test_rigid_chain_gives_its_four_segments(chain):
+    mesh, truth = chain
+    poses = chain_frames(mesh, own=0.0)
+    for method in (seg.deformation_distance, seg.rotation_clusters):
+        result = method(mesh, poses)
+        assert result.count == 4
+        assert adjusted_rand_score(truth, result.labels) >= 0.95
+        assert result.adjacency.number_of_edges() == 3  # a chain: 3 joints
+
+
+def test_rigid_refinement_recovers_a_bulging_twisting_chain(chain):
+    # segments with their own bulge and twist: Lee et al.'s threshold alone misplaces
+    # the boundaries; the rigid-motion refinement puts them back near the joints
+    mesh, truth = chain
+    poses = chain_frames(mesh, own=0.5)
+    refined = seg.deformation_distance(mesh, poses)
+    plain = seg.deformation_distance(mesh, poses, refine=False)
+    assert refined.count == 4
+    assert adjusted_rand_score(truth, refined.labels) >= 0.9
+    assert adjusted_rand_score(truth, plain.labels) < 0.8  # the case is not trivial
+
+
+def test_rigid_motions_from_moments_match_a_known_motion(chain):
+    # analytic truth: a rigid motion of the whole mesh is recovered exactly, misfit 0
+    mesh, _ = chain
+    R = rotation((1.0, 2.0, 0.5), 0.7)
+    t = np.array([0.3, -1.0, 2.0])
+    moments = seg.face_moments(mesh.vertices, [mesh.vertices @ R.T + t], mesh.faces)
+    labels = np.zeros(len(mesh.faces), dtype=np.int64)
+    patch = seg.patch_moments(moments, labels, 1)
+    R_fit, t_fit = seg.rigid_motions(patch)
+    assert np.allclose(R_fit[0, 0], R) and np.allclose(t_fit[0, 0], t)
+    # misfit from moments: round-off of sums of squares (mean |x|² ≈ 1.4 here)
+    assert seg.rigid_residuals(R_fit, t_fit, patch)[0] < 1e-10
