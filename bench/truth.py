@@ -13,10 +13,13 @@ mean vertex distance after removing the best translation, % of the target's boun
 diagonal), its ratio to dt, the largest error at the example frames, and milliseconds per
 frame of the method's blend and reconstruct nodes; then the segmentation's agreement with
 the true parts (adjusted Rand index) and every default stage's time per frame (run
-summary: seconds / frames). Cases: ``same`` (the creature's default) and ``opposite``
-(the target's forearms twist the other way, so the key corrections differ by rotations
-over 45 degrees: the case where linear matrix blending shrinks; the measured largest
-angle between key corrections is printed). Then the requirements, checked, and last the
+summary: seconds / frames, one-time setup included: the graph's own ``reconstruct`` pays
+the factorization that the variants' reconstruct nodes then share in-process).
+
+Cases: ``same`` (the creature's default) and ``opposite`` (the target's forearms twist
+the other way, so the key corrections differ by rotations over 45 degrees: the case where
+linear matrix blending shrinks; the largest angle between key corrections over faces, and
+its 90th percentile, are printed). Then the requirements, checked, and last the
 line ``ebdt/dt=R``: the default method's error over dt's, worst over the seeds of the
 first case (``same`` unless only ``opposite`` is run).
 
