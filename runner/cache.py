@@ -236,9 +236,13 @@ def file_digest(path: str | os.PathLike[str]) -> str:
 
 
 def expand_files(value: Any, is_glob: bool) -> list[str]:
-    """The files a path parameter names: a glob (or a list of globs) expanded, sorted."""
+    """The files a path parameter names: a glob (or a list of globs) expanded, sorted;
+    for a mapping of paths (e.g. ``dict[int, InputFile]``: frame -> file), its values in
+    key order."""
     if value is None:
         return []
+    if isinstance(value, Mapping):
+        value = [value[k] for k in sorted(value, key=str)]
     items = value if isinstance(value, list) else [value]
     files: list[str] = []
     for item in items:

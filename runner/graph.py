@@ -810,6 +810,8 @@ def _expand(value: Any, out: Path) -> Any:
         return expand_vars(value, out)
     if isinstance(value, list):
         return [_expand(v, out) for v in value]
+    if isinstance(value, dict):
+        return {k: _expand(v, out) for k, v in value.items()}
     return value
 
 
@@ -862,6 +864,8 @@ def _resolve_paths(value: Any, annotation: Any, folder: Path, out: Path) -> Any:
     base = out if kind is OutputPath else folder
     if isinstance(value, list):
         return [_resolve_paths(v, annotation, folder, out) for v in value]
+    if isinstance(value, dict):  # e.g. dict[int, InputFile]: frame -> file
+        return {k: _resolve_paths(v, annotation, folder, out) for k, v in value.items()}
     if isinstance(value, str) and value and "$" not in value:
         path = Path(value).expanduser()
         return str(path if path.is_absolute() else base / path)

@@ -465,7 +465,7 @@ class _Runner:
             for param_name, param in graph_node.spec.params.items():
                 value = graph_node.params.get(param_name)
                 if _path_kind(param.type) in (InputFile, InputGlob) and value:
-                    found += value if isinstance(value, list) else [str(value)]
+                    found += expand_files(value, is_glob=False)
         return found
 
     # Whole nodes ---------------------------------------------------------------------
