@@ -708,6 +708,48 @@ def read_frames(source: PathLike | Sequence[PathLike], lazy: bool = True) -> Fra
     return _frames(loaders, lazy)
 
 
+def read_numbered_frames(files: Mapping[int, PathLike], lazy: bool = True) -> Frames[np.ndarray]:
+    """Read frames from explicitly numbered OBJ/PLY/OFF files, whatever their names.
+
+    Parameters
+    ----------
+    files : frame number -> file (``int`` keys, or strings of integers)
+    lazy : if true, frames are read when accessed (and not kept)
+
+    Returns
+    -------
+    Frames of (V, 3) float64 positions under the given numbers.
+
+    Raises
+    ------
+    FileNotFoundError : no files, or a listed file is missing.
+    FrameNameError : a key that is not an integer, or two keys naming one frame.
+    MeshError : an unreadable suffix, or frames with different vertex counts (names the
+        file and frame; raised on access when lazy).
+    """
+    numbered: dict[int, Path] = {}
+    for key, path in files.items():
+        try:
+            number = int(key)
+        except (TypeError, ValueError):
+            raise FrameNameError(f"frame number {key!r} (file {path}) is not an integer") from None
+        if number in numbered:
+            raise FrameNameError(
+                f"files {str(numbered[number])!r} and {str(path)!r} are both frame {number}"
+            )
+        numbered[number] = Path(path)
+    if not numbered:
+        raise FileNotFoundError("no frame files given")
+    for number, path in numbered.items():
+        if not path.is_file():
+            raise FileNotFoundError(f"frame file not found: {path} (frame {number})")
+        if path.suffix.lower() not in FRAME_SUFFIXES:
+            raise MeshError(f"cannot read frame {number} from {path}: not one of {FRAME_SUFFIXES}")
+    sequence = FileSequence(numbered)
+    loaders = {n: partial(sequence.load, n) for n in sequence.files}
+    return _frames(loaders, lazy)
+
+
 class _BinaryFrames:
     """Frames stored back to back in one file: (V, 3) of ``dtype`` from ``offset`` on."""
 
@@ -1004,10 +1046,23 @@ def load_mesh(*, path: Annotated[InputFile, "mesh file: OBJ, PLY, OFF, GLB, STL"
 def load_frames(
     *,
     pattern: Annotated[
-        InputGlob, "frame files (glob or list; number = last integer in the name), or a .pc2/.npz"
-    ],
+        InputGlob | None,
+        "frame files (glob or list; number = last integer in the name), or a .pc2/.npz",
+    ] = None,
+    files: Annotated[
+        dict[int, InputFile] | None, "frame number -> file, any file names (instead of pattern)"
+    ] = None,
 ) -> Frames[Vertices]:
-    """Read an animation lazily: one OBJ/PLY/OFF file per frame, or one PC2/NPZ point cache."""
+    """Read an animation lazily: one OBJ/PLY/OFF file per frame, or one PC2/NPZ point cache.
+
+    Give exactly one of ``pattern`` (files numbered by their names) and ``files``
+    (explicit frame numbers, e.g. ``{12: "pose.obj"}``; the files' bytes enter the cache
+    key like the pattern's).
+    """
+    if (pattern is None) == (files is None):
+        raise ValueError("io.load_frames: give either pattern or files (frame -> path)")
+    if files is not None:
+        return read_numbered_frames(files, lazy=True)
     return read_frames(pattern, lazy=True)
 
 
