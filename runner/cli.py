@@ -13,7 +13,7 @@ import json
 import os
 import re
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +21,7 @@ from ebdt.runner import node as node_api
 from ebdt.runner import plugins
 from ebdt.runner.cache import Cache
 from ebdt.runner.graph import Graph, GraphError, describe, load_graph, parse_frames
+from ebdt.runner.report import draw_graph, write_report, written_files
 from ebdt.runner.scheduler import BACKENDS, RunError, RunResult, format_summary, run
 from ebdt.runner.types import Frames
 
@@ -28,19 +29,21 @@ DEFAULT_CACHE = ".ebdt-cache"
 
 # How `ebdt transfer` options become `--set` overrides of the packaged graph
 # `<method>.yaml`. `{}` is replaced by the option's value as YAML (JSON-quoted).
-# `--example N=PATH` (repeatable) becomes one list of paths: io.load_frames numbers a
-# frame by the last integer in its file name, so each PATH must carry its N.
+# `--example N=PATH` (repeatable) becomes one mapping {N: PATH, ...} for io.load_frames'
+# `files` parameter, so the files may have any names.
 TRANSFER_OVERRIDES: dict[str, list[str]] = {
     "source_ref": ["load_source_ref.params.path={}"],
     "source": ["load_source.params.pattern={}"],
     "target": ["load_target.params.path={}"],
     "examples": ["load_examples.params.pattern={}"],
-    "example": ["load_examples.params.pattern={}"],
+    "example": ["load_examples.params.files={}"],
     "markers": ["correspondence.node=correspondence.markers", "correspondence.params.markers={}"],
     "out": ["write.params.folder={}"],
     "format": ["write.params.format={}"],
 }
 TRANSFER_METHODS = ("dt", "ebdt", "pyun")
+MIN_EXAMPLES = 2
+"""Fewest target examples the example-based methods accept (ebdt, pyun)."""
 
 
 class UsageError(Exception):
@@ -220,6 +223,13 @@ def _run_options(
             metavar="DIR",
             help=f"output folder, ${{OUT}} in graphs (default {out_default})",
         )
+    p.add_argument(
+        "--report",
+        metavar="DIR",
+        default=None,
+        help="write a self-contained HTML report of the run to DIR/index.html"
+        + (" (default OUT/report)" if out_default == "ebdt-demo" else ""),
+    )
     p.add_argument("--explain", action="store_true", help="say why each node was recomputed")
     p.add_argument("--summary-json", metavar="PATH", help="write the run summary as JSON")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress, no summary table")
@@ -247,15 +257,28 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print("files:", file=sys.stderr)
         for line in _file_listing(files):
             print(f"  {line}", file=sys.stderr)
+    _report(result, args.report, quiet=args.quiet)
     return 0
+
+
+def _report(result: RunResult, folder: str | None, *, quiet: bool, title: str = "") -> None:
+    """Write the run's HTML report into ``folder`` (nothing when it is None)."""
+    if folder is None:
+        return
+    index = write_report(result, folder, title=title or None)
+    if not quiet:
+        print(f"report: {index}", file=sys.stderr)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     graph = load_graph("demo", args.set, out=args.out)
     result = _execute(graph, args)
+    report = args.report or str(Path(args.out) / "report")
+    _report(result, report, quiet=True, title="ebdt demo: the synthetic creature")
     print(f"demo results in {Path(args.out).resolve()}:")
     for line in _file_listing(_written(result)):
         print(f"  {line}")
+    print(f"  report: {Path(report).resolve() / 'index.html'}")
     return 0
 
 
@@ -274,11 +297,28 @@ def _file_listing(files: Sequence[str]) -> list[str]:
 
 
 def _cmd_transfer(args: argparse.Namespace) -> int:
-    method = args.method or ("ebdt" if (args.examples or args.example) else "dt")
-    if method != "dt" and not (args.examples or args.example):
-        raise UsageError(f"--method {method} needs target examples (--examples or --example)")
-    if method == "dt" and (args.examples or args.example):
-        raise UsageError("--method dt uses no examples; choose --method ebdt or pyun")
+    """``ebdt transfer``: the packaged graph of ``--method``, its paths set from options.
+
+    Everything that can be checked from the files is checked before any node runs
+    (exit status 2, one line naming the file and frame): the example-based methods need
+    at least ``MIN_EXAMPLES`` examples, each at a frame the source has (and that
+    ``--frames`` selects), each with the target's vertex count. ``--method dt`` with
+    examples is refused rather than ignoring them silently.
+    """
+    given = bool(args.examples or args.example)
+    method = args.method or ("ebdt" if given else "dt")
+    if args.example and args.examples:
+        raise UsageError("give --examples GLOB or --example N=PATH, not both")
+    if method == "dt" and given:
+        raise UsageError(
+            "--method dt uses no examples and would ignore them; "
+            "choose --method ebdt or pyun, or drop --examples/--example"
+        )
+    if method != "dt" and not given:
+        raise UsageError(
+            f"--method {method} needs at least {MIN_EXAMPLES} target examples "
+            "(--examples GLOB or --example N=PATH, repeated)"
+        )
     values: dict[str, Any] = {
         "source_ref": args.source_ref,
         "source": args.source,
@@ -288,47 +328,124 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
         "out": args.out,
         "format": args.format,
     }
-    if args.example and args.examples:
-        raise UsageError("give --examples GLOB or --example N=PATH, not both")
+    for option in ("source_ref", "source", "target", "examples", "markers", "out"):
+        if values[option] is not None:
+            values[option] = str(Path(values[option]).expanduser().absolute())
+    examples: dict[int, str] = {}
     if args.example:
-        paths = []
         for item in args.example:
             number, sep, path = item.partition("=")
-            if not sep or not number.strip().lstrip("-").isdigit() or not path:
+            if not sep or not re.fullmatch(r"\s*-?\d+\s*", number) or not path:
                 raise UsageError(f"--example expects N=PATH, got {item!r}")
-            numbers = re.findall(r"\d+", Path(path).stem)
-            if not numbers or int(numbers[-1]) != int(number):
+            if int(number) in examples:
                 raise UsageError(
-                    f"--example {item}: examples are numbered by the last integer in their "
-                    f"file name; name it like pose_{int(number):03d}{Path(path).suffix}"
+                    f"--example {item}: frame {int(number)} already has {examples[int(number)]}"
                 )
-            paths.append(str(Path(path).expanduser().absolute()))
-        values["example"] = paths
+            examples[int(number)] = str(Path(path).expanduser().absolute())
+        values["example"] = examples
+    _check_transfer(values, examples, method, _frame_selection(args))
     overrides = []
     for option, templates in TRANSFER_OVERRIDES.items():
         value = values.get(option)
         if value is None:
             continue
-        if option in ("source_ref", "source", "target", "examples", "markers", "out"):
-            value = str(Path(value).expanduser().absolute())
+        if isinstance(value, dict):  # a YAML flow mapping with integer keys
+            text = "{" + ", ".join(f"{k}: {json.dumps(v)}" for k, v in value.items()) + "}"
+        else:
+            text = json.dumps(value)
         for template in templates:
-            overrides.append(template.format(json.dumps(value)) if "{}" in template else template)
+            overrides.append(template.format(text) if "{}" in template else template)
     graph = load_graph(method, [*overrides, *args.set], out=args.out)
     result = _execute(graph, args)
+    _report(result, args.report, quiet=args.quiet, title=f"ebdt transfer --method {method}")
     print(f"{method}: results in {Path(args.out).resolve()}:")
     for line in _file_listing(_written(result)):
         print(f"  {line}")
     return 0
 
 
-def _execute(graph: Graph, args: argparse.Namespace) -> RunResult:
-    frames = None
-    if getattr(args, "frames", None):
+def _check_transfer(
+    values: Mapping[str, Any],
+    examples: Mapping[int, str],
+    method: str,
+    selection: list[int] | None,
+) -> None:
+    """Check ``ebdt transfer``'s files before running; ``UsageError`` names file and frame.
+
+    Reads the source frames' numbers (not their vertices), the target's vertex count and
+    each example's vertices.
+    """
+    from ebdt.nodes import io  # the transfer command is about meshes; the runner is not
+
+    try:
+        source = io.read_frames(values["source"], lazy=True).numbers
+    except (OSError, ValueError) as error:  # missing files, unnumbered names, bad formats
+        raise UsageError(f"--source {values['source']}: {error}") from None
+    if values["examples"] is not None:
         try:
-            text = args.frames.strip()
-            frames = parse_frames(_scalar(text) if text.startswith("[") else text)
-        except ValueError as error:
-            raise GraphError(f"--frames {args.frames}", None, str(error)) from None
+            numbered = io.frame_numbers(io.expand_paths(values["examples"]))
+        except (OSError, ValueError) as error:
+            raise UsageError(
+                f"--examples {values['examples']}: {error}; or number them explicitly "
+                "with --example N=PATH"
+            ) from None
+        examples = {n: str(p) for n, p in numbered.items()}
+    for number, path in examples.items():
+        if not Path(path).is_file():
+            raise UsageError(f"example {path} (frame {number}): file not found")
+    if method == "dt":
+        return
+    if len(examples) < MIN_EXAMPLES:
+        listed = ", ".join(f"{p} (frame {n})" for n, p in examples.items())
+        raise UsageError(
+            f"--method {method} needs at least {MIN_EXAMPLES} target examples, got "
+            f"{len(examples)}: {listed}"
+        )
+    span = _span(source)
+    for number, path in examples.items():
+        if number not in source:
+            raise UsageError(
+                f"example {path} is for frame {number}, but the source has no frame {number} "
+                f"(source frames: {span})"
+            )
+        if selection is not None and number not in selection:
+            raise UsageError(
+                f"example {path} is for frame {number}, which --frames does not select "
+                f"(selected: {_span(selection)}); key frames must be transferred"
+            )
+    try:
+        count = len(io.read_vertices(values["target"]))
+    except (OSError, ValueError) as error:
+        raise UsageError(f"target {values['target']}: {error}") from None
+    for number, path in examples.items():
+        try:
+            example = len(io.read_vertices(path))
+        except (OSError, ValueError) as error:
+            raise UsageError(f"example {path} (frame {number}): {error}") from None
+        if example != count:
+            raise UsageError(
+                f"example {path} (frame {number}) has {example} vertices, but the target "
+                f"{values['target']} has {count}"
+            )
+
+
+def _span(numbers: Sequence[int]) -> str:
+    return repr(Frames(dict.fromkeys(numbers)))[7:-1]
+
+
+def _frame_selection(args: argparse.Namespace) -> list[int] | None:
+    """The ``--frames`` selection, or None."""
+    if not getattr(args, "frames", None):
+        return None
+    try:
+        text = args.frames.strip()
+        return parse_frames(_scalar(text) if text.startswith("[") else text)
+    except ValueError as error:
+        raise GraphError(f"--frames {args.frames}", None, str(error)) from None
+
+
+def _execute(graph: Graph, args: argparse.Namespace) -> RunResult:
+    frames = _frame_selection(args)
     result = run(
         graph,
         cache=None if args.no_cache else args.cache,
@@ -360,17 +477,7 @@ def _scalar(text: str) -> Any:
 
 
 def _written(result: RunResult) -> list[str]:
-    from ebdt.runner.scheduler import _written_files
-
-    files: list[str] = []
-    for name, graph_node in result.graph.nodes.items():
-        if not graph_node.spec.sink:
-            continue
-        for port in graph_node.spec.outputs:
-            value = result.value(name, port)
-            for item in value.values() if isinstance(value, Frames) else [value]:
-                files += _written_files(item)
-    return sorted(set(files))
+    return sorted({f for files in written_files(result).values() for f in files})
 
 
 def _describe_value(value: Any) -> str:
@@ -480,52 +587,6 @@ def format_graph(graph: Graph) -> str:
     for name, wire in graph.outputs.items():
         lines.append(f"output {name} = {wire}")
     return "\n".join(lines)
-
-
-def draw_graph(graph: Graph, path: Path) -> None:
-    """Draw the DAG into a PNG: layers left to right in run order; per-frame nodes blue,
-    whole nodes grey, sinks green."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import networkx as nx
-
-    dag = graph.dag.copy()
-    layers = list(nx.topological_generations(dag))
-    for layer, names in enumerate(layers):
-        for name in names:
-            dag.nodes[name]["layer"] = layer
-    positions = nx.multipartite_layout(dag, subset_key="layer", scale=1.0)
-    tallest = max((len(names) for names in layers), default=1)
-    figure, axes = plt.subplots(figsize=(max(6.0, 2.6 * len(layers)), max(3.0, 0.9 * tallest)))
-    nx.draw_networkx_edges(
-        dag,
-        positions,
-        ax=axes,
-        edge_color="#999999",
-        arrows=True,
-        arrowsize=10,
-        node_size=2200,
-        connectionstyle="arc3,rad=0.05",
-    )
-    for name, (x, y) in positions.items():
-        spec = graph.nodes[name].spec
-        colour = "#d8f0d8" if spec.sink else "#dbe8f7" if spec.per_frame else "#eeeeee"
-        axes.text(
-            x,
-            y,
-            f"{name}\n{spec.name}",
-            ha="center",
-            va="center",
-            fontsize=7,
-            bbox={"boxstyle": "round,pad=0.4", "facecolor": colour, "edgecolor": "#666666"},
-        )
-    axes.set_axis_off()
-    figure.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
 
 
 def _cmd_cache(args: argparse.Namespace) -> int:
