@@ -151,9 +151,15 @@ def _parser() -> argparse.ArgumentParser:
         "--method",
         choices=TRANSFER_METHODS,
         default=None,
-        help="default: dt, or ebdt when examples are given",
+        help="default: dt, or ebdt when examples are given (ebdt and pyun need at least "
+        f"{MIN_EXAMPLES}; dt refuses examples rather than ignore them)",
     )
-    p.add_argument("--examples", metavar="GLOB", help="target example poses by glob")
+    p.add_argument(
+        "--examples",
+        metavar="DIR|GLOB",
+        help="target example poses: a folder or a glob of files numbered by their names "
+        "(key_012.obj is the example of source frame 12)",
+    )
     p.add_argument(
         "--example",
         action="append",
@@ -331,6 +337,8 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
     for option in ("source_ref", "source", "target", "examples", "markers", "out"):
         if values[option] is not None:
             values[option] = str(Path(values[option]).expanduser().absolute())
+    if values["examples"] is not None and Path(values["examples"]).is_dir():
+        values["examples"] = _mesh_files(Path(values["examples"]))
     examples: dict[int, str] = {}
     if args.example:
         for item in args.example:
@@ -364,6 +372,16 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
     return 0
 
 
+def _mesh_files(folder: Path) -> list[str]:
+    """The frame files (OBJ / PLY / OFF) directly in ``folder``, sorted."""
+    from ebdt.nodes.io import FRAME_SUFFIXES
+
+    files = sorted(str(p) for p in folder.iterdir() if p.suffix.lower() in FRAME_SUFFIXES)
+    if not files:
+        raise UsageError(f"--examples {folder}: no {'/'.join(FRAME_SUFFIXES)} files in it")
+    return files
+
+
 def _check_transfer(
     values: Mapping[str, Any],
     examples: Mapping[int, str],
@@ -385,9 +403,10 @@ def _check_transfer(
         try:
             numbered = io.frame_numbers(io.expand_paths(values["examples"]))
         except (OSError, ValueError) as error:
+            given = values["examples"]
+            label = given if isinstance(given, str) else str(Path(given[0]).parent)
             raise UsageError(
-                f"--examples {values['examples']}: {error}; or number them explicitly "
-                "with --example N=PATH"
+                f"--examples {label}: {error}; or number them explicitly with --example N=PATH"
             ) from None
         examples = {n: str(p) for n, p in numbered.items()}
     for number, path in examples.items():

@@ -226,7 +226,8 @@ def write_report(
             for s, c in STATE_COLOURS.items()
         )
         + "</p>",
-        '<img class="graph" src="graph.png" alt="the graph: nodes, variants, what ran">',
+        '<a href="graph.png"><img class="graph" src="graph.png" alt="the graph: nodes, variants, '
+        'what ran"></a>',
         "<h2>Summary</h2>",
         _summary_table(result.summary),
     ]

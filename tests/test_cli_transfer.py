@@ -119,7 +119,7 @@ def test_transfer_dt_ebdt_pyun_with_source_frame_numbers(data):
         "pyun",
         *base(data, "out-pyun"),
         "--examples",
-        str(data["numbered"] / "key_*.obj"),
+        str(data["numbered"]),  # a folder
         cwd=folder,
     )
     assert status == 0, err
@@ -142,7 +142,8 @@ def test_transfer_dt_ebdt_pyun_with_source_frame_numbers(data):
 def test_transfer_format_npz(data):
     folder = data["folder"]
     args = [*base(data, "out-npz"), "--format", "npz"]
-    status, _, err = cli("transfer", "--method", "dt", *args, cwd=folder)
+    args += ["--examples", str(data["numbered"] / "key_*.obj")]  # a glob
+    status, _, err = cli("transfer", *args, cwd=folder)
     assert status == 0, err
     frames = io.read_frames(folder / "out-npz" / "frames.npz", lazy=False)
     assert frames.numbers == sorted(data["truth"])
@@ -217,6 +218,16 @@ def test_example_file_problems(data):
         data, *base(data, "refused"), "--examples", "pose-*.obj", names=("pose-a.obj", "--example")
     )
     check_refused(data, *base(data, "refused"), "--example", "x=pose-a.obj", names=("N=PATH",))
+    check_refused(
+        data,
+        *base(data, "refused"),
+        "--examples",
+        str(data["folder"]),
+        names=("pose-a.obj", "--example"),
+    )
+    empty = data["folder"] / "empty"
+    empty.mkdir(exist_ok=True)
+    check_refused(data, *base(data, "refused"), "--examples", str(empty), names=("empty", "no "))
     check_refused(
         data,
         *base(data, "refused"),
