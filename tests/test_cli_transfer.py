@@ -269,8 +269,15 @@ def test_options_become_overrides(data, monkeypatch):
 
 
 def test_swapping_blend_recomputes_blend_and_descendants_only(data, tmp_path):
+    """`ebdt run graphs/ebdt.yaml` with the paths set by --set, examples as an explicit
+    mapping (io.load_frames files=): swapping the blend variant recomputes blend and
+    what depends on it; editing an example file's bytes recomputes from its loader on."""
     folder = data["folder"]
-    files = ", ".join(f"{n}: {json.dumps(str(p))}" for n, p in data["examples"].items())
+    examples = {}
+    for number, path in data["examples"].items():  # copies: this test edits one
+        examples[number] = tmp_path / f"example {number}.obj"
+        examples[number].write_bytes(path.read_bytes())
+    files = ", ".join(f"{n}: {json.dumps(str(p))}" for n, p in examples.items())
     common = [
         "run",
         str(EBDT_GRAPH),
@@ -283,14 +290,23 @@ def test_swapping_blend_recomputes_blend_and_descendants_only(data, tmp_path):
         "--backend", "sequential",
         "-q",
     ]  # fmt: skip
-    status, _, err = cli(*common, "--summary-json", tmp_path / "first.json", cwd=tmp_path)
-    assert status == 0, err
-    first = json.loads((tmp_path / "first.json").read_text())["nodes"]
+
+    def run(name: str, *more: str) -> dict[str, dict[str, float]]:
+        summary = tmp_path / f"{name}.json"
+        status, _, err = cli(*common, *more, "--summary-json", summary, cwd=tmp_path)
+        assert status == 0, err
+        return json.loads(summary.read_text())["nodes"]
+
+    first = run("first")
     assert all(s["computed"] > 0 for s in first.values())
-    swap = ["--set", "blend.node=blend.linear", "--summary-json", tmp_path / "second.json"]
-    status, _, err = cli(*common, *swap, cwd=tmp_path)
-    assert status == 0, err
-    second = json.loads((tmp_path / "second.json").read_text())["nodes"]
+    second = run("second", "--set", "blend.node=blend.linear")
     # graphs/ebdt.yaml: reconstruct reads blend, write reads reconstruct; nothing else does.
     assert {n for n, s in second.items() if s["computed"] > 0} == {"blend", "reconstruct", "write"}
     assert set(second) == set(first)
+    # Same names, other bytes: the explicit files are hashed by content.
+    number = max(examples)
+    V = io.read_obj_vertices(examples[number])
+    io.write_obj(examples[number], V * 1.01, data["target"].faces)
+    third = run("third", "--set", "blend.node=blend.linear")
+    assert third["load_examples"]["computed"] == 1
+    assert third["transfer"]["computed"] == 0 and third["blend"]["computed"] > 0
