@@ -53,6 +53,13 @@ are equal up to round-off and solver noise (0.1 % strain)."""
 REFINE_ITERATIONS = 100
 """Most rounds of ``refine_rigid`` (it stops earlier once no face moves)."""
 
+ROUND_OFF = 1e-12
+"""``merge_rigid``: relative squared misfit that counts as exactly rigid (1e-6 of the size)."""
+
+RIGID_MERGE_RATIO = 4.0
+"""``merge_rigid``: adjacent patches merge when one rigid motion leaves at most this many
+times their separate misfit (4 = the two halves of a uniformly twisting tube)."""
+
 ROTATION_TOLERANCE = 0.15
 """rotation_clusters: RMS rotation angle (radians) of a face from its cluster centre."""
 
@@ -464,6 +471,79 @@ def refine_rigid(
     return _connected(labels, pairs)
 
 
+def _sum_moments(moments: RigidMoments, a: np.ndarray, b: np.ndarray) -> RigidMoments:
+    """Moments of the unions of items ``a[k]`` and ``b[k]`` (index arrays of equal length)."""
+    return RigidMoments(
+        moments.n[a] + moments.n[b],
+        moments.Sx[a] + moments.Sx[b],
+        moments.Sxx[a] + moments.Sxx[b],
+        moments.Sy[:, a] + moments.Sy[:, b],
+        moments.Syy[:, a] + moments.Syy[:, b],
+        moments.Syx[:, a] + moments.Syx[:, b],
+    )
+
+
+def misfit(moments: RigidMoments) -> np.ndarray:
+    """Total misfit of each item under its own best rigid motion per pose (seed Eq. 3):
+    Σ over poses of Σ w |R x + t − y|², (K,) float64 in area · length²."""
+    R, t = rigid_motions(moments)
+    return rigid_residuals(R, t, moments) * moments.n
+
+
+def merge_rigid(
+    labels: np.ndarray,
+    pairs: np.ndarray,
+    moments: RigidMoments,
+    *,
+    ratio: float = RIGID_MERGE_RATIO,
+) -> np.ndarray:
+    """Merge adjacent patches that one rigid motion per pose fits nearly as well as two.
+
+    For adjacent patches A, B let E(·) be the misfit under the best rigid motion per pose
+    (seed Eq. 3, summed over the poses). Rule: refine the boundaries (``refine_rigid``),
+    then merge the adjacent pair with the smallest E(A ∪ B) / (E(A) + E(B)) if that is at
+    most ``ratio``; repeat until no pair qualifies. The default ratio 4 is what a
+    uniformly twisting or stretching tube gives for its two halves (the misfit of a
+    length-L piece grows as L³; any other split of it gives less): a split where the
+    motion changes no faster than that is not a joint, while at a joint the change is
+    concentrated and E(A ∪ B) is many times E(A) + E(B) (without bound as the parts
+    become rigid). Refining after every merge keeps a patch that has absorbed a
+    non-rigid neighbour from absorbing the next one through its inflated E. Pieces whose
+    union is rigid up to round-off (misfit below ``ROUND_OFF`` times their spread
+    Σ w |x − x̄|² per pose) merge whatever the ratio.
+
+    Parameters
+    ----------
+    labels : (F,) int64, patches 0..P-1
+    pairs : (E, 2) int64, adjacent face pairs
+    moments : RigidMoments of the F faces
+    ratio : float, dimensionless
+
+    Returns
+    -------
+    (F,) int64 labels 0..P'-1, each patch connected, boundaries refined.
+    """
+    poses = moments.Sy.shape[0]
+    while True:  # one merge per round: fewer rounds than patches
+        labels = refine_rigid(labels, pairs, moments)
+        key, _, _ = _patch_sums(labels, pairs, np.ones(len(pairs)))
+        if len(key) == 0:
+            return labels
+        patch = patch_moments(moments, labels, int(labels.max()) + 1)
+        own = misfit(patch)
+        a, b = key[:, 0], key[:, 1]
+        joined = _sum_moments(patch, a, b)
+        union = misfit(joined)
+        spread = joined.Sxx - (joined.Sx**2).sum(-1) / joined.n  # Σ w |x − x̄|²
+        excess = np.maximum(union - ROUND_OFF * poses * spread, 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            growth = np.where(excess > 0, excess / (own[a] + own[b]), 0.0)
+        best = int(np.argmin(growth))  # smallest E(A ∪ B) / (E(A) + E(B))
+        if not growth[best] <= ratio:
+            return labels
+        labels = _renumber(np.where(labels == b[best], a[best], labels))
+
+
 def _connected(labels: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     """Keep each patch's largest connected piece; the other pieces join a neighbour."""
     count = len(labels)
@@ -495,6 +575,7 @@ def segment_by_distance(
     min_faces: int = 0,
     rings: int = BOUNDARY_RINGS,
     moments: RigidMoments | None = None,
+    merge_ratio: float = RIGID_MERGE_RATIO,
 ) -> tuple[np.ndarray, dict]:
     """Near-rigid patches from the deformation distances of adjacent faces (Lee et al.).
 
@@ -504,7 +585,9 @@ def segment_by_distance(
     (front propagation over the cheapest dual edges); (4) patches smaller than
     ``min_faces`` merge into their most similar neighbour; (5) with ``moments``, the patch
     boundaries move to where the patches' rigid motions stop explaining the faces
-    (``refine_rigid``), and step (4) is repeated.
+    (``refine_rigid``), adjacent patches that one rigid motion fits nearly as well as two
+    merge one pair at a time, refined after each (``merge_rigid``), and step (4) is
+    repeated.
 
     Parameters
     ----------
@@ -525,6 +608,8 @@ def segment_by_distance(
         across a joint does not weld two parts together.
     moments : RigidMoments of the faces, optional
         Enables step (5); None = Lee et al.'s assignment by distance only.
+    merge_ratio : float
+        ``merge_rigid``'s ratio in step (5); 0 = no rigid merge.
 
     Returns
     -------
@@ -549,6 +634,8 @@ def segment_by_distance(
     merged = int(labels.max()) + 1
     if moments is not None:
         labels = refine_rigid(labels, pairs, moments)
+        if merge_ratio > 0:
+            labels = merge_rigid(labels, pairs, moments, ratio=merge_ratio)
         labels = _merge_small(labels, pairs, distance, smallest)  # a patch may have shrunk
     info = {
         "threshold": used,
@@ -558,13 +645,14 @@ def segment_by_distance(
         "core_patches": cores,
         "merged_patches": merged,
         "rigid_refinement": moments is not None,
+        "merge_ratio": float(merge_ratio) if moments is not None else 0.0,
         "patches": int(labels.max()) + 1,
         "max_distance": float(per_face.max()) if per_face.size else 0.0,
     }
     return labels, info
 
 
-@node("segmentation.deformation_distance", version=2)
+@node("segmentation.deformation_distance", version=3)
 def deformation_distance(
     target: Mesh,
     transferred: Frames[Vertices],
@@ -577,6 +665,9 @@ def deformation_distance(
         BOUNDARY_RINGS
     ),
     refine: Annotated[bool, "move boundaries to where the patches' rigid motions fit"] = True,
+    merge_ratio: Annotated[
+        float, "merge neighbours if one rigid motion leaves <= this x their misfit; 0 = off"
+    ] = RIGID_MERGE_RATIO,
 ) -> Segmentation:
     """Near-rigid patches by deformation distance (seed §5.1, Lee, Wang & Chen 2006).
 
@@ -600,7 +691,10 @@ def deformation_distance(
     rings : int
         Face rings added around the boundary candidates (closes one-face bridges).
     refine : bool
-        Rigid-motion refinement of the boundaries (False = Lee et al. as published).
+        Rigid-motion refinement and merge (False = Lee et al. as published).
+    merge_ratio : float
+        Rigid merge ratio (dimensionless; 4 = two halves of a uniformly twisting tube);
+        0 = refinement without merging.
 
     Returns
     -------
@@ -623,6 +717,7 @@ def deformation_distance(
         min_faces=min_faces,
         rings=rings,
         moments=moments,
+        merge_ratio=merge_ratio,
     )
     info["method"] = "segmentation.deformation_distance"
     info["frames"] = len(transferred)
@@ -714,7 +809,7 @@ def agglomerate(
     return _renumber(labels)
 
 
-@node("segmentation.rotation_clusters", version=2)
+@node("segmentation.rotation_clusters", version=3)
 def rotation_clusters(
     target: Mesh,
     transferred: Frames[Vertices],
@@ -724,6 +819,9 @@ def rotation_clusters(
     ),
     min_faces: Annotated[int, "smaller patches merge into a neighbour; 0 = 1% of faces"] = 0,
     refine: Annotated[bool, "move boundaries to where the patches' rigid motions fit"] = True,
+    merge_ratio: Annotated[
+        float, "merge neighbours if one rigid motion leaves <= this x their misfit; 0 = off"
+    ] = RIGID_MERGE_RATIO,
 ) -> Segmentation:
     """Patches of faces that rotate alike over all poses, made connected.
 
@@ -733,7 +831,9 @@ def rotation_clusters(
     rotation deviation stays within ``tolerance``; groups smaller than ``min_faces``
     merge into the neighbour whose mean rotation sequence is closest; then, with
     ``refine``, the boundaries move to where the patches' rigid motions per pose (seed
-    Eq. 3) fit the faces best (``refine_rigid``) and patches that became too small merge.
+    Eq. 3) fit the faces best (``refine_rigid``), adjacent patches that one rigid motion
+    fits nearly as well as two merge one pair at a time, refined after each
+    (``merge_rigid``), and patches that became too small merge.
 
     Parameters
     ----------
@@ -741,7 +841,8 @@ def rotation_clusters(
     transferred : Frames[Vertices], each (V, 3)
     tolerance : float, radians
     min_faces : int, 0 = 1 % of the face count
-    refine : bool, rigid-motion refinement of the boundaries
+    refine : bool, rigid-motion refinement and merge of the patches
+    merge_ratio : float, ``merge_rigid``'s ratio (dimensionless); 0 = no rigid merge
 
     Returns
     -------
@@ -759,11 +860,14 @@ def rotation_clusters(
     if refine:
         moments = face_moments(target.vertices, _poses(transferred, len(target.vertices)), F)
         labels = refine_rigid(labels, pairs, moments)
+        if merge_ratio > 0:
+            labels = merge_rigid(labels, pairs, moments, ratio=merge_ratio)
         labels = _merge_small(labels, pairs, cost, smallest)  # a patch may have shrunk
     info = {
         "method": "segmentation.rotation_clusters",
         "merged_patches": merged,
         "rigid_refinement": bool(refine),
+        "merge_ratio": float(merge_ratio) if refine else 0.0,
         "clusters": clusters,
         "patches": int(labels.max()) + 1 if labels.size else 0,
         "min_faces": smallest,

@@ -149,7 +149,7 @@ def test_creature_segmentation_follows_the_parts(seed):
     # Segmentation input as in the pipeline: plain deformation transfer of the source
     # animation onto the target. The transferred limbs are far from rigid (the source's
     # muscle bulge and wrist twist, smooth skinning at the joints); the rigid-motion
-    # refinement of the boundaries brings ARI from ~0.83 (Lee et al. alone) to > 0.9.
+    # refinement and merge bring ARI from ~0.83 (Lee et al. alone) to ~0.96.
     from ebdt.nodes.synthetic import creature
     from ebdt.nodes.transfer import DeformationTransfer
 
@@ -158,7 +158,7 @@ def test_creature_segmentation_follows_the_parts(seed):
     poses = Frames({k: transfer.transfer(c.source[k]) for k in c.source.numbers})
     by_distance = seg.deformation_distance(c.target, poses)
     assert adjusted_rand_score(c.labels, by_distance.labels) >= 0.9
-    assert 12 <= by_distance.count <= 18
+    assert 12 <= by_distance.count <= 14
     if seed == 0:
         by_rotation = seg.rotation_clusters(c.target, poses)
         assert adjusted_rand_score(c.labels, by_rotation.labels) >= 0.9
@@ -252,6 +252,26 @@ def test_rigid_refinement_recovers_a_bulging_twisting_chain(chain):
     assert refined.count == 4
     assert adjusted_rand_score(truth, refined.labels) >= 0.9
     assert adjusted_rand_score(truth, plain.labels) < 0.8  # the case is not trivial
+    # rotation clusters split the twisting segment; the rigid merge joins the pieces
+    # while the three real joints survive
+    clusters = seg.rotation_clusters(mesh, poses)
+    assert clusters.count == 4 and clusters.adjacency.number_of_edges() == 3
+    assert adjusted_rand_score(truth, clusters.labels) >= 0.9
+    assert seg.rotation_clusters(mesh, poses, merge_ratio=0.0).count > 4
+
+
+def test_merge_rigid_joins_rigid_pieces_and_keeps_a_joint(bent_tube):
+    mesh, poses = bent_tube
+    pairs = seg.face_adjacency(mesh.faces)
+    halves = truth_halves(mesh)
+    # a rigid motion of the whole tube: the halves are one rigid body (misfit round-off)
+    R, t = rotation_y(0.8), np.array([1.0, 2.0, 3.0])
+    moments = seg.face_moments(mesh.vertices, [mesh.vertices @ R.T + t], mesh.faces)
+    assert seg.merge_rigid(halves, pairs, moments).max() == 0
+    # the bent tube: a joint at z = 0, the halves stay apart
+    moments = seg.face_moments(mesh.vertices, [poses[k] for k in poses.numbers], mesh.faces)
+    kept = seg.merge_rigid(halves, pairs, moments)
+    assert kept.max() == 1 and adjusted_rand_score(halves, kept) >= 0.9
 
 
 def test_rigid_motions_from_moments_match_a_known_motion(chain):
