@@ -165,7 +165,7 @@ def _parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="N=PATH",
-        help="target example for frame N (repeatable)",
+        help="target example for source frame N, any file name (repeatable)",
     )
     p.add_argument("--markers", metavar="FILE", help="marker file: correspondence.markers")
     p.add_argument("--format", choices=("obj", "npz", "ply", "pc2", "glb"), default=None)
