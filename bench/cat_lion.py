@@ -13,6 +13,7 @@ Usage::
 
     python bench/cat_lion.py                       # defaults of correspondence.markers
     python bench/cat_lion.py --w-identity 0.001    # the paper's w_I
+    python bench/cat_lion.py --release 0 --schedule 0 1 20 300 5000   # markers pinned
     python bench/cat_lion.py --png cat_lion.png    # cat / our lion / Sumner's lion
     python bench/cat_lion.py --area-weighted 2     # + proposal: area-weighted system
 
@@ -38,6 +39,7 @@ from ebdt.nodes.evaluate import truth_error
 from ebdt.nodes.geometry import face_areas, frames, inverse_frames
 from ebdt.nodes.io import read_mesh, read_obj_vertices
 from ebdt.nodes.markers import (
+    RELEASE,
     THRESHOLD,
     W_CLOSEST,
     W_IDENTITY,
@@ -153,6 +155,7 @@ def main() -> None:
     parser.add_argument("--w-smooth", type=float, default=W_SMOOTH)
     parser.add_argument("--w-identity", type=float, default=W_IDENTITY)
     parser.add_argument("--schedule", type=float, nargs="+", default=list(W_CLOSEST))
+    parser.add_argument("--release", type=int, default=RELEASE, help="steps, markers released")
     parser.add_argument("--threshold", type=float, default=THRESHOLD, help="mean edge lengths")
     parser.add_argument("--align", default="rigid", choices=["rigid", "similarity", "none"])
     parser.add_argument("--repeats", type=int, default=5, help="timing repeats per frame")
@@ -175,7 +178,8 @@ def main() -> None:
     print(
         f"cat {len(cat.vertices)} v / {len(cat.faces)} f, lion {len(lion.vertices)} v / "
         f"{len(lion.faces)} f, {len(markers)} markers; w_S={args.w_smooth} "
-        f"w_I={args.w_identity} w_C={args.schedule} threshold={args.threshold} edges "
+        f"w_I={args.w_identity} w_C={args.schedule} release={args.release} "
+        f"threshold={args.threshold} edges "
         f"align={args.align}"
     )
 
@@ -189,6 +193,7 @@ def main() -> None:
         w_identity=args.w_identity,
         w_closest=args.schedule,
         align=args.align,
+        release=args.release,
     )
     fit_s = time.perf_counter() - start
     pairs = triangle_correspondence(Mesh(fitted, cat.faces), lion, args.threshold)

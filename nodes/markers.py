@@ -13,7 +13,9 @@ before deformation transfer can run. Sumner & Popović build it in two steps:
    E_S = Σ_{f~g adjacent} ||T_f − T_g||²_F (smoothness), E_I = Σ_f ||T_f − I||²_F
    (identity) and E_C = Σ_i ||ṽ_i − c_i||² (closeness), c_i the closest *compatible*
    point of the target surface (normals within 90°). E_C is first off, then its weight
-   grows over a few steps, each a sparse linear least-squares solve with c_i fixed.
+   grows over a few steps, each a sparse linear least-squares solve with c_i fixed. The
+   last steps release the markers (``RELEASE``): hand-placed markers are not exactly
+   consistent between the meshes, and one pinned to the end distorts the fit around it.
 2. **Pair** (``triangle_correspondence``): triangles of the fitted source and of the
    target whose centroids are close and whose normals are compatible.
 
@@ -61,8 +63,21 @@ error against his lion is 0.0083 / 0.067 of the lion's diagonal with 0.001, 0.00
 0.063 with 0.1, 0.0073 / 0.061 with 0.3, 0.0069 / 0.059 with 1, 0.0067 / 0.060 with 3
 and 0.0068 / 0.060 with 10."""
 
-W_CLOSEST = (0.0, 1.0, 20.0, 300.0, 5000.0)
-"""Default w_C schedule: markers only first, then 1 → 5000 (§5: "over four steps")."""
+W_CLOSEST = (0.0, 1.0, 20.0, 300.0, 5000.0, 5000.0)
+"""Default w_C schedule: markers only first, then 1 → 5000 (§5: "over four steps"), and
+one more step at 5000 (the first of the two ``RELEASE`` steps)."""
+
+RELEASE = 2
+"""Default number of final fitting steps solved with the markers released (free unknowns
+under E_C like every other vertex). Markers placed by hand are not exactly consistent
+between the meshes (on Sumner's cat → lion the left/right twins of a marker pair differ
+by up to 2–3 edge lengths while the lion is mirror symmetric), and a pinned inconsistent
+marker distorts the fit around it: the worst error of the transfer (frame 4, lion groin)
+is one edge from the marker "right back leg to belly". Releasing the markers once they
+have guided the fit lets the closest-point steps settle: cat → lion with the pairing at
+0.75 edges, mean / max 0.0067 / 0.060 with the markers pinned to the end (schedule
+without the extra step), 0.0063 / 0.055 releasing them for the last of those five steps,
+0.0058 / 0.051 for the last two of six (the default)."""
 
 ALIGNMENTS = ("rigid", "similarity", "none")
 ALIGN = "rigid"
@@ -73,10 +88,16 @@ cat → lion worse: mean 0.0072 against 0.0067)."""
 CANDIDATES = 12
 """Target triangles (nearest centroids) examined per closest-point query."""
 
-THRESHOLD = 0.75
-"""Default triangle-pairing radius, in mean edge lengths of the target. On cat → lion:
-mean / max error 0.0071 / 0.065 at 0 (closest pairs only), 0.0071 / 0.059 at 0.5,
-0.0067 / 0.060 at 0.75, 0.0070 / 0.058 at 1, 0.0075 / 0.054 at 1.5 (600k pairs)."""
+THRESHOLD = 1.5
+"""Default triangle-pairing radius, in mean edge lengths of the target. On cat → lion
+with the default fit (markers released for the last two steps), mean / max error
+0.0060 / 0.058 at 0.5, 0.0058 / 0.051 at 0.75, 0.0063 / 0.050 at 1, 0.0070 / 0.047 at
+1.5 (470k pairs), 0.0070 / 0.048 at 2 (960k pairs). A wider radius averages the source
+gradients over more triangles, which lowers the max (strongly deformed folds) and raises
+the mean; 1.5 is the widest before the mean grows further. With the transfer system
+weighting each target face by its area instead of its pair count (proposed for
+``ebdt.nodes.transfer``; ``bench/cat_lion.py --area-weighted 1.5``) the same pairs give
+0.0057 / 0.044."""
 
 
 class MarkerError(ValueError):
@@ -408,6 +429,7 @@ def fit_source_to_target(
     w_closest: tuple[float, ...] | list[float] = W_CLOSEST,
     align: str = ALIGN,
     candidates: int = CANDIDATES,
+    release: int = RELEASE,
     records: list[dict[str, Any]] | None = None,
 ) -> np.ndarray:
     """Deform the source reference onto the target (Sumner & Popović 2004, §5).
@@ -416,7 +438,10 @@ def fit_source_to_target(
     vertices and the 4th vertex of every source triangle, with the marker vertices pinned
     to their target vertices (hard constraints: eliminated from the unknowns). Each entry
     of ``w_closest`` is one step: closest compatible target points c_i are found for the
-    current fit, then one sparse linear least-squares solve.
+    current fit, then one sparse linear least-squares solve. The last ``release`` steps
+    are solved with the markers released: their vertices become unknowns under E_C like
+    the others, so a marker placed slightly inconsistently on the two meshes no longer
+    pinches the fit around it.
 
     Parameters
     ----------
@@ -440,6 +465,9 @@ def fit_source_to_target(
         meshes are not modelled in the same orientation.
     candidates : int
         Nearest target triangles examined per closest-point query.
+    release : int
+        How many of the last steps are solved without the marker constraints (0: markers
+        pinned throughout, as published). Must leave at least one pinned step.
     records : list, optional
         If given, one dict per step is appended: ``w_closest``, ``seconds``,
         ``distance`` (mean distance to the target / L) and ``vertices`` ((V, 3) fit).
@@ -455,13 +483,24 @@ def fit_source_to_target(
         Markers malformed or out of range.
     DegenerateFaceError
         A source triangle has zero area.
+    ValueError
+        ``release`` is negative or not smaller than the number of steps.
     """
     markers = _require_markers(markers, source, target)
+    if not 0 <= release < len(w_closest):
+        raise ValueError(
+            f"release must be in 0..{len(w_closest) - 1} (steps in w_closest: "
+            f"{len(w_closest)}), got {release}"
+        )
+    if release and min(w_closest[len(w_closest) - release :]) <= 0:
+        raise ValueError(
+            "the steps with released markers need w_closest > 0 (nothing else places the "
+            f"source), got {list(w_closest[len(w_closest) - release :])}"
+        )
     F = source.faces
     V0 = align_to_markers(source.vertices, markers, target.vertices, align)
     scale = bbox_diagonal(target.vertices) or 1.0
     nv, nf = len(V0), len(F)
-    n = nv + nf
 
     # Work in units of the target diagonal: E_S and E_I are scale-free, E_C then is too.
     A = gradient_operator(V0 / scale, F, source.name)  # x -> T_f(x), Sumner & Popović Eq. 4
@@ -470,51 +509,84 @@ def fit_source_to_target(
     S = A[rows[:, 0].ravel()] - A[rows[:, 1].ravel()]  # T_f − T_g  (E_S, Eq. 11)
     identity_rhs = np.tile(np.eye(3), (nf, 1))  # T_f = I rows  (E_I, Eq. 12)
 
+    smooth_identity = (w_smooth * (S.T @ S) + w_identity * (A.T @ A)).tocsc()
+    identity_rhs = w_identity * (A.T @ identity_rhs)  # (n, 3)
     pinned = markers[:, 0]
-    free = np.ones(n, dtype=bool)
-    free[pinned] = False
     x_pinned = target.vertices[markers[:, 1]] / scale
-
-    smooth_identity = (w_smooth * (S.T @ S) + w_identity * (A.T @ A)).tocsr()
-    K_ff = smooth_identity[free][:, free].tocsc()
-    K_fp = smooth_identity[free][:, pinned]
-    rhs_base = w_identity * (A.T @ identity_rhs)[free] - K_fp @ x_pinned
-    free_vertex = free[:nv]  # which free unknowns are surface vertices (E_C applies)
+    pinned_system = _FitSystem(smooth_identity, identity_rhs, pinned, x_pinned)
+    released_system = None
     surface = TargetSurface(
         Mesh(target.vertices / scale, target.faces, target.name), candidates=candidates
     )
 
     fourth = V0[F[:, 0]] + frames(V0, F)[:, :, 2]  # v4 = v1 + n / sqrt(|n|), seed §4
     x = np.vstack([V0, fourth]) / scale
-    for w_c in w_closest:
+    for step, w_c in enumerate(w_closest):
         start = time.perf_counter()
-        K, rhs = K_ff, rhs_base
+        system = pinned_system
+        if step >= len(w_closest) - release:
+            if released_system is None:  # markers become unknowns under E_C
+                released_system = _FitSystem(
+                    smooth_identity, identity_rhs, pinned[:0], x_pinned[:0]
+                )
+            system = released_system
+        closest = weight = None
         if w_c > 0:
             # Closest compatible target points c_i for the current fit (E_C, Eq. 13).
             points = x[:nv]
-            c, found = surface.closest(points, vertex_normals(points, F))
-            weight = np.where(found, w_c, 0.0)[free_vertex]
-            diagonal = np.zeros(int(free.sum()))
-            diagonal[: len(weight)] = weight
-            K = K_ff + sp.diags(diagonal, format="csc")
-            rhs = rhs_base.copy()
-            rhs[: len(weight)] += weight[:, None] * c[free_vertex]
-        x_free = factorize(K)(rhs)  # normal equations of Eq. 14
-        x = np.empty((n, 3))
-        x[free] = x_free
-        x[pinned] = x_pinned
+            closest, found = surface.closest(points, vertex_normals(points, F))
+            weight = np.where(found, w_c, 0.0)
+        x = system.solve(weight, closest)  # normal equations of Eq. 14
         if records is not None:
             points = x[:nv]
             c, found = surface.closest(points, vertex_normals(points, F))
             records.append(
                 {
                     "w_closest": float(w_c),
+                    "markers": "pinned" if system.pinned.size else "released",
                     "seconds": time.perf_counter() - start,
                     "distance": float(np.linalg.norm(points - c, axis=1)[found].mean()),
                     "vertices": points * scale,
                 }
             )
     return x[:nv] * scale
+
+
+class _FitSystem:
+    """One fitting step's normal equations with some unknowns held (pinned) at given values.
+
+    ``K = w_S SᵀS + w_I AᵀA`` over all unknowns (vertices, then 4th vertices); the held
+    unknowns are eliminated: K_ff x_f = b_f − K_fp x_p, plus the E_C diagonal on free
+    surface vertices.
+    """
+
+    def __init__(
+        self, K: sp.csc_matrix, rhs: np.ndarray, pinned: np.ndarray, x_pinned: np.ndarray
+    ) -> None:
+        self.pinned, self.x_pinned = pinned, x_pinned  # (P,) unknown indices, (P, 3) values
+        free = np.ones(K.shape[0], dtype=bool)
+        free[pinned] = False
+        self.free = free
+        K = K.tocsr()
+        self.K_ff = K[free][:, free].tocsc()
+        self.rhs = rhs[free]
+        if pinned.size:
+            self.rhs = self.rhs - K[free][:, pinned] @ x_pinned
+
+    def solve(self, weight: np.ndarray | None, closest: np.ndarray | None) -> np.ndarray:
+        """All unknowns (n, 3) for E_C weights (V,) and closest points (V, 3), or none."""
+        K, rhs = self.K_ff, self.rhs
+        if weight is not None and closest is not None:
+            surface = self.free[: len(weight)]  # free unknowns that are surface vertices
+            diagonal = np.zeros(len(rhs))
+            diagonal[: int(surface.sum())] = weight[surface]
+            K = K + sp.diags(diagonal, format="csc")
+            rhs = rhs.copy()
+            rhs[: int(surface.sum())] += weight[surface, None] * closest[surface]
+        x = np.empty((len(self.free), 3))
+        x[self.free] = factorize(K)(rhs)
+        x[self.pinned] = self.x_pinned
+        return x
 
 
 # --------------------------------------------------------------------------- pairing (§5)
@@ -601,7 +673,7 @@ def _weights(weights: dict[str, float] | None) -> tuple[float, float]:
 
 
 @node(
-    "correspondence.markers", version=1, outputs={"correspondence": Correspondence, "fitted": Mesh}
+    "correspondence.markers", version=2, outputs={"correspondence": Correspondence, "fitted": Mesh}
 )
 def correspondence_markers(
     source: Mesh,
@@ -613,7 +685,7 @@ def correspondence_markers(
         dict[str, float] | None, "{smooth: w_S, identity: w_I}; default {smooth: 1, identity: 3}"
     ] = None,
     schedule: Annotated[
-        list[float] | None, "w_C per fitting step; default [0, 1, 20, 300, 5000]"
+        list[float] | None, "w_C per fitting step; default [0, 1, 20, 300, 5000, 5000]"
     ] = None,
     threshold: Annotated[float, "triangle pairing radius, in mean target edge lengths"] = THRESHOLD,
     align: Annotated[
@@ -623,8 +695,9 @@ def correspondence_markers(
     """Triangle correspondence from markers: fit the source onto the target, then pair.
 
     Sumner & Popović 2004 §5: the source reference is deformed towards the target with the
-    markers pinned (``fit_source_to_target``), then triangles with close centroids and
-    compatible normals are paired both ways (``triangle_correspondence``).
+    markers pinned (released for the last ``RELEASE`` steps; ``fit_source_to_target``),
+    then triangles with close centroids and compatible normals are paired both ways
+    (``triangle_correspondence``).
     """
     pairs_in = read_markers(markers, len(source.vertices), len(target.vertices), index_base)
     w_smooth, w_identity = _weights(weights)
@@ -652,7 +725,7 @@ def correspondence_markers(
 
 @node(
     "correspondence.trimesh_nricp",
-    version=1,
+    version=2,
     outputs={"correspondence": Correspondence, "fitted": Mesh},
 )
 def correspondence_trimesh_nricp(

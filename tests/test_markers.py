@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from ebdt.nodes.geometry import bbox_diagonal, edge_lengths, face_normals
 from ebdt.nodes.markers import (
+    THRESHOLD,
     MarkerError,
     TargetSurface,
     closest_points_on_triangles,
@@ -181,15 +182,17 @@ def test_fit_lies_on_the_moved_copy(moved_copy: dict) -> None:
     assert slide.mean() < 0.3 * edge and slide.max() < 1.0 * edge
 
 
-def test_pairs_overlap_on_the_moved_copy(moved_copy: dict) -> None:
+@pytest.mark.parametrize("threshold", [0.0, 0.75, THRESHOLD])
+def test_pairs_overlap_on_the_moved_copy(moved_copy: dict, threshold: float) -> None:
     source, target = moved_copy["source"], moved_copy["target"]
     fitted = Mesh(moved_copy["fitted"], source.faces)
-    pairs = triangle_correspondence(fitted, target)
+    pairs = triangle_correspondence(fitted, target, threshold)
     edge = edge_lengths(target.vertices, target.faces).mean()
     true_centroids = moved_copy["truth"][source.faces].mean(axis=1)
     target_centroids = target.vertices[target.faces].mean(axis=1)
     gap = np.linalg.norm(true_centroids[pairs[:, 0]] - target_centroids[pairs[:, 1]], axis=1)
-    assert gap.max() < 1.5 * edge
+    # within the pairing radius, plus the fit's sliding (test_fit_lies_on_the_moved_copy)
+    assert gap.max() < (threshold + 1.0) * edge
     assert np.unique(pairs[:, 0]).size == len(source.faces)  # every triangle paired
     assert np.unique(pairs[:, 1]).size == len(target.faces)
     assert len(np.unique(pairs, axis=0)) == len(pairs)  # deduplicated
@@ -209,8 +212,9 @@ def test_self_target_gives_identity() -> None:
     normals = face_normals(mesh.vertices, mesh.faces)
     edge = edge_lengths(mesh.vertices, mesh.faces).mean()
     a, b = pairs[:, 0], pairs[:, 1]
-    assert (np.linalg.norm(centroids[a] - centroids[b], axis=1) <= 1.0 * edge).all()
-    assert (np.einsum("kd,kd->k", normals[a], normals[b]) > 0.5).all()
+    assert (np.linalg.norm(centroids[a] - centroids[b], axis=1) <= THRESHOLD * edge).all()
+    # compatible normals (< 90°), and only pairs within the radius on this smooth blob
+    assert (np.einsum("kd,kd->k", normals[a], normals[b]) > 0.3).all()
 
 
 def test_fit_rejects_bad_markers() -> None:
@@ -223,12 +227,43 @@ def test_fit_rejects_bad_markers() -> None:
         fit_source_to_target(mesh, mesh, np.array([[0, 0], [1, 1], [1, 2]]))
 
 
+def test_released_markers_undo_a_misplaced_marker(moved_copy: dict) -> None:
+    # One marker moved to a target vertex ~2 edges from where it belongs. The truth is the
+    # rigid motion: no edge stretches. Pinned to the end, the misplaced marker stretches the
+    # fit around it; released for the last steps, E_S / E_I relax that stretch.
+    source, target, truth = moved_copy["source"], moved_copy["target"], moved_copy["truth"]
+    edge = edge_lengths(target.vertices, target.faces).mean()
+    markers = moved_copy["markers"].copy()
+    s = markers[3, 0]
+    offset = np.linalg.norm(target.vertices - truth[s], axis=1)
+    markers[3, 1] = np.argmin(np.abs(offset - 2.0 * edge))  # a vertex 2 edges away
+    edges = source.faces[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2)
+    near = (np.linalg.norm(truth[edges[:, 0]] - truth[s], axis=1) < 3 * edge).nonzero()[0]
+    rest = np.linalg.norm(np.subtract(*source.vertices[edges[near]].transpose(1, 0, 2)), axis=1)
+    strain = {}
+    for release in (0, 2):
+        fitted = fit_source_to_target(source, target, markers, release=release)
+        length = np.linalg.norm(np.subtract(*fitted[edges[near]].transpose(1, 0, 2)), axis=1)
+        strain[release] = np.abs(length / rest - 1).max()
+    assert strain[0] > 0.4  # the pinned, misplaced marker stretches its edges by > 40 %
+    assert strain[2] < 0.4 * strain[0]
+
+
+def test_release_needs_a_pinned_step_and_closeness() -> None:
+    mesh = blob(2, np.eye(3))
+    markers = np.column_stack([[0, 10, 20], [0, 10, 20]])
+    with pytest.raises(ValueError, match="release must be in 0..2"):
+        fit_source_to_target(mesh, mesh, markers, w_closest=(0.0, 1.0, 10.0), release=3)
+    with pytest.raises(ValueError, match="w_closest > 0"):
+        fit_source_to_target(mesh, mesh, markers, w_closest=(1.0, 0.0), release=1)
+
+
 @pytest.mark.parametrize("function", [correspondence_markers, correspondence_trimesh_nricp])
 def test_nodes_on_the_moved_copy(tmp_path: Path, moved_copy: dict, function) -> None:
     source, target = moved_copy["source"], moved_copy["target"]
     lines = "\n".join(f"{s + 1} {t + 1}" for s, t in moved_copy["markers"])
     path = write(tmp_path, "markers.txt", f"# 1-based\n{lines}\n")
-    out = function(source, target, markers=str(path), index_base=1)
+    out = function(source, target, markers=str(path), index_base=1, threshold=0.75)
     assert isinstance(out["correspondence"], Correspondence)
     pairs = out["correspondence"].pairs
     edge = edge_lengths(target.vertices, target.faces).mean()
@@ -284,3 +319,7 @@ def test_cat_to_lion_reproduces_sumner() -> None:
     )
     assert untransferred > 0.1  # the poses are far from the rest pose
     assert mean <= 0.0075, f"mean error {mean:.5f} of the lion's diagonal"
+    # Measured 0.0474 (bench/cat_lion.py); the 0.045 goal is met only with the proposed
+    # area-weighted transfer system (0.044), so this guards the current level.
+    worst = max(e[1] for e in errors)
+    assert worst <= 0.049, f"max error {worst:.4f} of the lion's diagonal"
