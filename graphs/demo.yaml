@@ -63,7 +63,7 @@ nodes:
     params: {path: "${OUT}/quality-ebdt.json"}
     inputs: {metrics: quality}
   picture_comparison:
-    node: render.comparison_truth
+    node: render.comparison
     params: {path: "${OUT}/comparison.png", columns: 4, up: z}
     inputs:
       source: creature.source

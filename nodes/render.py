@@ -674,13 +674,14 @@ def _comparison(
 _FRAMES_DOC = "frame numbers to show (default: `columns` evenly spaced frames)"
 
 
-@node("render.comparison", version=1, sink=True, outputs={"files": list[str]})
+@node("render.comparison", version=2, sink=True, outputs={"files": list[str]})
 def render_comparison(
     source: Frames[Vertices],
     source_mesh: Mesh,
     transferred: Frames[Vertices],
     result: Frames[Vertices],
     target: Mesh,
+    truth: Frames[Vertices] | None = None,
     *,
     path: Annotated[OutputPath, "output PNG"],
     frames: Annotated[list[int] | None, _FRAMES_DOC] = None,
@@ -689,38 +690,14 @@ def render_comparison(
     elevation: Annotated[float, "camera degrees above the horizon"] = 15.0,
     up: Annotated[Up, "world up axis: y or z"] = "y",
 ) -> dict[str, list[str]]:
-    """PNG: source, plain transfer and example-based result side by side (no truth row)."""
+    """PNG: source, plain transfer, example-based result (and truth, if wired) side by side."""
     rows = {
         "source": (source, source_mesh.faces),
         "deformation transfer": (transferred, target.faces),
         "example-based": (result, target.faces),
     }
-    return _comparison(rows, path, frames, columns, View(azimuth, elevation, up))
-
-
-@node("render.comparison_truth", version=1, sink=True, outputs={"files": list[str]})
-def render_comparison_truth(
-    source: Frames[Vertices],
-    source_mesh: Mesh,
-    transferred: Frames[Vertices],
-    result: Frames[Vertices],
-    target: Mesh,
-    truth: Frames[Vertices],
-    *,
-    path: Annotated[OutputPath, "output PNG"],
-    frames: Annotated[list[int] | None, _FRAMES_DOC] = None,
-    columns: Annotated[int, "number of frames shown when `frames` is not given"] = 5,
-    azimuth: Annotated[float, "camera degrees around the up axis (0 = front)"] = 35.0,
-    elevation: Annotated[float, "camera degrees above the horizon"] = 15.0,
-    up: Annotated[Up, "world up axis: y or z"] = "y",
-) -> dict[str, list[str]]:
-    """PNG: source, plain transfer, example-based result and ground truth side by side."""
-    rows = {
-        "source": (source, source_mesh.faces),
-        "deformation transfer": (transferred, target.faces),
-        "example-based": (result, target.faces),
-        "truth": (truth, target.faces),
-    }
+    if truth is not None:
+        rows["truth"] = (truth, target.faces)
     return _comparison(rows, path, frames, columns, View(azimuth, elevation, up))
 
 

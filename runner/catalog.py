@@ -25,13 +25,15 @@ def markdown_table(specs: dict[str, NodeSpec] | None = None) -> str:
     """One row per node: name, kind, input ports → output ports, parameters, summary."""
     specs = registry() if specs is None else specs
     rows = [
-        "| node | kind | inputs → outputs | parameters | what it does |",
+        "| node | kind | inputs (`?` optional) → outputs | parameters | what it does |",
         "|---|---|---|---|---|",
     ]
     for name, spec in specs.items():
         if name.split(".", 1)[0] in {"toy", "test"}:
             continue
-        inputs = ", ".join(f"{p.name}: {p.type_name}" for p in spec.inputs.values())
+        inputs = ", ".join(
+            f"{p.name}{'?' if p.optional else ''}: {p.type_name}" for p in spec.inputs.values()
+        )
         outputs = ", ".join(f"{p.name}: {p.type_name}" for p in spec.outputs.values())
         params = ", ".join(f"`{p}`" for p in spec.params) or "—"
         rows.append(

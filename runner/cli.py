@@ -561,6 +561,8 @@ def describe_node(spec: node_api.NodeSpec) -> str:
         mark = "  (one frame per call)" if port.mapped else ""
         if port.name in spec.setup_inputs:
             mark = "  (setup: once per process)"
+        if port.optional:
+            mark += "  (optional)"
         lines.append(f"    {port.name}: {port.type_name}{mark}")
     if not spec.inputs:
         lines.append("    none")

@@ -624,15 +624,8 @@ def _resolve_wire(
 
 
 def _optional_ports(spec: node_api.NodeSpec) -> set[str]:
-    """Input ports whose function parameter has a default (they may stay unwired)."""
-    optional = set()
-    for function in (spec.function, spec.setup):
-        if function is None:
-            continue
-        for parameter in inspect.signature(function).parameters.values():
-            if parameter.default is not inspect.Parameter.empty and parameter.name in spec.inputs:
-                optional.add(parameter.name)
-    return optional
+    """Input ports that may stay unwired (their function parameter has a default)."""
+    return {name for name, port in spec.inputs.items() if port.optional}
 
 
 def _check_params(

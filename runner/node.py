@@ -39,6 +39,7 @@ import importlib
 import inspect
 import os
 import pkgutil
+import types
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -77,6 +78,7 @@ class Port:
     name: str
     type: Any
     mapped: bool = False  # a per-frame input: Frames[T] in the graph, one T in the call
+    optional: bool = False  # has a default: the graph may leave it unwired
 
     @property
     def type_name(self) -> str:
@@ -270,6 +272,15 @@ def _build_spec(
     )
 
 
+def _without_none(annotation: Any) -> Any:
+    """``T`` for ``T | None`` / ``Optional[T]``; other annotations unchanged."""
+    if get_origin(annotation) in (typing.Union, types.UnionType):
+        rest = [a for a in get_args(annotation) if a is not type(None)]
+        if len(rest) == 1:
+            return rest[0]
+    return annotation
+
+
 def _signature(
     name: str, function: Callable[..., Any], *, skip_first: bool
 ) -> tuple[dict[str, Port], dict[str, Param], bool]:
@@ -283,9 +294,12 @@ def _signature(
     for p in parameters:
         annotation = hints.get(p.name, Any)
         if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD):
+            if p.default is None:  # an optional port `x: T | None = None` carries a T
+                annotation = _without_none(annotation)
             mapped = get_origin(annotation) is Frame
             port_type = Frames[get_args(annotation)[0]] if mapped else annotation  # type: ignore[misc]
-            inputs[p.name] = Port(p.name, port_type, mapped=mapped)
+            optional = p.default is not p.empty
+            inputs[p.name] = Port(p.name, port_type, mapped=mapped, optional=optional)
         elif p.kind is p.KEYWORD_ONLY:
             if p.name == FRAME_ARGUMENT and get_origin(annotation) is not Annotated:
                 wants_frame = True

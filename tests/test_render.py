@@ -200,7 +200,7 @@ def test_comparison_nodes(tmp_path):
     )
     assert out == {"files": [str(tmp_path / "c.png")]}
     assert _png(tmp_path / "c.png").shape[0] == 6 + 24 + 3 * 220 + 8
-    out = render.render_comparison_truth(
+    out = render.render_comparison(
         source, sphere, source, result, sphere, truth, path=str(tmp_path / "t.png"), frames=[2, 6]
     )
     image = _png(Path(out["files"][0]))
@@ -210,7 +210,7 @@ def test_comparison_nodes(tmp_path):
         render.render_comparison(
             source, sphere, source, result, sphere, path=str(tmp_path / "x.png"), frames=[9]
         )
-    spec = node_api.get("render.comparison_truth")
+    spec = node_api.get("render.comparison")
     assert spec.sink and list(spec.inputs)[-1] == "truth"
 
 

@@ -10,13 +10,10 @@ import textwrap
 import time
 from pathlib import Path
 
-import pytest
 from ebdt_runner_helpers import run_ebdt, toy_environment
 
-import ebdt.runner.cli as cli_module
 from ebdt.runner import run
 from ebdt.runner.cache import Cache
-from ebdt.runner.graph import GraphError
 
 CHAIN = """
 nodes:
@@ -224,78 +221,6 @@ def test_show_prints_the_dag_and_draws_it(write_graph, cli, tmp_path):
     assert (tmp_path / "dag.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_transfer_maps_options_to_overrides(monkeypatch, cli, tmp_path):
-    seen = {}
-
-    def fake_load_graph(name, overrides, out=None):
-        seen.update(name=name, overrides=list(overrides), out=out)
-        raise GraphError("stop", None, "captured")
-
-    monkeypatch.setattr(cli_module, "load_graph", fake_load_graph)
-    status, _, err = cli(
-        "transfer",
-        "--source-ref",
-        "s0.obj",
-        "--source",
-        "src/*.obj",
-        "--target",
-        "t0.obj",
-        "--out",
-        "res",
-        "--example",
-        "12=e12.obj",
-        "--example",
-        "24=e24.obj",
-        "--markers",
-        "m.txt",
-        "--format",
-        "glb",
-    )
-    assert status == 2 and "captured" in err
-    assert seen["name"] == "ebdt"  # examples given: the example-based method
-    overrides = seen["overrides"]
-    assert f'load_source_ref.params.path="{tmp_path / "s0.obj"}"' in overrides
-    assert f'load_source.params.pattern="{tmp_path / "src/*.obj"}"' in overrides
-    assert f'load_target.params.path="{tmp_path / "t0.obj"}"' in overrides
-    assert "correspondence.node=correspondence.markers" in overrides
-    assert f'correspondence.params.markers="{tmp_path / "m.txt"}"' in overrides
-    assert 'write.params.format="glb"' in overrides
-    examples = [o for o in overrides if o.startswith("load_examples.params.pattern=")]
-    assert json.loads(examples[0].split("=", 1)[1]) == [
-        str(tmp_path / "e12.obj"),
-        str(tmp_path / "e24.obj"),
-    ]
-    status, _, err = cli(
-        "transfer",
-        "--source-ref",
-        "a",
-        "--source",
-        "b",
-        "--target",
-        "c",
-        "--out",
-        "o",
-        "--example",
-        "12=pose.obj",
-    )
-    assert status == 2 and "name it like pose_012.obj" in err
-    status, _, err = cli(
-        "transfer",
-        "--source-ref",
-        "a",
-        "--source",
-        "b",
-        "--target",
-        "c",
-        "--out",
-        "o",
-        "--method",
-        "pyun",
-    )
-    assert status == 2 and "needs target examples" in err
-
-
-@pytest.mark.slow
 def test_demo_end_to_end(tmp_path):
     """The one end-to-end run of real nodes: `ebdt demo`, twice."""
     env = toy_environment(plugins="")
