@@ -32,15 +32,16 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager, suppress
 from functools import partial
 from pathlib import Path
-from typing import IO, Annotated, Any
+from typing import IO, TYPE_CHECKING, Annotated, Any
 
 import numpy as np
-import pygltflib
-import trimesh
 
 from ebdt.nodes.types import Mesh, MeshError, Metrics, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frames, InputFile, InputGlob, OutputPath
+
+if TYPE_CHECKING:  # trimesh and pygltflib are imported on use: a fast CLI start
+    import pygltflib
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".glb", ".gltf", ".stl")
 """File suffixes ``read_mesh`` accepts."""
@@ -173,6 +174,8 @@ def write_mesh(path: PathLike, mesh: Mesh) -> Path:
         return write_ply(path, mesh.vertices, mesh.faces, comment=mesh.name)
     if suffix not in MESH_SUFFIXES:
         raise ValueError(f"cannot write {path}: unknown mesh suffix (one of {MESH_SUFFIXES})")
+    import trimesh  # imported on use, like pygltflib: a fast CLI start
+
     data = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(file_type=suffix[1:])
     with atomic_write(path) as handle:
         handle.write(data if isinstance(data, bytes) else data.encode())
@@ -283,6 +286,8 @@ def write_glb(
     (``frame_NNN``) are kept in ``mesh.extras`` (``targetNames`` names Blender's shape
     keys).
     """
+    import pygltflib
+
     if interpolation not in ("STEP", "LINEAR"):
         raise ValueError(f"interpolation must be STEP or LINEAR, got {interpolation!r}")
     if not (fps > 0 and math.isfinite(fps)):
@@ -484,6 +489,8 @@ def read_mesh(path: PathLike) -> Mesh:
     MeshError : unreadable, no triangles, no vertices, or (OBJ) the vertex order of the
         file could not be kept; the message names the file.
     """
+    import trimesh
+
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"mesh file not found: {path}")
@@ -865,6 +872,8 @@ def read_glb_animation(path: PathLike) -> tuple[np.ndarray, list[np.ndarray]]:
     targets : list of (V, 3) float64, base + each morph target's POSITION displacement
         (float32 arithmetic, as a viewer computes it)
     """
+    import pygltflib
+
     gltf = pygltflib.GLTF2.load_binary(str(path))
     blob = gltf.binary_blob()
     primitive = gltf.meshes[0].primitives[0]
@@ -878,6 +887,8 @@ def read_glb_animation(path: PathLike) -> tuple[np.ndarray, list[np.ndarray]]:
 
 def read_glb_faces(path: PathLike) -> np.ndarray:
     """The (F, 3) int64 triangle indices of the first primitive of a GLB file."""
+    import pygltflib
+
     gltf = pygltflib.GLTF2.load_binary(str(path))
     indices = gltf.meshes[0].primitives[0].indices
     return _read_accessor(gltf, gltf.binary_blob(), indices).reshape(-1, 3).astype(np.int64)
@@ -885,6 +896,8 @@ def read_glb_faces(path: PathLike) -> np.ndarray:
 
 def _read_glb_frames(path: Path, lazy: bool = True) -> Frames[np.ndarray]:
     """A GLB morph animation as frames, numbered by ``mesh.extras["frames"]`` if present."""
+    import pygltflib
+
     _, targets = read_glb_animation(path)
     gltf = pygltflib.GLTF2.load_binary(str(path))
     extras = gltf.meshes[0].extras or {}
@@ -900,6 +913,8 @@ def _position(attributes: pygltflib.Attributes | Mapping[str, int]) -> int:
 
 
 def _read_accessor(gltf: pygltflib.GLTF2, blob: bytes, index: int) -> np.ndarray:
+    import pygltflib
+
     accessor = gltf.accessors[index]
     view = gltf.bufferViews[accessor.bufferView]
     dtype = {
