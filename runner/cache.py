@@ -110,7 +110,7 @@ def sub_key(key: str, *parts: Any) -> str:
 # Source code of modules and what they import
 
 
-_SOURCE_MEMO: dict[tuple[str, int, int], tuple[str, list[str]]] = {}
+_SOURCE_MEMO: dict[tuple[str, int, int], tuple[str, list[str], list[str]]] = {}
 
 
 def module_sources(modules: Iterable[str]) -> dict[str, str]:
@@ -130,13 +130,19 @@ def module_sources(modules: Iterable[str]) -> dict[str, str]:
         if origin is None:  # a namespace package or a compiled module: no source to hash
             result[name] = ""
             continue
-        source_digest, imported = _parse_module(name, origin)
+        source_digest, imported, maybe_modules = _parse_module(name, origin)
         result[name] = source_digest
         parents = _with_parents(name)[:-1]  # importing a.b.c runs a/__init__, a/b/__init__
-        for other in parents + imported:
+
+        def followed(other: str) -> bool:
             top = other.split(".")[0]
-            followed = (top in roots or top == "ebdt") and not _is_framework(other)
-            if followed and other not in result:
+            return (top in roots or top == "ebdt") and not _is_framework(other)
+
+        # `from pkg import x` imports module pkg.x if there is one; look only where we
+        # follow (finding a spec imports the parent package: never matplotlib & co.)
+        submodules = [m for m in maybe_modules if followed(m) and _origin(m) is not None]
+        for other in parents + imported + submodules:
+            if followed(other) and other not in result:
                 todo.append(other)
     return {name: value for name, value in sorted(result.items()) if value}
 
@@ -159,7 +165,8 @@ def _origin(name: str) -> str | None:
     return origin
 
 
-def _parse_module(name: str, origin: str) -> tuple[str, list[str]]:
+def _parse_module(name: str, origin: str) -> tuple[str, list[str], list[str]]:
+    """(digest of the source, modules it imports, names that may be modules it imports)."""
     stat = os.stat(origin)
     memo_key = (origin, stat.st_mtime_ns, stat.st_size)
     if memo_key in _SOURCE_MEMO:
@@ -168,6 +175,7 @@ def _parse_module(name: str, origin: str) -> tuple[str, list[str]]:
     is_package = os.path.basename(origin) == "__init__.py"
     package = name if is_package else name.rpartition(".")[0]
     imported: list[str] = []
+    maybe_modules: list[str] = []
     try:
         tree = ast.parse(source, filename=origin)
     except SyntaxError:
@@ -185,11 +193,8 @@ def _parse_module(name: str, origin: str) -> tuple[str, list[str]]:
             else:
                 base = statement.module or ""
             imported += _with_parents(base)
-            for alias in statement.names:
-                candidate = f"{base}.{alias.name}"
-                if _origin(candidate) is not None:  # `from pkg import module`
-                    imported.append(candidate)
-    result = (digest(source), list(dict.fromkeys(imported)))
+            maybe_modules += [f"{base}.{alias.name}" for alias in statement.names]
+    result = (digest(source), list(dict.fromkeys(imported)), list(dict.fromkeys(maybe_modules)))
     _SOURCE_MEMO[memo_key] = result
     return result
 
