@@ -57,6 +57,8 @@ ROUND_OFF = 1e-12
 """``merge_rigid``: relative squared misfit that counts as exactly rigid (1e-6 of the size)."""
 
 RIGID_MERGE_RATIO = 4.0
+SIDE_FACTOR = 3.0
+"""``merge_rigid``: neither patch's misfit may grow more than SIDE_FACTOR · ratio-fold."""
 """``merge_rigid``: adjacent patches merge when one rigid motion leaves at most this many
 times their separate misfit (4 = the two halves of a uniformly twisting tube)."""
 
@@ -507,10 +509,16 @@ def merge_rigid(
     length-L piece grows as L³; any other split of it gives less): a split where the
     motion changes no faster than that is not a joint, while at a joint the change is
     concentrated and E(A ∪ B) is many times E(A) + E(B) (without bound as the parts
-    become rigid). Refining after every merge keeps a patch that has absorbed a
-    non-rigid neighbour from absorbing the next one through its inflated E. Pieces whose
-    union is rigid up to round-off (misfit below ``ROUND_OFF`` times their spread
-    Σ w |x − x̄|² per pose) merge whatever the ratio.
+    become rigid). A pair qualifies only if, in addition, neither patch's own misfit grows
+    more than ``SIDE_FACTOR`` · ``ratio``-fold under the shared motion (for a uniformly
+    twisting tube: pieces up to 2 : 1 in length), so that a near-rigid part is not
+    absorbed by a non-rigid neighbour whose own misfit dwarfs the joint; refining after
+    every merge keeps a grown patch from absorbing the next neighbour through its
+    inflated E. Pieces whose union is rigid up to round-off (misfit below ``ROUND_OFF``
+    times their spread Σ w |x − x̄|² per pose) merge whatever the ratio.
+
+    The rule presumes every input patch is near-rigid on its own (e.g. rotation
+    clusters); a patch spanning a joint should be split first.
 
     Parameters
     ----------
@@ -536,8 +544,13 @@ def merge_rigid(
         union = misfit(joined)
         spread = joined.Sxx - (joined.Sx**2).sum(-1) / joined.n  # Σ w |x − x̄|²
         excess = np.maximum(union - ROUND_OFF * poses * spread, 0.0)
+        R, t = rigid_motions(joined)
         with np.errstate(divide="ignore", invalid="ignore"):
             growth = np.where(excess > 0, excess / (own[a] + own[b]), 0.0)
+            side_a = rigid_residuals(R, t, patch.take(a)) * patch.n[a] / own[a]
+            side_b = rigid_residuals(R, t, patch.take(b)) * patch.n[b] / own[b]
+        side = np.where(excess > 0, np.maximum(side_a, side_b), 0.0)
+        growth = np.where(side <= SIDE_FACTOR * ratio, growth, np.inf)
         best = int(np.argmin(growth))  # smallest E(A ∪ B) / (E(A) + E(B))
         if not growth[best] <= ratio:
             return labels
@@ -575,7 +588,7 @@ def segment_by_distance(
     min_faces: int = 0,
     rings: int = BOUNDARY_RINGS,
     moments: RigidMoments | None = None,
-    merge_ratio: float = RIGID_MERGE_RATIO,
+    merge_ratio: float = 0.0,
 ) -> tuple[np.ndarray, dict]:
     """Near-rigid patches from the deformation distances of adjacent faces (Lee et al.).
 
@@ -585,9 +598,9 @@ def segment_by_distance(
     (front propagation over the cheapest dual edges); (4) patches smaller than
     ``min_faces`` merge into their most similar neighbour; (5) with ``moments``, the patch
     boundaries move to where the patches' rigid motions stop explaining the faces
-    (``refine_rigid``), adjacent patches that one rigid motion fits nearly as well as two
-    merge one pair at a time, refined after each (``merge_rigid``), and step (4) is
-    repeated.
+    (``refine_rigid``), with ``merge_ratio`` > 0 adjacent patches that one rigid motion
+    fits nearly as well as two merge one pair at a time, refined after each
+    (``merge_rigid``), and step (4) is repeated.
 
     Parameters
     ----------
@@ -609,7 +622,8 @@ def segment_by_distance(
     moments : RigidMoments of the faces, optional
         Enables step (5); None = Lee et al.'s assignment by distance only.
     merge_ratio : float
-        ``merge_rigid``'s ratio in step (5); 0 = no rigid merge.
+        ``merge_rigid``'s ratio in step (5); 0 = no rigid merge (see
+        ``deformation_distance`` for why that is the default here).
 
     Returns
     -------
@@ -667,15 +681,22 @@ def deformation_distance(
     refine: Annotated[bool, "move boundaries to where the patches' rigid motions fit"] = True,
     merge_ratio: Annotated[
         float, "merge neighbours if one rigid motion leaves <= this x their misfit; 0 = off"
-    ] = RIGID_MERGE_RATIO,
+    ] = 0.0,
 ) -> Segmentation:
     """Near-rigid patches by deformation distance (seed §5.1, Lee, Wang & Chen 2006).
 
     Lee et al.'s steps (``segment_by_distance``): boundary candidates where the deformation
     distance is high, connected near-rigid cores, boundary faces to the most similar core,
-    small patches merged; between the last two, ``refine`` moves every boundary face to
-    the neighbouring patch whose best rigid motion per pose (seed Eq. 3) fits it best,
-    until nothing moves (``refine_rigid``).
+    small patches merged; then ``refine`` moves every boundary face to the neighbouring
+    patch whose best rigid motion per pose (seed Eq. 3) fits it best, until nothing moves
+    (``refine_rigid``), and merges the patches that became too small.
+
+    The rigid merge (``merge_rigid``) is off by default here, unlike in
+    ``rotation_clusters``: it assumes every patch is near-rigid on its own, which
+    rotation clusters are by construction, while a core of Lee et al.'s can span a joint
+    on a coarse mesh, and such a non-rigid patch makes any neighbour look cheap to absorb
+    (synthetic creature at resolution 1: ARI 0.86 without the merge, 0.2–0.55 with it; at
+    resolutions 2–3 the merge lifts it from 0.91–0.95 to 0.96).
 
     Parameters
     ----------
@@ -691,10 +712,10 @@ def deformation_distance(
     rings : int
         Face rings added around the boundary candidates (closes one-face bridges).
     refine : bool
-        Rigid-motion refinement and merge (False = Lee et al. as published).
+        Rigid-motion refinement (False = Lee et al. as published).
     merge_ratio : float
-        Rigid merge ratio (dimensionless; 4 = two halves of a uniformly twisting tube);
-        0 = refinement without merging.
+        Rigid merge ratio (dimensionless; ``RIGID_MERGE_RATIO`` = 4 = two halves of a
+        uniformly twisting tube); 0 = no rigid merge.
 
     Returns
     -------

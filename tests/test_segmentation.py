@@ -148,8 +148,9 @@ def test_creature_segmentation_follows_the_parts(seed):
     # Ground truth: the generator's part labels (dominant bone of each face, 12 parts).
     # Segmentation input as in the pipeline: plain deformation transfer of the source
     # animation onto the target. The transferred limbs are far from rigid (the source's
-    # muscle bulge and wrist twist, smooth skinning at the joints); the rigid-motion
-    # refinement and merge bring ARI from ~0.83 (Lee et al. alone) to ~0.96.
+    # muscle bulge and wrist twist, smooth skinning at the joints). The rigid-motion
+    # refinement brings Lee et al.'s ARI from ~0.83 to 0.92-0.94; rotation clusters with
+    # refinement and rigid merge reach ~0.96 with exactly the 12 parts.
     from ebdt.nodes.synthetic import creature
     from ebdt.nodes.transfer import DeformationTransfer
 
@@ -158,10 +159,11 @@ def test_creature_segmentation_follows_the_parts(seed):
     poses = Frames({k: transfer.transfer(c.source[k]) for k in c.source.numbers})
     by_distance = seg.deformation_distance(c.target, poses)
     assert adjusted_rand_score(c.labels, by_distance.labels) >= 0.9
-    assert 12 <= by_distance.count <= 14
+    assert 12 <= by_distance.count <= 16
     if seed == 0:
         by_rotation = seg.rotation_clusters(c.target, poses)
         assert adjusted_rand_score(c.labels, by_rotation.labels) >= 0.9
+        assert by_rotation.count == 12
 
 
 # -- a second articulated ground truth: a four-segment chain --------------------------
