@@ -15,12 +15,7 @@ Usage::
     python bench/cat_lion.py --w-identity 0.001    # the paper's w_I
     python bench/cat_lion.py --release 0 --schedule 0 1 20 300 5000   # markers pinned
     python bench/cat_lion.py --png cat_lion.png    # cat / our lion / Sumner's lion
-    python bench/cat_lion.py --area-weighted 2     # + proposal: area-weighted system
-
-``--area-weighted R`` adds a variant that is not ``DeformationTransfer``: our fit, pairs
-within R mean target edge lengths, and each target face weighted by its area instead of
-by its pair count n_t (Sumner's Σ over pairs), built on ``GradientSystem`` — evidence for
-a proposed change of ``ebdt.nodes.transfer``, not a second solver.
+    python bench/cat_lion.py --weighting pairs     # Sumner's literal sum over pairs
 
 Data: $EBDT_DATA/sumner, default ../shared/data/sumner beside the repository.
 """
@@ -33,10 +28,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
 
 from ebdt.nodes.evaluate import truth_error
-from ebdt.nodes.geometry import face_areas, frames, inverse_frames
 from ebdt.nodes.io import read_mesh, read_obj_vertices
 from ebdt.nodes.markers import (
     RELEASE,
@@ -49,7 +42,7 @@ from ebdt.nodes.markers import (
     read_markers,
     triangle_correspondence,
 )
-from ebdt.nodes.transfer import DeformationTransfer, GradientSystem
+from ebdt.nodes.transfer import DeformationTransfer
 from ebdt.nodes.types import Mesh
 
 FRAMES = range(1, 10)
@@ -74,10 +67,11 @@ def evaluate(
     cats: list[np.ndarray],
     lions: list[np.ndarray],
     repeats: int,
+    weighting: str = "area",
 ) -> dict:
     """Factorize, transfer every frame, time it and measure the error against Sumner's."""
     start = time.perf_counter()
-    transfer = DeformationTransfer(cat, lion, pairs)
+    transfer = DeformationTransfer(cat, lion, pairs, weighting=weighting)
     factor_s = time.perf_counter() - start
     results, seconds = [], []
     for source_V in cats:
@@ -101,55 +95,6 @@ def evaluate(
     }
 
 
-def evaluate_area_weighted(
-    cat: Mesh,
-    lion: Mesh,
-    fitted: np.ndarray,
-    threshold: float,
-    cats: list[np.ndarray],
-    lions: list[np.ndarray],
-    repeats: int,
-) -> dict:
-    """Proposal: Σ_t A_t ||Q̄_t − T_t(x)||², A_t the target face area, Q̄_t the mean Q_s.
-
-    Same pairs rule as ours (``triangle_correspondence`` at ``threshold`` mean edge
-    lengths); only the per-target-face weight differs from ``DeformationTransfer`` (n_t).
-    """
-    start = time.perf_counter()
-    pairs = triangle_correspondence(Mesh(fitted, cat.faces), lion, threshold)
-    counts = np.bincount(pairs[:, 1], minlength=len(lion.faces)).astype(np.float64)
-    system = GradientSystem(lion, face_areas(lion.vertices, lion.faces) * (counts > 0))
-    rows = np.searchsorted(system.faces, pairs[:, 1])
-    mean = sp.csr_matrix(
-        (1.0 / counts[pairs[:, 1]], (rows, pairs[:, 0])),
-        shape=(len(system.faces), len(cat.faces)),
-    )  # Q̄_t = (1/n_t) Σ_s Q_s
-    inverse = inverse_frames(cat.vertices, cat.faces)
-    factor_s = time.perf_counter() - start
-    results, seconds = [], []
-    for source_V in cats:
-        best = np.inf
-        for _ in range(repeats):
-            start = time.perf_counter()
-            Q = frames(source_V, cat.faces) @ inverse  # seed Eq. 1
-            result = system.solve((mean @ Q.reshape(-1, 9)).reshape(-1, 3, 3))
-            best = min(best, time.perf_counter() - start)
-        results.append(result)
-        seconds.append(best)
-    errors = np.array(
-        [truth_error(r, s, lion.vertices) for r, s in zip(results, lions, strict=True)]
-    )
-    return {
-        "name": f"area R={threshold:g}",
-        "factor_s": factor_s,
-        "frame_ms": 1000 * float(np.median(seconds)),
-        "mean": errors[:, 0],
-        "max": errors[:, 1],
-        "results": results,
-        "pairs": len(pairs),
-    }
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--w-smooth", type=float, default=W_SMOOTH)
@@ -162,10 +107,10 @@ def main() -> None:
     parser.add_argument("--no-trimesh", action="store_true", help="skip the trimesh variant")
     parser.add_argument("--png", type=Path, help="picture: cat / our lion / Sumner's lion")
     parser.add_argument(
-        "--area-weighted",
-        type=float,
-        metavar="R",
-        help="also the proposed area-weighted system, pairs within R mean edge lengths",
+        "--weighting",
+        choices=["area", "pairs"],
+        default="area",
+        help="target face weights of the transfer system (transfer.sumner's weighting)",
     )
     args = parser.parse_args()
 
@@ -198,7 +143,7 @@ def main() -> None:
     fit_s = time.perf_counter() - start
     pairs = triangle_correspondence(Mesh(fitted, cat.faces), lion, args.threshold)
     corr_s = time.perf_counter() - start
-    ours = evaluate("markers", cat, lion, pairs, cats, lions, args.repeats)
+    ours = evaluate("markers", cat, lion, pairs, cats, lions, args.repeats, args.weighting)
     ours.update(fit_s=fit_s, corr_s=corr_s)
     variants.append(ours)
     if not args.no_trimesh:
@@ -207,15 +152,11 @@ def main() -> None:
         fit_s = time.perf_counter() - start
         pairs_tm = triangle_correspondence(Mesh(fitted_tm, cat.faces), lion, args.threshold)
         corr_s = time.perf_counter() - start
-        theirs = evaluate("trimesh_nricp", cat, lion, pairs_tm, cats, lions, args.repeats)
+        theirs = evaluate(
+            "trimesh_nricp", cat, lion, pairs_tm, cats, lions, args.repeats, args.weighting
+        )
         theirs.update(fit_s=fit_s, corr_s=corr_s)
         variants.append(theirs)
-    if args.area_weighted is not None:
-        proposal = evaluate_area_weighted(
-            cat, lion, fitted, args.area_weighted, cats, lions, args.repeats
-        )
-        proposal.update(fit_s=ours["fit_s"], corr_s=ours["corr_s"] + proposal["factor_s"])
-        variants.append(proposal)
 
     rest = np.array([truth_error(lion.vertices, s, lion.vertices) for s in lions])
     print(f"untransferred lion (rest pose vs Sumner's): mean={rest[:, 0].mean():.4f}")

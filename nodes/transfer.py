@@ -14,14 +14,20 @@ from __future__ import annotations
 
 import importlib.util
 from collections.abc import Callable
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ebdt.nodes.correspondence import check_pairs
-from ebdt.nodes.geometry import bbox_diagonal, components, frames, inverse_frames
+from ebdt.nodes.geometry import (
+    bbox_diagonal,
+    components,
+    face_areas,
+    frames,
+    inverse_frames,
+)
 from ebdt.nodes.geometry import require_vertices as _require_vertices
 from ebdt.nodes.types import Correspondence, Mesh, MeshError, Vertices
 from ebdt.runner.node import node
@@ -37,6 +43,9 @@ class UnconstrainedVertexError(MeshError):
 # --------------------------------------------------------------------------------------
 # Sparse factorization of the SPD normal matrix: one-time work.
 # --------------------------------------------------------------------------------------
+
+WEIGHTINGS = ("area", "pairs")
+"""Target face weights of deformation transfer (``DeformationTransfer``)."""
 
 SOLVERS = ("auto", "cholespy", "splu")
 """Factorization back-ends: ``cholespy`` (CHOLMOD-based sparse Cholesky, pip wheel) or
@@ -224,21 +233,6 @@ class GradientSystem:
             raise ValueError(f"expected ({len(self.faces)}, 3, 3) targets, got {targets.shape}")
         return self.solve_normal(self._AtW @ stack_columns(targets), placement)
 
-    def combined_operator(self, averaging: sp.spmatrix) -> sp.csr_matrix:
-        """The right-hand-side operator of targets given as ``averaging @ sources``.
-
-        Parameters
-        ----------
-        averaging : (C, S) sparse
-            Row f mixes S source matrices into the target of constrained face f.
-
-        Returns
-        -------
-        (N_free, 3S) sparse: ``solve_normal(operator @ stack_columns(sources))`` equals
-        ``solve(averaging @ sources)``, with one sparse product per frame instead of two.
-        """
-        return (self._AtW @ sp.kron(averaging, sp.identity(3), format="csr")).tocsr()
-
     def solve_normal(self, rhs: np.ndarray, placement: np.ndarray | None = None) -> np.ndarray:
         """Back-substitution for a right-hand side A^T W B (N_free, 3); see ``solve``."""
         X = np.zeros((self.unknowns, 3))
@@ -285,8 +279,20 @@ class DeformationTransfer:
     naming t and Q̄_t = (1/n_t) Σ_{s:(s,t)} Q_s their mean,
     Σ_{s:(s,t)} ||Q_s − T_t||² = n_t ||Q̄_t − T_t||² + Σ_s ||Q_s − Q̄_t||²
     (expand the square; the cross term vanishes because Σ_s (Q_s − Q̄_t) = 0), and the
-    last sum does not depend on x. So the system is ``GradientSystem`` with face weights
-    n_t and targets Q̄_t; target faces with n_t = 0 drop out with their 4th vertex.
+    last sum does not depend on x. So the system is ``GradientSystem`` with targets Q̄_t
+    and face weights w_t; target faces without pairs drop out with their 4th vertex.
+
+    ``weighting`` chooses w_t:
+
+    - ``"area"`` (default): w_t = area of t / mean area, the discretization of the
+      surface integral ∫ ||T − Q̄||² dA over the target. The result does not depend on how
+      densely the correspondence covers a region of the target (on Sumner's cat → lion
+      it reproduces his lion-0k closer: mean 0.0057 vs 0.0070 of the bbox diagonal, max
+      0.044 vs 0.047; ``bench/cat_lion.py``);
+    - ``"pairs"``: w_t = n_t, Sumner & Popović's sum over pairs literally.
+
+    Both agree when every target face has one pair and all faces have one area, and
+    both are exact where an exact solution exists (a target equal to the source).
 
     The global translation is free; it is fixed by ``anchor``:
 
@@ -308,6 +314,8 @@ class DeformationTransfer:
         (source face, target face) rows; ``None`` = identity (needs equal face counts).
     anchor : str
         See above.
+    weighting : {"area", "pairs"}
+        See above.
     solver : {"auto", "cholespy", "splu"}
 
     Raises
@@ -322,21 +330,28 @@ class DeformationTransfer:
         pairs: np.ndarray | None = None,
         anchor: str = "centroid",
         *,
+        weighting: str = "area",
         solver: str = "auto",
     ) -> None:
+        if weighting not in WEIGHTINGS:
+            raise ValueError(f"unknown weighting {weighting!r}; choose one of {WEIGHTINGS}")
         self.source_ref, self.target = source_ref, target
         self.anchor, self._anchor_vertex = _parse_anchor(anchor, len(target.vertices))
         pairs = check_pairs(pairs, len(source_ref.faces), len(target.faces))
-        # 1. per target face: pair count n_t (the weight) and the averaging of its sources
+        # 1. per target face: pair count n_t, the weight w_t, the averaging of its sources
         counts = np.bincount(pairs[:, 1], minlength=len(target.faces)).astype(np.float64)
-        self.system = GradientSystem(target, counts, solver=solver)
+        if weighting == "area":
+            areas = face_areas(target.vertices, target.faces)
+            weights = np.where(counts > 0, areas / areas.mean(), 0.0)
+        else:
+            weights = counts
+        self.system = GradientSystem(target, weights, solver=solver)
         self.source_faces, source_column = np.unique(pairs[:, 0], return_inverse=True)
         target_row = np.searchsorted(self.system.faces, pairs[:, 1])
-        mean = sp.csr_matrix(
+        self._mean = sp.csr_matrix(
             (1.0 / counts[pairs[:, 1]], (target_row, source_column.ravel())),
             shape=(len(self.system.faces), len(self.source_faces)),
         )  # Qbar_t = (1/n_t) sum_s Q_s
-        self._rhs = self.system.combined_operator(mean)
         # 2. inverse reference frames of the source faces that are needed (seed Eq. 1)
         self._source_inverse = inverse_frames(
             source_ref.vertices,
@@ -387,9 +402,10 @@ class DeformationTransfer:
         return self._place(self._solve_sources(Q[self.source_faces]), np.asarray(displacement))
 
     def _solve_sources(self, Q_needed: np.ndarray) -> np.ndarray:
-        # RHS = A^T W (mean of the paired Q_s per target face); each component's centroid
-        # stays at its reference centroid
-        return self.system.solve_normal(self._rhs @ stack_columns(Q_needed))
+        # targets = mean of the paired Q_s per target face (one sparse product); each
+        # component's centroid stays at its reference centroid
+        Q_mean = (self._mean @ Q_needed.reshape(len(Q_needed), 9)).reshape(-1, 3, 3)
+        return self.system.solve(Q_mean)
 
     def _place(self, X: np.ndarray, source_displacement: np.ndarray) -> np.ndarray:
         if self.anchor == "centroid":
@@ -408,12 +424,17 @@ def _sumner_setup(
     anchor: Annotated[
         str, "translation: 'centroid' (follows the source, scaled), 'vertex:<i>' or 'none'"
     ] = "centroid",
+    weighting: Annotated[
+        Literal["area", "pairs"], "target face weights: 'area' (surface integral) or 'pairs'"
+    ] = "area",
     solver: Annotated[str, "sparse factorization: 'auto', 'cholespy' or 'splu'"] = "auto",
 ) -> DeformationTransfer:
-    return DeformationTransfer(source_ref, target, correspondence.pairs, anchor, solver=solver)
+    return DeformationTransfer(
+        source_ref, target, correspondence.pairs, anchor, weighting=weighting, solver=solver
+    )
 
 
-@node("transfer.sumner", version=1, setup=_sumner_setup)
+@node("transfer.sumner", version=2, setup=_sumner_setup)
 def transfer_sumner(
     transfer: DeformationTransfer, source: Frame[Vertices], *, frame: int
 ) -> Vertices:

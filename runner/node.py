@@ -134,9 +134,9 @@ class NodeSpec:
         if self.setup is None:
             return None
         return self.setup(
-            **{n: inputs[n] for n in self.setup_inputs},
-            **{n: params[n] for n in self.setup_params},
-        )
+            **{n: inputs[n] for n in self.setup_inputs if n in inputs},
+            **{n: params[n] for n in self.setup_params if n in params},
+        )  # a parameter left out takes its default (handy when calling nodes by hand)
 
     def run_frame(
         self, state: Any, inputs: Mapping[str, Any], params: Mapping[str, Any], frame: int

@@ -319,7 +319,5 @@ def test_cat_to_lion_reproduces_sumner() -> None:
     )
     assert untransferred > 0.1  # the poses are far from the rest pose
     assert mean <= 0.0075, f"mean error {mean:.5f} of the lion's diagonal"
-    # Measured 0.0474 (bench/cat_lion.py); the 0.045 goal is met only with the proposed
-    # area-weighted transfer system (0.044), so this guards the current level.
-    worst = max(e[1] for e in errors)
-    assert worst <= 0.049, f"max error {worst:.4f} of the lion's diagonal"
+    worst = max(e[1] for e in errors)  # measured 0.0438 (bench/cat_lion.py)
+    assert worst <= 0.045, f"max error {worst:.4f} of the lion's diagonal"

@@ -239,3 +239,30 @@ def test_disconnected_target_keeps_each_part_in_place() -> None:
         P = V[part]
         expected = (P - P.mean(axis=0)) @ R.T + P.mean(axis=0)
         assert relative_error(result[part], expected) <= 1e-8
+
+
+def test_area_weighting_ignores_how_densely_pairs_cover_the_target(
+    capsule: Mesh, other_target: Mesh
+) -> None:
+    # Source faces paired three times with half the target faces: a denser cover there.
+    # The least-squares problem per target face is the same (mean of identical Q), so
+    # the area-weighted result equals the one-pair-per-face result; Sumner's literal
+    # sum over pairs weights the densely covered half three times and moves away from it.
+    frame = smooth_deformation(capsule.vertices)
+    faces = np.arange(len(capsule.faces))
+    single = np.column_stack([faces, faces])
+    dense = np.vstack([single, single[::2], single[::2]])
+    reference = DeformationTransfer(capsule, other_target, single).transfer(frame)
+    area = DeformationTransfer(capsule, other_target, dense, weighting="area").transfer(frame)
+    pairs = DeformationTransfer(capsule, other_target, dense, weighting="pairs").transfer(frame)
+    assert relative_error(area, reference) <= 1e-10
+    assert relative_error(pairs, reference) > 1e-4
+
+
+def test_both_weightings_are_exact_when_the_target_is_the_source(capsule: Mesh) -> None:
+    frame = smooth_deformation(capsule.vertices)
+    for weighting in ("area", "pairs"):
+        result = DeformationTransfer(capsule, capsule, weighting=weighting).transfer(frame)
+        assert relative_error(result, frame) <= 1e-8
+    with pytest.raises(ValueError, match="unknown weighting"):
+        DeformationTransfer(capsule, capsule, weighting="volume")
