@@ -3,17 +3,18 @@
 The refined gradients G_f of a frame are made consistent by the least-squares problem
 min_x Σ_f ||T_f(x) − G_f||²_F over the target's vertices (and 4th vertices), T_f(x) the
 gradient of face f from the target reference to x — the same system as deformation
-transfer with unit weights (``ebdt.nodes.transfer.GradientSystem``), factorized once.
+transfer (``ebdt.nodes.transfer.GradientSystem``), with the same face weighting (area by
+default: Σ_f A_f ||T_f(x) − G_f||², the discretized surface integral), factorized once.
 """
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 
 from ebdt.nodes.geometry import require_vertices
-from ebdt.nodes.transfer import GradientSystem
+from ebdt.nodes.transfer import GradientSystem, face_weights
 from ebdt.nodes.types import Gradients, Mesh, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frame
@@ -27,6 +28,8 @@ class GradientSolver:
     target : Mesh
         The target reference: gradients are relative to it; no degenerate face, no
         unreferenced vertex.
+    weighting : {"area", "pairs"}
+        Face weights (``ebdt.nodes.transfer.face_weights``; "pairs" = unit weights here).
     solver : {"auto", "cholespy", "splu"}
         Factorization back-end (``ebdt.nodes.transfer.factorize``).
 
@@ -35,9 +38,9 @@ class GradientSolver:
     DegenerateFaceError, UnconstrainedVertexError
     """
 
-    def __init__(self, target: Mesh, *, solver: str = "auto") -> None:
+    def __init__(self, target: Mesh, *, weighting: str = "area", solver: str = "auto") -> None:
         self.target = target
-        self.system = GradientSystem(target, solver=solver)
+        self.system = GradientSystem(target, face_weights(target, weighting), solver=solver)
 
     def solve(
         self, G: np.ndarray, placement: np.ndarray | None = None, where: str = "gradients"
@@ -73,12 +76,15 @@ class GradientSolver:
 def _poisson_setup(
     target: Mesh,
     *,
+    weighting: Annotated[
+        Literal["area", "pairs"], "face weights: 'area' (surface integral) or 'pairs' (unit)"
+    ] = "area",
     solver: Annotated[str, "sparse factorization: 'auto', 'cholespy' or 'splu'"] = "auto",
 ) -> GradientSolver:
-    return GradientSolver(target, solver=solver)
+    return GradientSolver(target, weighting=weighting, solver=solver)
 
 
-@node("reconstruct.poisson", version=1, setup=_poisson_setup)
+@node("reconstruct.poisson", version=2, setup=_poisson_setup)
 def reconstruct_poisson(
     solver: GradientSolver,
     gradients: Frame[Gradients],

@@ -244,6 +244,31 @@ class GradientSystem:
         return X + (goal - self.component_centroids(X))[self.labels]
 
 
+def face_weights(mesh: Mesh, weighting: str, counts: np.ndarray | None = None) -> np.ndarray:
+    """Per-face weights w_f of the gradient system (see ``DeformationTransfer``).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    weighting : {"area", "pairs"}
+        ``"area"``: area / mean area (the discretized surface integral); ``"pairs"``: the
+        number of correspondence pairs of each face (1 each without ``counts``).
+    counts : (F,) float64, optional
+        Pairs per face; faces with none get weight 0 either way.
+
+    Returns
+    -------
+    (F,) float64 ≥ 0
+    """
+    if weighting not in WEIGHTINGS:
+        raise ValueError(f"unknown weighting {weighting!r}; choose one of {WEIGHTINGS}")
+    counts = np.ones(len(mesh.faces)) if counts is None else np.asarray(counts, np.float64)
+    if weighting == "pairs":
+        return counts
+    areas = face_areas(mesh.vertices, mesh.faces)
+    return np.where(counts > 0, areas / areas.mean(), 0.0)
+
+
 def stack_columns(M: np.ndarray) -> np.ndarray:
     """(K, 3, 3) -> (3K, 3) with row 3k + c = column c of M_k (the system's RHS layout)."""
     return M.transpose(0, 2, 1).reshape(-1, 3)  # B[3k + c, r] = M_k[r, c]
@@ -333,19 +358,12 @@ class DeformationTransfer:
         weighting: str = "area",
         solver: str = "auto",
     ) -> None:
-        if weighting not in WEIGHTINGS:
-            raise ValueError(f"unknown weighting {weighting!r}; choose one of {WEIGHTINGS}")
         self.source_ref, self.target = source_ref, target
         self.anchor, self._anchor_vertex = _parse_anchor(anchor, len(target.vertices))
         pairs = check_pairs(pairs, len(source_ref.faces), len(target.faces))
         # 1. per target face: pair count n_t, the weight w_t, the averaging of its sources
         counts = np.bincount(pairs[:, 1], minlength=len(target.faces)).astype(np.float64)
-        if weighting == "area":
-            areas = face_areas(target.vertices, target.faces)
-            weights = np.where(counts > 0, areas / areas.mean(), 0.0)
-        else:
-            weights = counts
-        self.system = GradientSystem(target, weights, solver=solver)
+        self.system = GradientSystem(target, face_weights(target, weighting, counts), solver=solver)
         self.source_faces, source_column = np.unique(pairs[:, 0], return_inverse=True)
         target_row = np.searchsorted(self.system.faces, pairs[:, 1])
         self._mean = sp.csr_matrix(
