@@ -492,6 +492,81 @@ def misfit(moments: RigidMoments) -> np.ndarray:
     return rigid_residuals(R, t, moments) * moments.n
 
 
+def _merge_growth(patch: RigidMoments, a: np.ndarray, b: np.ndarray, ratio: float) -> np.ndarray:
+    """``merge_rigid``'s test for the patch pairs (a[k], b[k]): E(A ∪ B) / (E(A) + E(B)),
+    or inf where a side's misfit would grow more than ``SIDE_FACTOR`` · ``ratio``-fold
+    under the shared motion; 0 where the union is rigid up to round-off. (K,) float64."""
+    poses = patch.Sy.shape[0]
+    own = misfit(patch)
+    joined = _sum_moments(patch, a, b)
+    R, t = rigid_motions(joined)
+    union = rigid_residuals(R, t, joined) * joined.n
+    spread = joined.Sxx - (joined.Sx**2).sum(-1) / joined.n  # Σ w |x − x̄|²
+    excess = np.maximum(union - ROUND_OFF * poses * spread, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        growth = np.where(excess > 0, excess / (own[a] + own[b]), 0.0)
+        side_a = rigid_residuals(R, t, patch.take(a)) * patch.n[a] / own[a]
+        side_b = rigid_residuals(R, t, patch.take(b)) * patch.n[b] / own[b]
+    side = np.where(excess > 0, np.maximum(side_a, side_b), 0.0)
+    return np.where(side <= SIDE_FACTOR * ratio, growth, np.inf)
+
+
+def split_rigid(
+    labels: np.ndarray,
+    pairs: np.ndarray,
+    moments: RigidMoments,
+    *,
+    ratio: float = RIGID_MERGE_RATIO,
+) -> np.ndarray:
+    """Split every patch that spans a joint: the converse of ``merge_rigid``.
+
+    Each patch is cut in two across its longest principal axis (reference face centroids
+    Sx / n, area-weighted), the cut is moved by ``refine_rigid`` inside the patch to where the two
+    pieces' rigid motions hand over, and the split is kept if ``merge_rigid`` would not
+    join the pieces again (E(P) > ``ratio`` · (E(P1) + E(P2)), or the side test fails).
+    Pieces are split again until none splits.
+
+    Parameters
+    ----------
+    labels : (F,) int64, patches 0..P-1
+    pairs : (E, 2) int64, adjacent face pairs
+    moments : RigidMoments of the F faces
+    ratio : float, dimensionless
+
+    Returns
+    -------
+    (F,) int64 labels 0..P'-1 (P' ≥ P), each patch connected.
+    """
+    labels = _renumber(labels)
+    centroid = moments.Sx / moments.n[:, None]  # reference face centroids
+    pending = list(range(int(labels.max()) + 1))
+    while pending:  # loops over patches, never over faces
+        patch = pending.pop()
+        faces = np.flatnonzero(labels == patch)
+        if len(faces) < 2:
+            continue
+        local = np.full(len(labels), -1)
+        local[faces] = np.arange(len(faces))
+        inside = (local[pairs[:, 0]] >= 0) & (local[pairs[:, 1]] >= 0)
+        sub_pairs = local[pairs[inside]]
+        sub = moments.take(faces)
+        weight = sub.n / sub.n.sum()
+        x = centroid[faces] - weight @ centroid[faces]
+        _, _, axes = np.linalg.svd(x * np.sqrt(weight)[:, None], full_matrices=False)
+        along = x @ axes[0]
+        halves = (along > np.median(along)).astype(np.int64)
+        halves = refine_rigid(halves, sub_pairs, sub)
+        if halves.max() != 1:
+            continue
+        two = patch_moments(sub, halves, 2)
+        if _merge_growth(two, np.array([0]), np.array([1]), ratio)[0] <= ratio:
+            continue  # the pieces would merge again: no joint inside
+        new = int(labels.max()) + 1
+        labels[faces[halves == 1]] = new
+        pending += [patch, new]
+    return _renumber(labels)
+
+
 def merge_rigid(
     labels: np.ndarray,
     pairs: np.ndarray,
@@ -517,8 +592,8 @@ def merge_rigid(
     inflated E. Pieces whose union is rigid up to round-off (misfit below ``ROUND_OFF``
     times their spread Σ w |x − x̄|² per pose) merge whatever the ratio.
 
-    The rule presumes every input patch is near-rigid on its own (e.g. rotation
-    clusters); a patch spanning a joint should be split first.
+    The rule presumes every input patch is near-rigid on its own (rotation clusters are;
+    a core of Lee et al.'s can span a joint on a coarse mesh): ``split_rigid`` first.
 
     Parameters
     ----------
@@ -531,26 +606,14 @@ def merge_rigid(
     -------
     (F,) int64 labels 0..P'-1, each patch connected, boundaries refined.
     """
-    poses = moments.Sy.shape[0]
     while True:  # one merge per round: fewer rounds than patches
         labels = refine_rigid(labels, pairs, moments)
         key, _, _ = _patch_sums(labels, pairs, np.ones(len(pairs)))
         if len(key) == 0:
             return labels
         patch = patch_moments(moments, labels, int(labels.max()) + 1)
-        own = misfit(patch)
         a, b = key[:, 0], key[:, 1]
-        joined = _sum_moments(patch, a, b)
-        union = misfit(joined)
-        spread = joined.Sxx - (joined.Sx**2).sum(-1) / joined.n  # Σ w |x − x̄|²
-        excess = np.maximum(union - ROUND_OFF * poses * spread, 0.0)
-        R, t = rigid_motions(joined)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            growth = np.where(excess > 0, excess / (own[a] + own[b]), 0.0)
-            side_a = rigid_residuals(R, t, patch.take(a)) * patch.n[a] / own[a]
-            side_b = rigid_residuals(R, t, patch.take(b)) * patch.n[b] / own[b]
-        side = np.where(excess > 0, np.maximum(side_a, side_b), 0.0)
-        growth = np.where(side <= SIDE_FACTOR * ratio, growth, np.inf)
+        growth = _merge_growth(patch, a, b, ratio)
         best = int(np.argmin(growth))  # smallest E(A ∪ B) / (E(A) + E(B))
         if not growth[best] <= ratio:
             return labels
@@ -588,7 +651,7 @@ def segment_by_distance(
     min_faces: int = 0,
     rings: int = BOUNDARY_RINGS,
     moments: RigidMoments | None = None,
-    merge_ratio: float = 0.0,
+    merge_ratio: float = RIGID_MERGE_RATIO,
 ) -> tuple[np.ndarray, dict]:
     """Near-rigid patches from the deformation distances of adjacent faces (Lee et al.).
 
@@ -598,9 +661,9 @@ def segment_by_distance(
     (front propagation over the cheapest dual edges); (4) patches smaller than
     ``min_faces`` merge into their most similar neighbour; (5) with ``moments``, the patch
     boundaries move to where the patches' rigid motions stop explaining the faces
-    (``refine_rigid``), with ``merge_ratio`` > 0 adjacent patches that one rigid motion
-    fits nearly as well as two merge one pair at a time, refined after each
-    (``merge_rigid``), and step (4) is repeated.
+    (``refine_rigid``), patches that span a joint split (``split_rigid``), adjacent
+    patches that one rigid motion fits nearly as well as two merge one pair at a time,
+    refined after each (``merge_rigid``), and step (4) is repeated.
 
     Parameters
     ----------
@@ -622,8 +685,7 @@ def segment_by_distance(
     moments : RigidMoments of the faces, optional
         Enables step (5); None = Lee et al.'s assignment by distance only.
     merge_ratio : float
-        ``merge_rigid``'s ratio in step (5); 0 = no rigid merge (see
-        ``deformation_distance`` for why that is the default here).
+        ``split_rigid`` / ``merge_rigid``'s ratio in step (5); 0 = neither.
 
     Returns
     -------
@@ -649,6 +711,7 @@ def segment_by_distance(
     if moments is not None:
         labels = refine_rigid(labels, pairs, moments)
         if merge_ratio > 0:
+            labels = split_rigid(labels, pairs, moments, ratio=merge_ratio)
             labels = merge_rigid(labels, pairs, moments, ratio=merge_ratio)
         labels = _merge_small(labels, pairs, distance, smallest)  # a patch may have shrunk
     info = {
@@ -666,7 +729,7 @@ def segment_by_distance(
     return labels, info
 
 
-@node("segmentation.deformation_distance", version=3)
+@node("segmentation.deformation_distance", version=4)
 def deformation_distance(
     target: Mesh,
     transferred: Frames[Vertices],
@@ -681,7 +744,7 @@ def deformation_distance(
     refine: Annotated[bool, "move boundaries to where the patches' rigid motions fit"] = True,
     merge_ratio: Annotated[
         float, "merge neighbours if one rigid motion leaves <= this x their misfit; 0 = off"
-    ] = 0.0,
+    ] = RIGID_MERGE_RATIO,
 ) -> Segmentation:
     """Near-rigid patches by deformation distance (seed §5.1, Lee, Wang & Chen 2006).
 
@@ -689,14 +752,12 @@ def deformation_distance(
     distance is high, connected near-rigid cores, boundary faces to the most similar core,
     small patches merged; then ``refine`` moves every boundary face to the neighbouring
     patch whose best rigid motion per pose (seed Eq. 3) fits it best, until nothing moves
-    (``refine_rigid``), and merges the patches that became too small.
-
-    The rigid merge (``merge_rigid``) is off by default here, unlike in
-    ``rotation_clusters``: it assumes every patch is near-rigid on its own, which
-    rotation clusters are by construction, while a core of Lee et al.'s can span a joint
-    on a coarse mesh, and such a non-rigid patch makes any neighbour look cheap to absorb
-    (synthetic creature at resolution 1: ARI 0.86 without the merge, 0.2–0.55 with it; at
-    resolutions 2–3 the merge lifts it from 0.91–0.95 to 0.96).
+    (``refine_rigid``), splits patches that span a joint (``split_rigid``), merges
+    adjacent patches that one rigid motion per pose fits within ``merge_ratio`` times
+    their separate misfit (``merge_rigid``) and merges the patches that became too small.
+    Split and merge apply one test: two pieces belong together when one rigid motion
+    leaves at most ``merge_ratio`` times their separate misfit (4 = the two halves of a
+    uniformly twisting tube; a joint concentrates the change of motion and gives more).
 
     Parameters
     ----------
@@ -712,10 +773,10 @@ def deformation_distance(
     rings : int
         Face rings added around the boundary candidates (closes one-face bridges).
     refine : bool
-        Rigid-motion refinement (False = Lee et al. as published).
+        Rigid-motion refinement, split and merge (False = Lee et al. as published).
     merge_ratio : float
-        Rigid merge ratio (dimensionless; ``RIGID_MERGE_RATIO`` = 4 = two halves of a
-        uniformly twisting tube); 0 = no rigid merge.
+        Rigid split / merge ratio (dimensionless; ``RIGID_MERGE_RATIO`` = 4 = two halves
+        of a uniformly twisting tube); 0 = refinement only.
 
     Returns
     -------
@@ -830,7 +891,7 @@ def agglomerate(
     return _renumber(labels)
 
 
-@node("segmentation.rotation_clusters", version=3)
+@node("segmentation.rotation_clusters", version=4)
 def rotation_clusters(
     target: Mesh,
     transferred: Frames[Vertices],
@@ -852,9 +913,10 @@ def rotation_clusters(
     rotation deviation stays within ``tolerance``; groups smaller than ``min_faces``
     merge into the neighbour whose mean rotation sequence is closest; then, with
     ``refine``, the boundaries move to where the patches' rigid motions per pose (seed
-    Eq. 3) fit the faces best (``refine_rigid``), adjacent patches that one rigid motion
-    fits nearly as well as two merge one pair at a time, refined after each
-    (``merge_rigid``), and patches that became too small merge.
+    Eq. 3) fit the faces best (``refine_rigid``), patches spanning a joint split
+    (``split_rigid``), adjacent patches that one rigid motion fits nearly as well as two
+    merge one pair at a time, refined after each (``merge_rigid``), and patches that
+    became too small merge.
 
     Parameters
     ----------
@@ -862,8 +924,9 @@ def rotation_clusters(
     transferred : Frames[Vertices], each (V, 3)
     tolerance : float, radians
     min_faces : int, 0 = 1 % of the face count
-    refine : bool, rigid-motion refinement and merge of the patches
-    merge_ratio : float, ``merge_rigid``'s ratio (dimensionless); 0 = no rigid merge
+    refine : bool, rigid-motion refinement, split and merge of the patches
+    merge_ratio : float, ``split_rigid`` / ``merge_rigid``'s ratio (dimensionless);
+        0 = refinement only
 
     Returns
     -------
@@ -882,6 +945,7 @@ def rotation_clusters(
         moments = face_moments(target.vertices, _poses(transferred, len(target.vertices)), F)
         labels = refine_rigid(labels, pairs, moments)
         if merge_ratio > 0:
+            labels = split_rigid(labels, pairs, moments, ratio=merge_ratio)
             labels = merge_rigid(labels, pairs, moments, ratio=merge_ratio)
         labels = _merge_small(labels, pairs, cost, smallest)  # a patch may have shrunk
     info = {

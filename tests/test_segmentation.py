@@ -148,9 +148,9 @@ def test_creature_segmentation_follows_the_parts(seed):
     # Ground truth: the generator's part labels (dominant bone of each face, 12 parts).
     # Segmentation input as in the pipeline: plain deformation transfer of the source
     # animation onto the target. The transferred limbs are far from rigid (the source's
-    # muscle bulge and wrist twist, smooth skinning at the joints). The rigid-motion
-    # refinement brings Lee et al.'s ARI from ~0.83 to 0.92-0.94; rotation clusters with
-    # refinement and rigid merge reach ~0.96 with exactly the 12 parts.
+    # muscle bulge and wrist twist, smooth skinning at the joints). Lee et al.'s steps
+    # alone reach ARI ~0.83; with the rigid refinement, split and merge ~0.97 and
+    # exactly the 12 parts (rotation clusters likewise).
     from ebdt.nodes.synthetic import creature
     from ebdt.nodes.transfer import DeformationTransfer
 
@@ -159,7 +159,7 @@ def test_creature_segmentation_follows_the_parts(seed):
     poses = Frames({k: transfer.transfer(c.source[k]) for k in c.source.numbers})
     by_distance = seg.deformation_distance(c.target, poses)
     assert adjusted_rand_score(c.labels, by_distance.labels) >= 0.9
-    assert 12 <= by_distance.count <= 16
+    assert 12 <= by_distance.count <= 13
     if seed == 0:
         by_rotation = seg.rotation_clusters(c.target, poses)
         assert adjusted_rand_score(c.labels, by_rotation.labels) >= 0.9
@@ -260,6 +260,19 @@ def test_rigid_refinement_recovers_a_bulging_twisting_chain(chain):
     assert clusters.count == 4 and clusters.adjacency.number_of_edges() == 3
     assert adjusted_rand_score(truth, clusters.labels) >= 0.9
     assert seg.rotation_clusters(mesh, poses, merge_ratio=0.0).count > 4
+
+
+def test_split_rigid_cuts_at_the_joint_only(bent_tube):
+    mesh, poses = bent_tube
+    pairs = seg.face_adjacency(mesh.faces)
+    whole = np.zeros(len(mesh.faces), dtype=np.int64)
+    moments = seg.face_moments(mesh.vertices, [poses[k] for k in poses.numbers], mesh.faces)
+    split = seg.split_rigid(whole, pairs, moments)
+    assert split.max() == 1
+    assert adjusted_rand_score(truth_halves(mesh), split) >= 0.9
+    R, t = rotation_y(0.8), np.array([1.0, 2.0, 3.0])
+    rigid = seg.face_moments(mesh.vertices, [mesh.vertices @ R.T + t], mesh.faces)
+    assert seg.split_rigid(whole, pairs, rigid).max() == 0
 
 
 def test_merge_rigid_joins_rigid_pieces_and_keeps_a_joint(bent_tube):
