@@ -7,12 +7,20 @@ faces with a large distance are boundary candidates, the low-distance regions co
 over the dual graph become patches, boundary faces join the most similar neighbouring
 patch and patches that are too small merge into their most similar neighbour.
 
+On top of either variant's patches, the rigid steps judge patches by the best rigid motion
+per pose of their vertices (seed Eq. 3, Kabsch, from area-weighted moments so that any
+union of faces is fitted without revisiting them): ``refine_rigid`` moves boundary faces
+to the neighbouring patch whose motion fits them best, ``split_rigid`` cuts patches that
+span a joint and ``merge_rigid`` joins neighbours that one rigid motion fits nearly as
+well as two (the same test both ways: E(A ∪ B) ≤ 4 (E(A) + E(B)), 4 being the two halves
+of a uniformly twisting tube).
+
 Variants: ``segmentation.deformation_distance`` (the seed), ``segmentation.rotation_clusters``
 (clusters of faces with alike rotation sequences, made connected) and
 ``segmentation.from_file`` (labels from a file).
 
-Everything is vectorized over faces and dual edges; loops run over frames, over merge
-rounds (a handful; agglomeration: tens), never over faces.
+Everything is vectorized over faces and dual edges; loops run over frames, over patches,
+over merge and refinement rounds (agglomeration: tens), never over faces.
 """
 
 from __future__ import annotations
