@@ -25,6 +25,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 import traceback
 import warnings
@@ -227,11 +228,27 @@ def _materialize(ref: Any) -> Any:
     return ref()
 
 
+_SERVING: dict[str, str | None] = {"key": None}
+_SERVING_LOCK = threading.Lock()
+
+
+def _serve(setup_key: str) -> None:
+    """Forget the setup states and broadcast values of other nodes when this process
+    starts serving another node: a process holds one node's state at a time, so a worker
+    that served transfer, blend and reconstruct does not keep three factorizations (nodes
+    run one after the other; batches of one node share its key and its state)."""
+    with _SERVING_LOCK:
+        if _SERVING["key"] != setup_key:
+            resources.clear()
+            _SERVING["key"] = setup_key
+
+
 def _run_batch(batch: _Batch) -> list[_Outcome]:
     """Run a batch of frames of one per-frame node (in a worker or in-process)."""
     outcomes: list[_Outcome] = []
     try:
         spec = batch.spec
+        _serve(batch.setup_key)
         setup_values = lambda: {p: _materialize(r) for p, r in batch.setup_inputs.items()}  # noqa: E731
         started = time.perf_counter()
         state = (
