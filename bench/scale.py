@@ -12,10 +12,19 @@ is timed, not the writing of its input files.
 
     python bench/scale.py                         # 231k faces, 50 and 500 frames (+ 7k ref)
     python bench/scale.py --faces 30000 --frames 20 100
-    python bench/scale.py --set segmentation.params.refine=false
+    python bench/scale.py --faces 30000 --refine  # the graph's segmentation, unchanged
+    python bench/scale.py --only long --timeline rss.jsonl   # one run, RSS samples kept
 
 Targets (issue #5 item 5): peak memory at the longest run <= 1.3 x the shortest; ms per
-frame within 1.5x of the small (~10k-face) mesh's figure scaled linearly by faces.
+frame within 1.5x of the small (~10k-face) mesh's figure scaled linearly by faces. The
+default size is the issue's: the creature nearest 200k faces is 231,424 faces (115,714
+vertices); the reference is the standard 7,232-face creature. The whole bench takes 8-12
+minutes on 2 cores (the 500-frame run about 6-8 of them, plus 1.5 to write its inputs).
+
+Segmentation's rigid refinement (``segmentation.params.refine``) is off by default here:
+it keeps (N, F, 13) float64 moments of every face in every pose, which grow with the
+frames (12 GB at 231k faces x 500 frames; measured at 29k faces: 446 MB at 50 frames,
+3.4 GB at 500, and 10 s -> 110 s). ``--refine`` keeps the graph's setting.
 """
 
 from __future__ import annotations
@@ -31,6 +40,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import psutil
 
@@ -81,19 +91,23 @@ def child(args: argparse.Namespace) -> None:
     prepared = time.perf_counter() - start
     sets = [f"{k}={v}" for k, v in overrides.items()] + list(args.set)
     start = time.perf_counter()
+    started = time.time()
     result = run("ebdt", overrides=sets, cache=folder / "cache", out=folder / "out", progress=False)
     seconds = time.perf_counter() - start
     written = io.read_pc2(folder / "out" / "frames.pc2")
     if len(written) != args.count:
         raise SystemExit(f"wrote {len(written)} frames, expected {args.count}")
     nodes = {s.name: round(s.seconds, 2) for s in result.summary.values()}
-    print(json.dumps({"seconds": seconds, "prepare": prepared, "nodes": nodes}), flush=True)
+    report = {"seconds": seconds, "prepare": prepared, "nodes": nodes, "started": started}
+    print(json.dumps(report), flush=True)
 
 
 # ---------------------------------------------------------------------------- parent
 
 
-def measured(resolution: int, split: str, frames: int, extra: list[str]) -> dict[str, float]:
+def measured(
+    resolution: int, split: str, frames: int, extra: list[str], timeline_file: str | None = None
+) -> dict[str, Any]:
     """Run ``child`` in a fresh process; its time and peak memory (with its workers)."""
     with tempfile.TemporaryDirectory(prefix="ebdt-scale-") as work:
         command = [sys.executable, __file__, "--child", "--work", work]
@@ -102,6 +116,7 @@ def measured(resolution: int, split: str, frames: int, extra: list[str]) -> dict
             command += ["--set", text]
         process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
         peak = {"total": 0, "largest": 0, "processes": 0}
+        timeline: list[tuple[float, list[int]]] = []  # (time.time(), RSS of each process)
         done = threading.Event()
 
         def sample() -> None:
@@ -115,6 +130,7 @@ def measured(resolution: int, split: str, frames: int, extra: list[str]) -> dict
                     peak["total"] = max(peak["total"], sum(sizes))
                     peak["largest"] = max(peak["largest"], max(sizes, default=0))
                     peak["processes"] = max(peak["processes"], len(sizes))
+                    timeline.append((round(time.time(), 2), sizes))
                 done.wait(0.1)
 
         sampler = threading.Thread(target=sample, daemon=True)
@@ -128,6 +144,10 @@ def measured(resolution: int, split: str, frames: int, extra: list[str]) -> dict
         if process.returncode != 0:
             raise SystemExit(f"run failed ({process.returncode}): {' '.join(command)}")
     report = json.loads(output.strip().splitlines()[-1])
+    report["by_node"] = peaks_by_node(report, timeline)
+    if timeline_file:
+        with open(timeline_file, "a") as handle:
+            handle.write(json.dumps({"frames": frames, "report": report, "rss": timeline}) + "\n")
     report["peak_rss_mb"] = peak["total"] / 2**20
     report["largest_mb"] = peak["largest"] / 2**20
     report["processes"] = peak["processes"]
@@ -136,12 +156,34 @@ def measured(resolution: int, split: str, frames: int, extra: list[str]) -> dict
     return report
 
 
+def peaks_by_node(report: dict[str, Any], timeline: list[tuple[float, list[int]]]) -> str:
+    """``node total/main`` peak MB while each node ran (nodes run one after the other)."""
+    starts, clock = [], report["started"]
+    for name, seconds in report["nodes"].items():
+        starts.append((name, clock))
+        clock += seconds
+    peaks: dict[str, tuple[int, int]] = {}
+    for stamp, sizes in timeline:
+        running = [name for name, start in starts if start <= stamp]
+        if running and sizes:
+            total, main = peaks.get(running[-1], (0, 0))
+            peaks[running[-1]] = (max(total, sum(sizes)), max(main, sizes[0]))
+    return " ".join(f"{n} {t / 2**20:.0f}/{m / 2**20:.0f}" for n, (t, m) in peaks.items())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--faces", type=int, default=200_000, help="about this many faces")
     parser.add_argument("--frames", type=int, nargs=2, default=[50, 500], metavar=("SHORT", "LONG"))
     parser.add_argument("--small-faces", type=int, default=10_000, help="the reference mesh")
     parser.add_argument("--set", action="append", default=[], help="graph override")
+    parser.add_argument(
+        "--refine",
+        action="store_true",
+        help="keep segmentation.params.refine=true (its moments grow with frames: see below)",
+    )
+    parser.add_argument("--timeline", help="append each run's RSS samples (JSON lines) here")
+    parser.add_argument("--only", choices=["small", "short", "long"], help="one run only")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--work", help=argparse.SUPPRESS)
     parser.add_argument("--resolution", type=int, help=argparse.SUPPRESS)
@@ -154,6 +196,12 @@ def main() -> None:
     short, long = args.frames
     load = os.getloadavg()[0]
     print(f"# {os.cpu_count()} cores, load average {load:.1f} (other work slows the figures)")
+    if not args.refine:
+        # The rigid refinement of segmentation.deformation_distance keeps (N, F, 13)
+        # float64 moments of every face in every pose (face_moments): 12 GB at 231k faces
+        # x 500 frames, and its Lloyd iterations cost N x F each (29k faces: 10 s at 50
+        # frames, 110 s and 3.1 GB at 500). Left out by default; --refine keeps it.
+        args.set.insert(0, "segmentation.params.refine=false")
     if args.set:
         print("# overrides: " + " ".join(args.set))
     runs = {}
@@ -162,17 +210,23 @@ def main() -> None:
         ("short", args.faces, short),
         ("long", args.faces, long),
     ):
+        if args.only not in (None, label):
+            continue
         resolution, split = nearest_config(faces)
-        r = measured(resolution, split, frames, args.set)
+        r = measured(resolution, split, frames, args.set, args.timeline)
         r["faces"] = faces_of(resolution, split)
         runs[label] = r
         print(
             f"faces={r['faces']} frames={frames} ms_per_frame={r['ms_per_frame']:.1f} "
             f"peak_rss_mb={r['peak_rss_mb']:.0f} (largest process {r['largest_mb']:.0f} MB of "
             f"{r['processes']}, maxrss {r['maxrss_mb']:.0f} MB; inputs written in "
-            f"{r['prepare']:.0f} s; node seconds {r['nodes']})",
+            f"{r['prepare']:.0f} s)\n  node seconds: "
+            + " ".join(f"{n} {v}" for n, v in r["nodes"].items())
+            + f"\n  peak MB while each node ran, all processes/main: {r['by_node']}",
             flush=True,
         )
+    if args.only:
+        return
     small, big = runs["small"], runs["long"]
     mem_ratio = big["peak_rss_mb"] / runs["short"]["peak_rss_mb"]
     expected = small["ms_per_frame"] * big["faces"] / small["faces"]
