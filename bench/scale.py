@@ -12,7 +12,6 @@ is timed, not the writing of its input files.
 
     python bench/scale.py                         # 231k faces, 50 and 500 frames (+ 7k ref)
     python bench/scale.py --faces 30000 --frames 20 100
-    python bench/scale.py --faces 30000 --refine  # the graph's segmentation, unchanged
     python bench/scale.py --only long --timeline rss.jsonl   # one run, RSS samples kept
 
 Targets (issue #5 item 5): peak memory at the longest run <= 1.3 x the shortest; ms per
@@ -21,10 +20,9 @@ default size is the issue's: the creature nearest 200k faces is 231,424 faces (1
 vertices); the reference is the standard 7,232-face creature. The whole bench takes 8-12
 minutes on 2 cores (the 500-frame run about 6-8 of them, plus 1.5 to write its inputs).
 
-Segmentation's rigid refinement (``segmentation.params.refine``) is off by default here:
-it keeps (N, F, 13) float64 moments of every face in every pose, which grow with the
-frames (12 GB at 231k faces x 500 frames; measured at 29k faces: 446 MB at 50 frames,
-3.4 GB at 500, and 10 s -> 110 s). ``--refine`` keeps the graph's setting.
+The graph runs with its own defaults (``--set`` changes them). Segmentation's rigid steps
+fit at most ``segmentation.params.rigid_poses`` (24) evenly spaced poses, so their
+per-face moments do not grow with the animation either.
 """
 
 from __future__ import annotations
@@ -177,11 +175,6 @@ def main() -> None:
     parser.add_argument("--frames", type=int, nargs=2, default=[50, 500], metavar=("SHORT", "LONG"))
     parser.add_argument("--small-faces", type=int, default=10_000, help="the reference mesh")
     parser.add_argument("--set", action="append", default=[], help="graph override")
-    parser.add_argument(
-        "--refine",
-        action="store_true",
-        help="keep segmentation.params.refine=true (its moments grow with frames: see below)",
-    )
     parser.add_argument("--timeline", help="append each run's RSS samples (JSON lines) here")
     parser.add_argument("--only", choices=["small", "short", "long"], help="one run only")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
@@ -196,12 +189,6 @@ def main() -> None:
     short, long = args.frames
     load = os.getloadavg()[0]
     print(f"# {os.cpu_count()} cores, load average {load:.1f} (other work slows the figures)")
-    if not args.refine:
-        # The rigid refinement of segmentation.deformation_distance keeps (N, F, 13)
-        # float64 moments of every face in every pose (face_moments): 12 GB at 231k faces
-        # x 500 frames, and its Lloyd iterations cost N x F each (29k faces: 10 s at 50
-        # frames, 110 s and 3.1 GB at 500). Left out by default; --refine keeps it.
-        args.set.insert(0, "segmentation.params.refine=false")
     if args.set:
         print("# overrides: " + " ".join(args.set))
     runs = {}

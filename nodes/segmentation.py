@@ -61,6 +61,9 @@ are equal up to round-off and solver noise (0.1 % strain)."""
 REFINE_ITERATIONS = 100
 """Most rounds of ``refine_rigid`` (it stops earlier once no face moves)."""
 
+RIGID_POSES = 24
+"""Default number of poses the rigid steps fit (``evenly_spaced``): bounded memory."""
+
 ROUND_OFF = 1e-12
 """``merge_rigid``: relative squared misfit that counts as exactly rigid (1e-6 of the size)."""
 
@@ -275,6 +278,19 @@ def _poses(transferred: Frames[Vertices], vertex_count: int) -> Iterable[np.ndar
     """The transferred poses one at a time, each checked (error names the frame)."""
     for number in transferred.numbers:
         yield require_vertices(transferred[number], vertex_count, f"transferred frame {number}")
+
+
+def evenly_spaced(numbers: list[int], count: int) -> list[int]:
+    """At most ``count`` of the frame ``numbers``, evenly spaced, first and last included.
+
+    The rigid steps keep per-face moments of every pose they use ((N, F, 13) floats), so
+    they use a bounded subset: memory stays flat however long the animation is, while
+    Lee et al.'s deformation distances still see every frame. ``count`` ≤ 0: all.
+    """
+    if count <= 0 or len(numbers) <= count:
+        return list(numbers)
+    picks = np.unique(np.linspace(0, len(numbers) - 1, count).round().astype(int))
+    return [numbers[i] for i in picks]
 
 
 # -- rigid motions of patches (seed Eq. 3) -------------------------------------------
@@ -737,7 +753,7 @@ def segment_by_distance(
     return labels, info
 
 
-@node("segmentation.deformation_distance", version=4)
+@node("segmentation.deformation_distance", version=5)
 def deformation_distance(
     target: Mesh,
     transferred: Frames[Vertices],
@@ -753,6 +769,9 @@ def deformation_distance(
     merge_ratio: Annotated[
         float, "merge neighbours if one rigid motion leaves <= this x their misfit; 0 = off"
     ] = RIGID_MERGE_RATIO,
+    rigid_poses: Annotated[
+        int, "rigid fits use at most this many poses, evenly spaced; 0 = all"
+    ] = RIGID_POSES,
 ) -> Segmentation:
     """Near-rigid patches by deformation distance (seed §5.1, Lee, Wang & Chen 2006).
 
@@ -785,6 +804,9 @@ def deformation_distance(
     merge_ratio : float
         Rigid split / merge ratio (dimensionless; ``RIGID_MERGE_RATIO`` = 4 = two halves
         of a uniformly twisting tube); 0 = refinement only.
+    rigid_poses : int
+        Poses the rigid steps fit, evenly spaced over the frames (``evenly_spaced``;
+        memory does not grow with the animation's length); 0 = all.
 
     Returns
     -------
@@ -798,7 +820,8 @@ def deformation_distance(
     )
     moments = None
     if refine:
-        moments = face_moments(target.vertices, _poses(transferred, len(target.vertices)), F)
+        subset = transferred.select(evenly_spaced(transferred.numbers, rigid_poses))
+        moments = face_moments(target.vertices, _poses(subset, len(target.vertices)), F)
     labels, info = segment_by_distance(
         distance,
         pairs,
@@ -899,7 +922,7 @@ def agglomerate(
     return _renumber(labels)
 
 
-@node("segmentation.rotation_clusters", version=4)
+@node("segmentation.rotation_clusters", version=5)
 def rotation_clusters(
     target: Mesh,
     transferred: Frames[Vertices],
@@ -912,6 +935,9 @@ def rotation_clusters(
     merge_ratio: Annotated[
         float, "merge neighbours if one rigid motion leaves <= this x their misfit; 0 = off"
     ] = RIGID_MERGE_RATIO,
+    rigid_poses: Annotated[
+        int, "rigid fits use at most this many poses, evenly spaced; 0 = all"
+    ] = RIGID_POSES,
 ) -> Segmentation:
     """Patches of faces that rotate alike over all poses, made connected.
 
@@ -935,6 +961,7 @@ def rotation_clusters(
     refine : bool, rigid-motion refinement, split and merge of the patches
     merge_ratio : float, ``split_rigid`` / ``merge_rigid``'s ratio (dimensionless);
         0 = refinement only
+    rigid_poses : int, poses the rigid steps fit, evenly spaced (``evenly_spaced``); 0 = all
 
     Returns
     -------
@@ -950,7 +977,8 @@ def rotation_clusters(
     labels = _merge_small(labels, pairs, cost, smallest)
     merged = int(labels.max()) + 1 if labels.size else 0
     if refine:
-        moments = face_moments(target.vertices, _poses(transferred, len(target.vertices)), F)
+        subset = transferred.select(evenly_spaced(transferred.numbers, rigid_poses))
+        moments = face_moments(target.vertices, _poses(subset, len(target.vertices)), F)
         labels = refine_rigid(labels, pairs, moments)
         if merge_ratio > 0:
             labels = split_rigid(labels, pairs, moments, ratio=merge_ratio)

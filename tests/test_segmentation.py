@@ -301,3 +301,15 @@ def test_rigid_motions_from_moments_match_a_known_motion(chain):
     assert np.allclose(R_fit[0, 0], R) and np.allclose(t_fit[0, 0], t)
     # misfit from moments: round-off of sums of squares (mean |x|² ≈ 1.4 here)
     assert seg.rigid_residuals(R_fit, t_fit, patch)[0] < 1e-10
+
+
+def test_rigid_steps_use_a_bounded_evenly_spaced_subset_of_poses():
+    from ebdt.nodes.segmentation import evenly_spaced
+
+    numbers = list(range(10, 510))
+    picked = evenly_spaced(numbers, 24)
+    assert len(picked) == 24 and picked[0] == 10 and picked[-1] == 509
+    gaps = np.diff(picked)
+    assert gaps.max() - gaps.min() <= 1  # evenly spaced
+    assert evenly_spaced(numbers[:7], 24) == numbers[:7]
+    assert evenly_spaced(numbers, 0) == numbers
