@@ -4,7 +4,6 @@ struct, pygltflib), frame numbering, errors that name file and frame, laziness, 
 from __future__ import annotations
 
 import json
-import os
 import struct
 from pathlib import Path
 
@@ -31,16 +30,6 @@ def _animation(frames: int = 4, seed: int = 0) -> tuple[dict[int, np.ndarray], n
         n: V * (1 + 0.1 * n) + rng.normal(scale=1 / 3, size=V.shape) for n in range(7, 7 + frames)
     }
     return animation, F
-
-
-def _data_dir() -> Path:
-    root = Path(os.environ.get("EBDT_DATA", Path(__file__).parents[2] / "shared" / "data"))
-    folder = root / "sumner"
-    if not folder.is_dir():
-        if os.environ.get("EBDT_REQUIRE_DATA") == "1":
-            pytest.fail(f"shared data required (EBDT_REQUIRE_DATA=1) but {folder} is missing")
-        pytest.skip(f"shared data not found at {folder} (set EBDT_DATA)")
-    return folder
 
 
 # ------------------------------------------------------------------ round trips
@@ -392,8 +381,8 @@ def test_write_nodes(tmp_path):
 # ------------------------------------------------------------------ shared data
 
 
-def test_sumner_cat_frames_match_the_file_text():
-    folder = _data_dir() / "cat-poses"
+def test_sumner_cat_frames_match_the_file_text(sumner):
+    folder = sumner / "cat-poses"
     reference = io.read_mesh(folder / "cat-reference.obj")
     assert reference.vertices.shape == (7207, 3) and reference.faces.shape == (14410, 3)
     frames = io.read_frames(str(folder / "cat-0*.obj"))

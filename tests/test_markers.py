@@ -7,7 +7,6 @@ true fit is the identity); Sumner's published lion poses (shared data).
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -278,25 +277,12 @@ def test_nodes_on_the_moved_copy(tmp_path: Path, moved_copy: dict, function) -> 
 # --------------------------------------------------------------------------- cat -> lion
 
 
-def sumner_data() -> Path:
-    """Sumner's data: $EBDT_DATA/sumner, default ../shared/data beside the repository."""
-    root = Path(
-        os.environ.get("EBDT_DATA", Path(__file__).resolve().parents[1].parent / "shared/data")
-    )
-    folder = root / "sumner"
-    if not (folder / "markers-cat-lion.txt").is_file():
-        if os.environ.get("EBDT_REQUIRE_DATA") == "1":
-            pytest.fail(f"shared data not found at {folder} (EBDT_REQUIRE_DATA=1)")
-        pytest.skip(f"shared data not found at {folder} (set EBDT_DATA)")
-    return folder
-
-
-def test_cat_to_lion_reproduces_sumner() -> None:
+def test_cat_to_lion_reproduces_sumner(sumner) -> None:
     from ebdt.nodes.evaluate import truth_error
     from ebdt.nodes.io import read_mesh, read_obj_vertices
     from ebdt.nodes.transfer import DeformationTransfer
 
-    folder = sumner_data()
+    folder = sumner
     cat = read_mesh(folder / "cat-poses/cat-reference.obj")
     lion = read_mesh(folder / "lion-poses/lion-reference.obj")
     out = correspondence_markers(cat, lion, markers=str(folder / "markers-cat-lion.txt"))
@@ -304,8 +290,8 @@ def test_cat_to_lion_reproduces_sumner() -> None:
     errors = []
     for k in range(1, 10):
         ours = transfer.transfer(read_obj_vertices(folder / f"cat-poses/cat-0{k}.obj"))
-        sumner = read_obj_vertices(folder / f"lion-poses/lion-0{k}.obj")
-        errors.append(truth_error(ours, sumner, lion.vertices))
+        published = read_obj_vertices(folder / f"lion-poses/lion-0{k}.obj")
+        errors.append(truth_error(ours, published, lion.vertices))
     mean = np.mean([e[0] for e in errors])
     untransferred = np.mean(
         [

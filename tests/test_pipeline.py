@@ -49,30 +49,20 @@ def test_second_identical_run_computes_nothing(warm):
     assert computed(again) == set()
 
 
-def test_one_parameter_recomputes_exactly_its_descendants(warm):
+@pytest.mark.parametrize(
+    "override", ["blend.params.side=left", "blend.node=blend.linear"], ids=["param", "variant"]
+)
+def test_one_change_recomputes_exactly_the_node_and_its_descendants(warm, override):
     cache, out = warm
     changed = run(
         "demo",
-        overrides=[*SMALL, "blend.params.side=left"],
+        overrides=[*SMALL, override],
         cache=cache,
         out=out,
         backend="sequential",
         progress=False,
     )
     assert computed(changed) == BLEND_AND_DESCENDANTS
-
-
-def test_swapping_a_variant_recomputes_exactly_its_descendants(warm):
-    cache, out = warm
-    swapped = run(
-        "demo",
-        overrides=[*SMALL, "blend.node=blend.linear"],
-        cache=cache,
-        out=out,
-        backend="sequential",
-        progress=False,
-    )
-    assert computed(swapped) == BLEND_AND_DESCENDANTS
 
 
 def test_process_pool_is_bit_identical_to_sequential(warm, tmp_path):

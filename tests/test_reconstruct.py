@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -20,19 +19,6 @@ RNG = np.random.default_rng(5)
 
 def relative_error(A: np.ndarray, B: np.ndarray) -> float:
     return float(np.abs(A - B).max() / bbox_diagonal(B))
-
-
-def data_folder() -> Path:
-    """Sumner's data: $EBDT_DATA/sumner, default ../shared/data beside the repository."""
-    root = Path(
-        os.environ.get("EBDT_DATA", Path(__file__).resolve().parents[1].parent / "shared/data")
-    )
-    folder = root / "sumner"
-    if not folder.is_dir():
-        if os.environ.get("EBDT_REQUIRE_DATA") == "1":
-            pytest.fail(f"EBDT_REQUIRE_DATA=1 but the shared data is missing: {folder}")
-        pytest.skip(f"shared data not found at {folder} (set EBDT_DATA)")
-    return folder
 
 
 def load(path: Path) -> Mesh:
@@ -95,8 +81,8 @@ def test_node_reproduces_the_example_at_a_key_frame(cylinder: Mesh) -> None:
         spec.run_frame(state, {"gradients": bad, "placement": transferred}, {}, frame=3)
 
 
-def test_lion_poses_from_their_own_gradients() -> None:
-    folder = data_folder() / "lion-poses"
+def test_lion_poses_from_their_own_gradients(sumner) -> None:
+    folder = sumner / "lion-poses"
     lion = load(folder / "lion-reference.obj")
     solver = GradientSolver(lion)
     for k in (1, 5):
@@ -105,8 +91,8 @@ def test_lion_poses_from_their_own_gradients() -> None:
         assert relative_error(solver.solve(G, placement=pose), pose) <= 1e-8
 
 
-def test_transfer_onto_itself_reproduces_sumners_lion_pose() -> None:
-    folder = data_folder() / "lion-poses"
+def test_transfer_onto_itself_reproduces_sumners_lion_pose(sumner) -> None:
+    folder = sumner / "lion-poses"
     lion = load(folder / "lion-reference.obj")
     pose = load(folder / "lion-03.obj").vertices
     result = DeformationTransfer(lion, lion).transfer(pose)

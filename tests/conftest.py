@@ -1,0 +1,23 @@
+"""Shared test fixtures."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def sumner() -> Path:
+    """Sumner's cat/lion data: $EBDT_DATA/sumner, default ../shared/data beside the repo.
+
+    Skips when absent, or fails when EBDT_REQUIRE_DATA=1 (as in CI).
+    """
+    default = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+    folder = Path(os.environ.get("EBDT_DATA", default)) / "sumner"
+    if not (folder / "markers-cat-lion.txt").is_file():
+        if os.environ.get("EBDT_REQUIRE_DATA") == "1":
+            pytest.fail(f"shared data not found at {folder} (EBDT_REQUIRE_DATA=1)")
+        pytest.skip(f"shared data not found at {folder} (set EBDT_DATA)")
+    return folder
