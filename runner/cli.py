@@ -40,6 +40,7 @@ TRANSFER_OVERRIDES: dict[str, list[str]] = {
     "markers": ["correspondence.node=correspondence.markers", "correspondence.params.markers={}"],
     "out": ["write.params.folder={}"],
     "format": ["write.params.format={}"],
+    "fps": ["write.params.fps={}"],
 }
 TRANSFER_METHODS = ("dt", "ebdt", "pyun")
 MIN_EXAMPLES = 2
@@ -169,6 +170,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--markers", metavar="FILE", help="marker file: correspondence.markers")
     p.add_argument("--format", choices=("obj", "npz", "ply", "pc2", "glb"), default=None)
+    p.add_argument(
+        "--fps", type=float, default=None, help="frames per second of a glb (default 24)"
+    )
     _graph_options(p)
     _run_options(p, out_required=True)
     p.set_defaults(handler=_cmd_transfer)
@@ -333,6 +337,7 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
         "markers": args.markers,
         "out": args.out,
         "format": args.format,
+        "fps": args.fps,
     }
     for option in ("source_ref", "source", "target", "examples", "markers", "out"):
         if values[option] is not None:

@@ -310,3 +310,27 @@ def test_swapping_blend_recomputes_blend_and_descendants_only(data, tmp_path):
     third = run("third", "--set", "blend.node=blend.linear")
     assert third["load_examples"]["computed"] == 1
     assert third["transfer"]["computed"] == 0 and third["blend"]["computed"] > 0
+
+
+def test_transfer_format_glb_plays_the_written_frames(data):
+    import pygltflib
+    import trimesh
+
+    folder = data["folder"]
+    for name, fmt in (("out-obj", "obj"), ("out-glb", "glb")):
+        args = ["--method", "dt", *base(data, name), "--format", fmt, "--fps", "12"]
+        status, _, err = cli("transfer", *args, cwd=folder)
+        assert status == 0, err
+    glb = folder / "out-glb" / "animation.glb"
+    numbers = sorted(data["truth"])
+    _, targets = io.read_glb_animation(glb)
+    assert len(targets) == len(numbers)  # one morph target per frame
+    for number, morphed in zip(numbers, targets, strict=True):
+        written = io.read_obj_vertices(folder / "out-obj" / f"frame_{number:03d}.obj")
+        scale = np.abs(written).max()
+        assert np.abs(morphed - written).max() <= 4 * np.finfo(np.float32).eps * scale
+    gltf = pygltflib.GLTF2.load_binary(str(glb))
+    times = gltf.accessors[gltf.animations[0].samplers[0].input]
+    assert times.max[0] == pytest.approx(len(numbers) / 12)  # the animation's length
+    loaded = trimesh.load(glb, force="mesh", process=False)
+    assert len(loaded.faces) == len(data["target"].faces)
