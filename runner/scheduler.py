@@ -243,6 +243,21 @@ def _serve(setup_key: str) -> None:
             _SERVING["key"] = setup_key
 
 
+def _release_workers() -> None:
+    """Shut the loky worker pool down once a per-frame node is done.
+
+    Idle workers would keep that node's setup state (a factorization: hundreds of MB on a
+    large mesh) while the main process runs the next whole node, so the memory of a run
+    would depend on which nodes happened to use workers. The next per-frame node starts
+    a fresh pool (about a second), and holds only its own state.
+    """
+    from joblib.externals.loky import reusable_executor
+
+    executor = getattr(reusable_executor, "_executor", None)
+    if executor is not None:
+        executor.shutdown(wait=True, kill_workers=True)
+
+
 def _run_batch(batch: _Batch) -> list[_Outcome]:
     """Run a batch of frames of one per-frame node (in a worker or in-process)."""
     outcomes: list[_Outcome] = []
@@ -763,6 +778,8 @@ class _Runner:
             close = getattr(generator, "close", None)
             if close is not None:
                 close()
+            if self.backend == "loky":
+                _release_workers()
 
     # Explanations --------------------------------------------------------------------
 
