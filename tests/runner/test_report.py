@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
 import re
@@ -13,7 +11,6 @@ from pathlib import Path
 
 import pytest
 
-from ebdt.runner.cli import main
 from ebdt.runner.report import render_value, sparkline
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome", "chrome")
@@ -35,17 +32,6 @@ def browser() -> str:
     if os.environ.get("EBDT_REQUIRE_DATA") == "1" or os.environ.get("CI") == "true":
         pytest.fail(message)
     pytest.skip(message)
-
-
-def ebdt(*args: str | Path, cwd: Path) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), contextlib.chdir(cwd):
-        try:
-            main([str(a) for a in args])
-            status = 0
-        except SystemExit as exit:
-            status = exit.code if isinstance(exit.code, int) else 1
-    return status, out.getvalue(), err.getvalue()
 
 
 def loaded_images(page: Path, profile: Path) -> tuple[int, int]:
@@ -75,9 +61,9 @@ def loaded_images(page: Path, profile: Path) -> tuple[int, int]:
     return int(loaded.group(1)), int(total.group(1))
 
 
-def test_demo_report_opens_with_every_picture(tmp_path):
+def test_demo_report_opens_with_every_picture(tmp_path, cli):
     out, cache = tmp_path / "demo", tmp_path / "cache"
-    status, stdout, err = ebdt("demo", "--out", out, "--cache", cache, *SMALL_DEMO, cwd=tmp_path)
+    status, stdout, err = cli("demo", "--out", out, "--cache", cache, *SMALL_DEMO, cwd=tmp_path)
     assert status == 0, err
     assert "report:" in stdout
     pictures = sorted(p.name for p in out.rglob("*.png") if "report" not in p.parts)
@@ -93,7 +79,7 @@ def test_demo_report_opens_with_every_picture(tmp_path):
     assert f"{written['overall_mean']:.4g}" in text
     assert "evaluate_ebdt" in text and "quality" in text
     # a second run takes everything from the cache, and its report says so
-    status, _, err = ebdt(
+    status, _, err = cli(
         "run", "demo", "--out", out, "--cache", cache, "--report", tmp_path / "again",
         *SMALL_DEMO, cwd=tmp_path,
     )  # fmt: skip
