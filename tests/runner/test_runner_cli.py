@@ -127,20 +127,22 @@ def test_editing_an_imported_helper_invalidates_its_users(write_graph, tmp_path)
     assert summary_of(summary)["total"] == (0, 1)
 
 
+def start(command: list[str], cwd: Path) -> subprocess.Popen:
+    """Start an ebdt command with the toy nodes, its output captured as text."""
+    return subprocess.Popen(
+        command,
+        cwd=cwd,
+        env=toy_environment(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
 def test_two_runs_sharing_a_cache_folder(write_graph, tmp_path):
     graph = write_graph("g.yaml", CHAIN)
     command = [sys.executable, "-m", "ebdt.runner.cli", "run", str(graph), "-q", "-j", "2"]
-    processes = [
-        subprocess.Popen(
-            command,
-            cwd=tmp_path,
-            env=toy_environment(),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for _ in range(2)
-    ]
+    processes = [start(command, tmp_path) for _ in range(2)]
     outputs = [p.communicate(timeout=120) for p in processes]
     assert [p.returncode for p in processes] == [0, 0], outputs
     assert [o for o, _ in outputs] == ["total: 20.0\n"] * 2
@@ -169,14 +171,7 @@ def test_interrupt_keeps_finished_frames_and_no_partial_files(write_graph, tmp_p
         "--backend",
         "sequential",
     ]
-    process = subprocess.Popen(
-        command,
-        cwd=tmp_path,
-        env=toy_environment(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    process = start(command, tmp_path)
     cache = Cache(tmp_path / ".ebdt-cache")
     deadline = time.time() + 60
     while time.time() < deadline:
