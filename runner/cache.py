@@ -44,13 +44,13 @@ import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import joblib
 import numpy as np
 import xxhash
 
-FORMAT = 1
+FORMAT = 2
 """Version of the entry format and of the runner's semantics; part of every key."""
 
 HASHED_LIBRARIES = ("numpy", "scipy", "trimesh")
@@ -383,6 +383,61 @@ class Cache:
         self._write(self.path(key), (json.dumps(header) + "\n").encode(), payload)
         return key
 
+    def put_file(self, source: str | os.PathLike[str], *, node: str = "") -> str:
+        """Store a file's bytes as they are (no serialization) under their content key.
+
+        The written files of sink nodes live in the cache like this, so writing to an
+        output folder only copies them out (``read_file``).
+        """
+        h = xxhash.xxh3_128()
+        with open(source, "rb") as handle:
+            while chunk := handle.read(_CHUNK):
+                h.update(chunk)
+        key = h.hexdigest()
+        if self.contains(key):
+            return key
+        header = {"format": _MAGIC, "version": FORMAT, "xxh3": key, "node": node, "kind": "file"}
+        path = self.path(key)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        descriptor, temporary = tempfile.mkstemp(
+            dir=path.parent, prefix=path.stem[:8] + "-", suffix=TEMP_SUFFIX
+        )
+        try:
+            with os.fdopen(descriptor, "wb") as handle, open(source, "rb") as data:
+                handle.write((json.dumps(header) + "\n").encode())
+                while chunk := data.read(_CHUNK):
+                    handle.write(chunk)
+            os.replace(temporary, path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(temporary)
+            raise
+        return key
+
+    def read_file(self, key: str, destination: IO[bytes]) -> None:
+        """Copy the bytes of a file stored by ``put_file`` into ``destination``.
+
+        Raises ``CacheMissError`` when the entry is absent or its checksum does not match
+        (the entry is then deleted; what was copied must be discarded by the caller).
+        """
+        path = self.path(key)
+        try:
+            handle = open(path, "rb")  # noqa: SIM115 (closed by the with below)
+        except FileNotFoundError:
+            raise CacheMissError(key) from None
+        with handle:
+            header = _parse_header(handle.readline(4096))
+            if header is None or header.get("kind") != "file" or header.get("xxh3") != key:
+                self._discard(path)
+                raise CacheMissError(key)
+            h = xxhash.xxh3_128()
+            while chunk := handle.read(_CHUNK):
+                h.update(chunk)
+                destination.write(chunk)
+        if h.hexdigest() != key:
+            self._discard(path)
+            raise CacheMissError(key)
+
     def _write(self, path: Path, *chunks: bytes | memoryview) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         descriptor, temporary = tempfile.mkstemp(
@@ -534,6 +589,17 @@ class MemoryStore:
         key = f"memory-{len(self.values)}-{id(value):x}"
         self.values[key] = value
         return key
+
+    def put_file(self, source: str | os.PathLike[str], *, node: str = "") -> str:
+        """Keep a file's bytes under their content key; returns it."""
+        data = Path(source).read_bytes()
+        key = digest(data)
+        self.values[key] = data
+        return key
+
+    def read_file(self, key: str, destination: IO[bytes]) -> None:
+        """Copy the bytes kept by ``put_file`` into ``destination``."""
+        destination.write(self.load(key))
 
 
 def _parse_header(line: bytes) -> dict[str, Any] | None:

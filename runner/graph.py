@@ -20,9 +20,9 @@ A graph file::
 ``port: other`` wires the single output of ``other`` (naming the port is required when it
 has several), ``port: other.port`` a named output.
 
-String parameters expand ``$EBDT_DATA`` / ``${EBDT_DATA}`` (default: the ``shared/data``
-folder found by walking up from the current directory and from the package), ``${OUT}``
-(the run's output folder) and any other environment variable that is set. Relative
+String parameters expand ``${OUT}`` (the run's output folder), any environment
+variable that is set, and the variables whose defaults applications declare
+(``ebdt.variables`` entry points, e.g. the mesh app's ``${EBDT_DATA}``). Relative
 ``InputFile`` / ``InputGlob`` parameters resolve against the folder of the YAML file that
 set them (the current directory for ``--set``); relative ``OutputPath`` parameters resolve
 against the output folder.
@@ -50,9 +50,16 @@ from typing import Annotated, Any, Literal, Union, get_args, get_origin
 import networkx as nx
 import yaml
 
+from ebdt.runner import extensions, plugins
 from ebdt.runner import node as node_api
-from ebdt.runner import plugins
-from ebdt.runner.types import InputFile, InputGlob, OutputPath, compatible, type_name
+from ebdt.runner.types import (
+    InputFile,
+    InputGlob,
+    OutputPath,
+    compatible,
+    path_kind,
+    type_name,
+)
 
 TOP_KEYS = ("include", "description", "frames", "nodes", "outputs")
 NODE_KEYS = ("node", "params", "inputs")
@@ -356,6 +363,8 @@ def _apply_override(doc: _Doc, text: str) -> None:
     if name not in nodes and not (section == "node" and not rest):
         raise GraphError.at(where, f"no node {name!r} in the graph{_did_you_mean(name, nodes)}")
     entry = nodes.setdefault(name, {})
+    if isinstance(entry, str) and section == "node" and not rest:
+        entry = nodes[name] = {}  # an alias becomes a node of its own
     if not isinstance(entry, dict):
         raise GraphError.at(where, f"node {name!r} is not a mapping in the graph")
     if section == "node" and not rest:
@@ -434,15 +443,13 @@ def resolve_graph_path(path: str | os.PathLike[str]) -> Path:
 
 
 def packaged_graphs() -> dict[str, Path]:
-    """The YAML graphs shipped in ``ebdt.graphs``, by file name."""
-    import importlib.resources
-
-    folder = importlib.resources.files("ebdt.graphs")
-    return {
-        entry.name: Path(str(entry))
-        for entry in sorted(folder.iterdir(), key=lambda e: e.name)
-        if entry.name.endswith(".yaml")
-    }
+    """The YAML graphs the installed applications ship (``ebdt.graphs`` entry points), by
+    file name (the first application's wins on a clash)."""
+    found: dict[str, Path] = {}
+    for folder in extensions.graph_folders():
+        for path in sorted(folder.glob("*.yaml")):
+            found.setdefault(path.name, path)
+    return dict(sorted(found.items()))
 
 
 class _Problems:
@@ -474,13 +481,21 @@ def _validate(doc: _Doc, file: Path, out: Path) -> Graph:
     # 1. Node variants, parameters and raw wiring.
     nodes: dict[str, GraphNode] = {}
     raw_inputs: dict[str, dict[str, Any]] = {}
+    aliases: dict[str, str] = {}
     for name, entry in raw_nodes.items():
         here = ("nodes", name)
         if not isinstance(name, str) or not NODE_NAME.match(name):
             problems.add(here, f"bad node name {name!r}: letters, digits, _ and - only")
             continue
+        if isinstance(entry, str) and entry:
+            aliases[name] = entry  # `name: other.port` stands for that output
+            continue
         if not isinstance(entry, dict):
-            problems.add(here, f"node {name!r} must be a mapping with node:, params:, inputs:")
+            problems.add(
+                here,
+                f"node {name!r} must be a mapping with node:, params:, inputs:, "
+                "or another node's output (an alias: `name: node.port`)",
+            )
             continue
         for key in entry:
             if key not in NODE_KEYS:
@@ -503,6 +518,8 @@ def _validate(doc: _Doc, file: Path, out: Path) -> Graph:
         raw_inputs[name] = inputs
         nodes[name] = GraphNode(name, spec, params, {}, problems.where(*here))
 
+    resolved = _resolve_aliases(aliases, nodes, raw_nodes, problems)
+
     # 2. Wiring: every port known, wired, pointing at an existing output of the right type.
     dag = nx.DiGraph()
     dag.add_nodes_from(nodes)
@@ -519,7 +536,9 @@ def _validate(doc: _Doc, file: Path, out: Path) -> Graph:
                     key, f"{name}: {spec.name} has no input {port!r}{hint} (inputs: {ports})"
                 )
                 continue
-            wire = _resolve_wire(source, key, nodes, raw_nodes, problems, f"{name}.{port}")
+            wire = _resolve_wire(
+                source, key, nodes, raw_nodes, problems, f"{name}.{port}", resolved
+            )
             if wire is None:
                 continue
             produced = nodes[wire.node].spec.outputs[wire.port].type
@@ -552,7 +571,13 @@ def _validate(doc: _Doc, file: Path, out: Path) -> Graph:
         raw_outputs = {}
     for out_name, source in raw_outputs.items():
         wire = _resolve_wire(
-            source, ("outputs", out_name), nodes, raw_nodes, problems, f"output {out_name}"
+            source,
+            ("outputs", out_name),
+            nodes,
+            raw_nodes,
+            problems,
+            f"output {out_name}",
+            resolved,
         )
         if wire is not None:
             outputs[str(out_name)] = wire
@@ -587,6 +612,36 @@ def _validate(doc: _Doc, file: Path, out: Path) -> Graph:
     )
 
 
+def _resolve_aliases(
+    aliases: Mapping[str, str],
+    nodes: Mapping[str, GraphNode],
+    raw_nodes: Mapping[str, Any],
+    problems: _Problems,
+) -> dict[str, tuple[str, str]]:
+    """``{alias: (node, port or "")}``: each alias followed to a real node (chains allowed)."""
+    resolved: dict[str, tuple[str, str]] = {}
+    for alias in aliases:
+        seen = [alias]
+        other, _, port = aliases[alias].partition(".")
+        while other in aliases and other not in seen:
+            seen.append(other)
+            next_node, _, next_port = aliases[other].partition(".")
+            if next_port and port:
+                problems.add(("nodes", alias), f"alias {alias}: {other} names one output already")
+                break
+            other, port = next_node, next_port or port
+        else:
+            if other in seen:
+                problems.add(("nodes", alias), f"alias cycle: {' -> '.join(seen + [other])}")
+            elif other not in nodes:
+                if other not in raw_nodes:  # (an invalid node is reported already)
+                    hint = _did_you_mean(other, nodes)
+                    problems.add(("nodes", alias), f"alias {alias}: no node {other!r}{hint}")
+            else:
+                resolved[alias] = (other, port)
+    return resolved
+
+
 def _resolve_wire(
     source: Any,
     key: PathKey,
@@ -594,11 +649,20 @@ def _resolve_wire(
     raw_nodes: Mapping[str, Any],
     problems: _Problems,
     what: str,
+    aliases: Mapping[str, tuple[str, str]],
 ) -> Wire | None:
     if not isinstance(source, str) or not source:
         problems.add(key, f"{what}: expected node or node.port, got {source!r}")
         return None
     other, _, port = source.partition(".")
+    if other in aliases:
+        target, target_port = aliases[other]
+        if target_port and port:
+            problems.add(key, f"{what}: {other} stands for {target}.{target_port}: name no port")
+            return None
+        other, port = target, target_port or port
+    elif other in raw_nodes and isinstance(raw_nodes[other], str):
+        return None  # a broken alias: reported already
     if other not in nodes:
         if other in raw_nodes:  # exists but is invalid itself: already reported
             return None
@@ -812,7 +876,8 @@ _VARIABLE = re.compile(r"\$(\w+)|\$\{(\w+)\}")
 
 
 def expand_vars(text: str, out: Path | None = None) -> str:
-    """Expand ``$NAME`` / ``${NAME}``: OUT, EBDT_DATA (with its default), environment."""
+    """Expand ``$NAME`` / ``${NAME}``: OUT, the environment, then the defaults that
+    applications declare (``ebdt.variables`` entry points)."""
 
     def replace(match: re.Match[str]) -> str:
         name = match.group(1) or match.group(2)
@@ -820,34 +885,13 @@ def expand_vars(text: str, out: Path | None = None) -> str:
             return str(out)
         if name in os.environ:
             return os.environ[name]
-        if name == "EBDT_DATA":
-            found = default_data_folder()
-            if found is not None:
-                return str(found)
-        return match.group(0)
+        default = extensions.variable_default(name)
+        return default if default is not None else match.group(0)
 
     return _VARIABLE.sub(replace, text)
 
 
-def default_data_folder() -> Path | None:
-    """``shared/data`` found walking up from the current directory, then from the package."""
-    for start in (Path.cwd(), Path(__file__).resolve().parent):
-        for folder in (start, *start.parents):
-            candidate = folder / "shared" / "data"
-            if candidate.is_dir():
-                return candidate
-    return None
-
-
-def _path_kind(annotation: Any) -> type | None:
-    """InputFile / InputGlob / OutputPath if the annotation (or its Optional/list) is one."""
-    if annotation in (InputFile, InputGlob, OutputPath):
-        return annotation  # type: ignore[no-any-return]
-    for arg in get_args(annotation):
-        kind = _path_kind(arg)
-        if kind is not None:
-            return kind
-    return None
+_path_kind = path_kind
 
 
 def _resolve_paths(value: Any, annotation: Any, folder: Path, out: Path) -> Any:

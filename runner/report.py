@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from ebdt.runner.graph import Graph
-from ebdt.runner.scheduler import NodeSummary, RunResult, _written_files
+from ebdt.runner.scheduler import NodeSummary, RunResult
 from ebdt.runner.types import Frames
 
 METRIC_TYPES = ("Metrics",)
@@ -70,19 +70,8 @@ def node_state(summary: NodeSummary) -> str:
 
 
 def written_files(result: RunResult) -> dict[str, list[str]]:
-    """Sink node -> the existing files it reported writing (absolute paths, sorted)."""
-    found: dict[str, list[str]] = {}
-    for name, graph_node in result.graph.nodes.items():
-        if not graph_node.spec.sink:
-            continue
-        files: list[str] = []
-        for port in graph_node.spec.outputs:
-            value = result.value(name, port)
-            for item in value.values() if isinstance(value, Frames) else [value]:
-                files += _written_files(item)
-        if files:
-            found[name] = sorted(set(files))
-    return found
+    """Sink node -> the files the run wrote (absolute paths, sorted)."""
+    return {name: sorted(set(files)) for name, files in result.files.items() if files}
 
 
 def metrics(result: RunResult) -> dict[str, Any]:

@@ -38,6 +38,7 @@ from typing import Any, get_origin
 import joblib
 
 from ebdt.runner import node as node_api
+from ebdt.runner import outputs as sink_files
 from ebdt.runner import resources
 from ebdt.runner.cache import (
     FORMAT,
@@ -52,8 +53,8 @@ from ebdt.runner.cache import (
     module_sources,
     sub_key,
 )
-from ebdt.runner.graph import Graph, GraphNode, _path_kind
-from ebdt.runner.types import Frames, InputFile, InputGlob
+from ebdt.runner.graph import Graph, GraphNode
+from ebdt.runner.types import Frames, InputFile, InputGlob, path_kind
 
 BACKENDS = ("loky", "threading", "sequential", "dask")
 STARTUP_SECONDS = {"loky": 1.0, "dask": 2.0}
@@ -108,6 +109,8 @@ class RunResult:
     outputs: dict[str, Any]
     store: Store
     _values: dict[tuple[str, str], _Value] = field(repr=False, default_factory=dict)
+    files: dict[str, list[str]] = field(default_factory=dict)
+    """Sink node -> the files it wrote (their destinations), once the run has written them."""
 
     def value(self, node: str, port: str | None = None) -> Any:
         """The output ``port`` (default: the only one) of graph node ``node``."""
@@ -118,7 +121,13 @@ class RunResult:
             if len(ports) != 1:
                 raise KeyError(f"{node} has several outputs {ports}: name one")
             port = ports[0]
-        return self._values[(node, port)].get(self.store)
+        value = self._values[(node, port)].get(self.store)
+        graph_node = self.graph.nodes.get(node)
+        if graph_node is not None and graph_node.spec.sink:
+            return sink_files.localize(
+                value, sink_files.output_params(graph_node.spec.params, graph_node.params)
+            )
+        return value
 
     def summary_json(self) -> dict[str, Any]:
         """``{"nodes": {name: {"computed": int, "cached": int, "seconds": float}}}``."""
@@ -207,7 +216,6 @@ class _Batch:
     broadcast: dict[str, Any]
     frames: list[tuple[int, str, dict[str, Any]]]  # frame, result key, port -> ref
     folder: str | None  # cache folder, or None: return the values
-    sink: bool = False
 
 
 @dataclass
@@ -291,7 +299,7 @@ def _run_batch(batch: _Batch) -> list[_Outcome]:
             outcomes.append(_Outcome(frame, time.perf_counter() - start, values=values))
             continue
         try:
-            manifest = _manifest(cache, values, batch.variant, batch.sink)
+            manifest = _manifest(cache, values, batch.variant)
             cache.store(result_key, manifest, node=batch.variant)
         except Exception as error:
             outcomes.append(_failure(frame, 0.0, error, "cannot store the result: "))
@@ -302,11 +310,10 @@ def _run_batch(batch: _Batch) -> list[_Outcome]:
     return outcomes
 
 
-def _manifest(store: Store, values: Mapping[str, Any], node: str, sink: bool) -> dict[str, Any]:
+def _manifest(store: Store, values: Mapping[str, Any], node: str) -> dict[str, Any]:
     """Store one result's output values by content; the manifest that names them."""
     ports = {p: {"kind": "value", "key": store.put(v, node=node)} for p, v in values.items()}
-    files = _file_stamps(_written_files(dict(values))) if sink else []
-    return {"ports": ports, "files": files}
+    return {"ports": ports}
 
 
 def _failure(frame: int, seconds: float, error: BaseException, prefix: str = "") -> _Outcome:
@@ -338,6 +345,7 @@ def run(
     scheduler: str | None = None,
     progress: bool | None = None,
     adaptive: bool = True,
+    write: bool = True,
 ) -> RunResult:
     """Run a graph; returns its outputs and per-node summary.
 
@@ -355,6 +363,8 @@ def run(
     adaptive : with "loky" / "dask", time a node's first frame in-process and use worker
         processes only if they would save more than their start-up (``STARTUP_SECONDS``)
         and setup; False always uses the workers. Results are identical either way.
+    write : copy the sinks' files to their destinations once the run has succeeded
+        (False: they stay in the cache only; ``RunResult.files`` is then empty)
     """
     if not isinstance(graph, Graph):
         from ebdt.runner.graph import load_graph
@@ -380,6 +390,7 @@ def run(
         scheduler=scheduler,
         progress=sys.stderr.isatty() if progress is None else progress,
         adaptive=adaptive,
+        write=write,
     )
     return runner.run()
 
@@ -396,6 +407,7 @@ class _Runner:
         scheduler: str | None,
         progress: bool,
         adaptive: bool = True,
+        write: bool = True,
     ) -> None:
         self.adaptive = adaptive
         self.graph, self.store, self.selection = graph, store, frames
@@ -403,6 +415,8 @@ class _Runner:
         self.values: dict[tuple[str, str], _Value] = {}
         self.summary: dict[str, NodeSummary] = {}
         self.used: set[str] = set()
+        self.sinks: dict[str, dict[str, list[list[Any]]]] = {}  # node -> manifest files
+        self.write = write
         self._dask_started = False
         self._stack: contextlib.ExitStack[Any] | None = None
 
@@ -427,11 +441,33 @@ class _Runner:
             if isinstance(self.store, Cache) and self.used:
                 with contextlib.suppress(OSError):
                     self.store.record_run(self.used)
-        outputs = {
-            name: self.values[(wire.node, wire.port)].get(self.store)
-            for name, wire in self.graph.outputs.items()
+        result = RunResult(self.graph, self.summary, {}, self.store, self.values)
+        result.outputs = {
+            name: result.value(w.node, w.port) for name, w in self.graph.outputs.items()
         }
-        return RunResult(self.graph, self.summary, outputs, self.store, self.values)
+        if self.write:
+            result.files = self._write_files()
+        return result
+
+    def _write_files(self) -> dict[str, list[str]]:
+        """Copy every sink's cached files to its destinations, all or nothing (the time
+        is added to the sink's seconds)."""
+        plan: dict[str, list[tuple[Path, str]]] = {}
+        for name, files in self.sinks.items():
+            graph_node = self.graph.nodes[name]
+            outputs = sink_files.output_params(graph_node.spec.params, graph_node.params)
+            plan[name] = sink_files.planned(files, outputs)
+        start = time.perf_counter()
+        try:
+            sink_files.materialize(self.store, [item for items in plan.values() for item in items])
+        except CacheMissError as error:
+            raise RunError(
+                f"a cached output file vanished or is corrupted ({error}); run again", node="-"
+            ) from None
+        seconds = (time.perf_counter() - start) / max(1, len(plan))
+        for name in plan:
+            self.summary[name].seconds += seconds
+        return {name: [str(path) for path, _ in items] for name, items in plan.items()}
 
     @contextlib.contextmanager
     def _backend_context(self) -> Iterator[None]:
@@ -474,7 +510,7 @@ class _Runner:
         spec = graph_node.spec
         files: dict[str, list[list[str]]] = {}
         for name, param in spec.params.items():
-            kind = _path_kind(param.type)
+            kind = path_kind(param.type)
             if kind in (InputFile, InputGlob) and graph_node.params.get(name) is not None:
                 paths = expand_files(graph_node.params[name], kind is InputGlob)
                 files[name] = [[os.path.basename(p), file_digest(p)] for p in paths]
@@ -484,7 +520,9 @@ class _Runner:
             "version": spec.version,
             "sources": module_sources(spec.modules),
             "libraries": library_versions(),
-            "params": json.loads(canonical(graph_node.params)),
+            "params": json.loads(
+                canonical(sink_files.key_params(spec.params, graph_node.params))
+            ),
             "files": files,
             "inputs": dict(inputs),
         }
@@ -496,7 +534,7 @@ class _Runner:
             graph_node = self.graph.nodes[other]
             for param_name, param in graph_node.spec.params.items():
                 value = graph_node.params.get(param_name)
-                if _path_kind(param.type) in (InputFile, InputGlob) and value:
+                if path_kind(param.type) in (InputFile, InputGlob) and value:
                     found += expand_files(value, is_glob=False)
         return found
 
@@ -514,26 +552,10 @@ class _Runner:
         else:
             summary.why = explain_change(previous, ingredients) or miss_reason
             inputs = {p: v.get(self.store) for p, v in upstream.items()}
-            try:
-                result = spec.run_whole(inputs, graph_node.params)
-            except Exception as error:
-                outcome = _failure(0, 0.0, error)
-                raise NodeError(
-                    self._failure_message(graph_node, None, outcome),
-                    node=graph_node.name,
-                    details=outcome.details,
-                ) from None
-            try:
-                manifest = self._store_whole(key, graph_node, result)
-            except NodeError:
-                raise
-            except Exception as error:
-                raise NodeError(
-                    f"node {graph_node.name} ({spec.name}): cannot store its result: "
-                    f"{type(error).__name__}: {error}",
-                    node=graph_node.name,
-                ) from None
+            manifest = self._compute_whole(key, graph_node, inputs)
             summary.computed = 1
+        if spec.sink:
+            self.sinks[graph_node.name] = manifest.get("files", {})
         for port, entry in manifest["ports"].items():
             if entry["kind"] == "frames":
                 self.values[(graph_node.name, port)] = _Multi(
@@ -545,6 +567,43 @@ class _Runner:
                 self.used.add(entry["key"])
         self.used.add(key)
         self._record(graph_node.name, ingredients)
+
+    def _compute_whole(
+        self, key: str, graph_node: GraphNode, inputs: Mapping[str, Any]
+    ) -> dict[str, Any]:
+        """Run a whole node (a sink into a staging folder) and store its result."""
+        spec = graph_node.spec
+        with contextlib.ExitStack() as stack:
+            params = dict(graph_node.params)
+            root = None
+            if spec.sink:
+                parent = self.store.folder / "staging" if isinstance(self.store, Cache) else None
+                root = stack.enter_context(sink_files.staging(parent))
+                outputs = sink_files.output_params(spec.params, params)
+                params.update(sink_files.stage(outputs, root))
+            try:
+                result = spec.run_whole(inputs, params)
+            except Exception as error:
+                outcome = _failure(0, 0.0, error)
+                raise NodeError(
+                    self._failure_message(graph_node, None, outcome),
+                    node=graph_node.name,
+                    details=outcome.details,
+                ) from None
+            try:
+                files = {}
+                if root is not None:
+                    files = sink_files.collect(self.store, root, spec.name)
+                    result = sink_files.relative(result, root)
+                return self._store_whole(key, graph_node, result, files)
+            except NodeError:
+                raise
+            except Exception as error:
+                raise NodeError(
+                    f"node {graph_node.name} ({spec.name}): cannot store its result: "
+                    f"{type(error).__name__}: {error}",
+                    node=graph_node.name,
+                ) from None
 
     def _result_hit(self, key: str) -> tuple[dict[str, Any] | None, str]:
         """The manifest of a cached result, if it and every value it names are intact."""
@@ -558,13 +617,17 @@ class _Runner:
             keys = entry["keys"].values() if entry["kind"] == "frames" else [entry["key"]]
             if not all(self.store.contains(k) for k in keys):
                 return None, "entry corrupted or incomplete"
-        changed = _changed_files(manifest.get("files", []))
-        if changed:
-            return None, f"files it wrote are missing or changed: {', '.join(changed[:3])}"
+        for entries in manifest.get("files", {}).values():
+            if not all(self.store.contains(entry[1]) for entry in entries):
+                return None, "a file it wrote is missing from the cache"
         return manifest, ""
 
     def _store_whole(
-        self, key: str, graph_node: GraphNode, result: dict[str, Any]
+        self,
+        key: str,
+        graph_node: GraphNode,
+        result: dict[str, Any],
+        files: Mapping[str, list[list[Any]]],
     ) -> dict[str, Any]:
         spec = graph_node.spec
         ports: dict[str, Any] = {}
@@ -592,8 +655,7 @@ class _Runner:
                 ports[port] = {"kind": "frames", "keys": keys}
             else:
                 ports[port] = {"kind": "value", "key": self.store.put(value, node=spec.name)}
-        files = _file_stamps(_written_files(result)) if spec.sink else []
-        manifest = {"ports": ports, "files": files}
+        manifest = {"ports": ports, "files": dict(files)}
         self.store.store(key, manifest, node=spec.name)
         return manifest
 
@@ -706,7 +768,6 @@ class _Runner:
                         for f in frames[start : start + size]
                     ],
                     folder=folder,
-                    sink=spec.sink,
                 )
                 for start in range(0, len(frames), size)
             ]
@@ -753,7 +814,7 @@ class _Runner:
                 manifest = outcome.manifest
                 if manifest is None:  # --no-cache: the values came back
                     assert outcome.values is not None
-                    manifest = _manifest(self.store, outcome.values, spec.name, spec.sink)
+                    manifest = _manifest(self.store, outcome.values, spec.name)
                     self.store.store(result_keys[outcome.frame], manifest, node=spec.name)
                 manifests[outcome.frame] = manifest
                 summary.computed += 1
@@ -820,46 +881,6 @@ def _common_frames(mapped: Sequence[_Multi], selection: list[int] | None) -> lis
     if selection is not None:
         common &= set(selection)
     return sorted(common)
-
-
-def _file_stamps(paths: Sequence[str]) -> list[list[Any]]:
-    """``[path, size, mtime_ns]`` of files, to notice when a sink's output is gone or
-    overwritten (by another run)."""
-    stamps = []
-    for path in paths:
-        with contextlib.suppress(OSError):
-            stat = os.stat(path)
-            stamps.append([path, stat.st_size, stat.st_mtime_ns])
-    return stamps
-
-
-def _changed_files(stamps: Sequence[Sequence[Any]]) -> list[str]:
-    changed = []
-    for path, size, mtime in stamps:
-        try:
-            stat = os.stat(path)
-        except OSError:
-            changed.append(path)
-            continue
-        if (stat.st_size, stat.st_mtime_ns) != (size, mtime):
-            changed.append(path)
-    return changed
-
-
-def _written_files(result: Any, depth: int = 0) -> list[str]:
-    """The existing files a sink reported: str / Path values of its returned dict, lists of
-    them, and the same one level down (absolute paths)."""
-    if isinstance(result, (str, Path)):
-        return [os.path.abspath(result)] if os.path.isfile(result) else []
-    if depth > 2:
-        return []
-    if isinstance(result, Mapping):
-        items = list(result.values())
-    elif isinstance(result, (list, tuple)):
-        items = list(result)
-    else:
-        return []
-    return [f for item in items for f in _written_files(item, depth + 1)]
 
 
 class _NoBar:

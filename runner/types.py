@@ -96,6 +96,17 @@ class OutputPath(str):
     """A parameter naming where a sink node writes (a file or a folder)."""
 
 
+def path_kind(annotation: Any) -> type | None:
+    """InputFile / InputGlob / OutputPath if the annotation (or its Optional/list) is one."""
+    if annotation in (InputFile, InputGlob, OutputPath):
+        return annotation  # type: ignore[no-any-return]
+    for arg in get_args(annotation):
+        kind = path_kind(arg)
+        if kind is not None:
+            return kind
+    return None
+
+
 def port_type(name: str, runtime: type = object, doc: str = "") -> Any:
     """A named port type whose values are plain ``runtime`` objects (e.g. ndarrays).
 

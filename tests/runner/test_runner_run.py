@@ -211,7 +211,9 @@ def test_input_file_bytes_enter_the_key(write_graph, tmp_path):
     assert computed(result) == {"all"} and result.value("all") == 6.0
 
 
-def test_sink_reruns_when_its_files_are_gone(write_graph, tmp_path):
+def test_sink_files_come_back_from_the_cache(write_graph, tmp_path):
+    """A sink is cached by what it depends on: a deleted output file, or another output
+    folder, is written again from the cache without running the sink."""
     path = write_graph(
         "g.yaml",
         """
@@ -221,14 +223,48 @@ def test_sink_reruns_when_its_files_are_gone(write_graph, tmp_path):
         """,
     )
     graph = load_graph(path, out=tmp_path / "o")
-    run(graph, cache=tmp_path / "c", backend="sequential")
+    first = run(graph, cache=tmp_path / "c", backend="sequential")
     written = tmp_path / "o" / "v.txt"
     assert written.read_text() == "3.0"
+    assert first.files == {"w": [str(written)]}
     assert computed(run(graph, cache=tmp_path / "c", backend="sequential")) == set()
     written.unlink()
     result = run(graph, cache=tmp_path / "c", backend="sequential")
-    assert computed(result) == {"w"} and written.read_text() == "3.0"
-    assert "missing or changed" in result.summary["w"].why
+    assert computed(result) == set() and written.read_text() == "3.0"
+    elsewhere = run(load_graph(path, out=tmp_path / "p"), cache=tmp_path / "c")
+    assert computed(elsewhere) == set()
+    assert (tmp_path / "p" / "v.txt").read_bytes() == written.read_bytes()
+    assert elsewhere.value("w") == {"path": str(tmp_path / "p" / "v.txt")}
+
+
+def test_a_failed_run_writes_no_output(write_graph, tmp_path):
+    """Outputs are copied out only once every node has succeeded."""
+    path = write_graph(
+        "g.yaml",
+        """
+        nodes:
+          c: {node: toy.constant, params: {value: 3}}
+          w: {node: toy.write, params: {path: "${OUT}/v.txt"}, inputs: {x: c}}
+          s: {node: toy.sequence}
+          bad: {node: toy.add, params: {fail_at: 2}, inputs: {x: s, offset: c}}
+        """,
+    )
+    with pytest.raises(FrameError):
+        run(load_graph(path, out=tmp_path / "o"), cache=tmp_path / "c", backend="sequential")
+    assert not (tmp_path / "o" / "v.txt").exists()
+
+
+def test_no_write_keeps_outputs_in_the_cache(write_graph, tmp_path):
+    path = write_graph(
+        "g.yaml",
+        """
+        nodes:
+          c: {node: toy.constant, params: {value: 3}}
+          w: {node: toy.write, params: {path: "${OUT}/v.txt"}, inputs: {x: c}}
+        """,
+    )
+    result = run(load_graph(path, out=tmp_path / "o"), cache=None, write=False)
+    assert result.files == {} and not (tmp_path / "o").exists()
 
 
 def test_no_cache_keeps_results_in_memory(write_graph, tmp_path, monkeypatch):
