@@ -11,14 +11,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ebdt.runner import extensions, plugins
 from ebdt.runner import node as node_api
-from ebdt.runner import plugins
 from ebdt.runner.cache import Cache
 from ebdt.runner.graph import Graph, GraphError, describe, load_graph, parse_frames
 from ebdt.runner.report import draw_graph, write_report, written_files
@@ -26,25 +25,6 @@ from ebdt.runner.scheduler import BACKENDS, RunError, RunResult, format_summary,
 from ebdt.runner.types import Frames
 
 DEFAULT_CACHE = ".ebdt-cache"
-
-# How `ebdt transfer` options become `--set` overrides of the packaged graph
-# `<method>.yaml`. `{}` is replaced by the option's value as YAML (JSON-quoted).
-# `--example N=PATH` (repeatable) becomes one mapping {N: PATH, ...} for io.load_frames'
-# `files` parameter, so the files may have any names.
-TRANSFER_OVERRIDES: dict[str, list[str]] = {
-    "source_ref": ["load_source_ref.params.path={}"],
-    "source": ["load_source.params.pattern={}"],
-    "target": ["load_target.params.path={}"],
-    "examples": ["load_examples.params.pattern={}"],
-    "example": ["load_examples.params.files={}"],
-    "markers": ["correspondence.node=correspondence.markers", "correspondence.params.markers={}"],
-    "out": ["write.params.folder={}"],
-    "format": ["write.params.format={}"],
-    "fps": ["write.params.fps={}"],
-}
-TRANSFER_METHODS = ("dt", "ebdt", "pyun")
-MIN_EXAMPLES = 2
-"""Fewest target examples the example-based methods accept (ebdt, pyun)."""
 
 
 class UsageError(Exception):
@@ -92,27 +72,24 @@ def main(argv: Sequence[str] | None = None) -> None:
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ebdt",
-        description="Example-based deformation transfer as a memoizing node graph.",
-        epilog="examples:\n"
-        "  ebdt demo                                  the built-in synthetic creature\n"
-        "  ebdt run ebdt --set blend.node=blend.linear --explain\n"
-        "  ebdt transfer --source-ref s0.obj --source 'anim/*.obj' --target t0.obj "
-        "--out out\n"
-        "  ebdt nodes blend                           what the blend variants take\n\n"
-        "exit status: 0 ok, 1 a node failed, 2 a graph or usage error, 130 interrupted",
+        description="Memoizing node graphs: run, inspect, sweep and cache them.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    examples = [
+        ("ebdt nodes", "every registered node: ports, parameters, docs"),
+        ("ebdt cache info", "what the cache holds, by node"),
+    ]
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = commands.add_parser("run", help="run a graph (YAML file or packaged graph name)")
     p.add_argument("graph", help="YAML file, or a packaged graph name (demo, dt, ebdt, ...)")
-    _graph_options(p)
-    _run_options(p)
+    graph_options(p)
+    run_options(p)
     p.set_defaults(handler=_cmd_run)
 
     p = commands.add_parser("validate", help="check a graph without running it")
     p.add_argument("graph")
-    _graph_options(p)
+    graph_options(p)
     p.set_defaults(handler=_cmd_validate)
 
     p = commands.add_parser("nodes", help="list the registered nodes (ports, parameters)")
@@ -121,7 +98,7 @@ def _parser() -> argparse.ArgumentParser:
 
     p = commands.add_parser("show", help="print a graph's nodes, variants and wiring")
     p.add_argument("graph")
-    _graph_options(p)
+    graph_options(p)
     p.add_argument("--png", metavar="PATH", help="also draw the DAG into a PNG file")
     p.set_defaults(handler=_cmd_show)
 
@@ -139,47 +116,22 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="info: print JSON")
     p.set_defaults(handler=_cmd_cache)
 
-    p = commands.add_parser("demo", help="run the built-in demo (synthetic creature)")
-    _graph_options(p)
-    _run_options(p, out_default="ebdt-demo")
-    p.set_defaults(handler=_cmd_demo)
-
-    p = commands.add_parser("transfer", help="transfer a source animation onto a target")
-    p.add_argument("--source-ref", required=True, metavar="S0", help="source reference mesh")
-    p.add_argument("--source", required=True, metavar="GLOB", help="source frames, e.g. 'd/*.obj'")
-    p.add_argument("--target", required=True, metavar="T0", help="target reference mesh")
-    p.add_argument(
-        "--method",
-        choices=TRANSFER_METHODS,
-        default=None,
-        help="default: dt, or ebdt when examples are given (ebdt and pyun need at least "
-        f"{MIN_EXAMPLES}; dt refuses examples rather than ignore them)",
-    )
-    p.add_argument(
-        "--examples",
-        metavar="DIR|GLOB",
-        help="target example poses: a folder or a glob of files numbered by their names "
-        "(key_012.obj is the example of source frame 12)",
-    )
-    p.add_argument(
-        "--example",
-        action="append",
-        default=[],
-        metavar="N=PATH",
-        help="target example for source frame N, any file name (repeatable)",
-    )
-    p.add_argument("--markers", metavar="FILE", help="marker file: correspondence.markers")
-    p.add_argument("--format", choices=("obj", "npz", "ply", "pc2", "glb"), default=None)
-    p.add_argument(
-        "--fps", type=float, default=None, help="frames per second of a glb (default 24)"
-    )
-    _graph_options(p)
-    _run_options(p, out_required=True)
-    p.set_defaults(handler=_cmd_transfer)
+    for register in extensions.commands():
+        examples += register(commands) or []
+    parser.epilog = _epilog(examples)
     return parser
 
 
-def _graph_options(p: argparse.ArgumentParser) -> None:
+def _epilog(examples: Sequence[tuple[str, str]]) -> str:
+    lines = [f"  {command}\n      {what}" if what else f"  {command}" for command, what in examples]
+    return (
+        "examples:\n" + "\n".join(lines) + "\n\nexit status: 0 ok, 1 a node failed, "
+        "2 a graph or usage error, 130 interrupted"
+    )
+
+
+def graph_options(p: argparse.ArgumentParser) -> None:
+    """The ``--set KEY=VALUE`` option of every command that loads a graph."""
     p.add_argument(
         "--set",
         action="append",
@@ -190,9 +142,14 @@ def _graph_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _run_options(
-    p: argparse.ArgumentParser, *, out_default: str = ".", out_required: bool = False
+def run_options(
+    p: argparse.ArgumentParser,
+    *,
+    out_default: str = ".",
+    out_required: bool = False,
+    report_default: str = "",
 ) -> None:
+    """The options of every command that runs a graph (frames, jobs, cache, out, ...)."""
     p.add_argument("--frames", metavar="SEL", help="frame selection: 1:48, 5, [1,4,9]")
     p.add_argument(
         "--jobs",
@@ -238,7 +195,7 @@ def _run_options(
         metavar="DIR",
         default=None,
         help="write a self-contained HTML report of the run to DIR/index.html"
-        + (" (default OUT/report)" if out_default == "ebdt-demo" else ""),
+        + (f" (default {report_default})" if report_default else ""),
     )
     p.add_argument("--explain", action="store_true", help="say why each node was recomputed")
     p.add_argument("--summary-json", metavar="PATH", help="write the run summary as JSON")
@@ -261,17 +218,17 @@ def _positive(text: str) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     graph = load_graph(args.graph, args.set, out=args.out)
-    result = _execute(graph, args)
-    files = _written(result)
+    result = execute(graph, args)
+    files = written(result)
     if files and not args.quiet:
         print("files:", file=sys.stderr)
-        for line in _file_listing(files):
+        for line in file_listing(files):
             print(f"  {line}", file=sys.stderr)
-    _report(result, args.report, quiet=args.quiet)
+    report(result, args.report, quiet=args.quiet)
     return 0
 
 
-def _report(result: RunResult, folder: str | None, *, quiet: bool, title: str = "") -> None:
+def report(result: RunResult, folder: str | None, *, quiet: bool, title: str = "") -> None:
     """Write the run's HTML report into ``folder`` (nothing when it is None)."""
     if folder is None:
         return
@@ -280,19 +237,7 @@ def _report(result: RunResult, folder: str | None, *, quiet: bool, title: str = 
         print(f"report: {index}", file=sys.stderr)
 
 
-def _cmd_demo(args: argparse.Namespace) -> int:
-    graph = load_graph("demo", args.set, out=args.out)
-    result = _execute(graph, args)
-    report = args.report or str(Path(args.out) / "report")
-    _report(result, report, quiet=True, title="ebdt demo: the synthetic creature")
-    print(f"demo results in {Path(args.out).resolve()}:")
-    for line in _file_listing(_written(result)):
-        print(f"  {line}")
-    print(f"  report: {Path(report).resolve() / 'index.html'}")
-    return 0
-
-
-def _file_listing(files: Sequence[str]) -> list[str]:
+def file_listing(files: Sequence[str]) -> list[str]:
     """Files for people: one line per file, or per folder when it holds more than 8."""
     folders: dict[str, list[str]] = {}
     for file in sorted(files):
@@ -306,158 +251,7 @@ def _file_listing(files: Sequence[str]) -> list[str]:
     return lines
 
 
-def _cmd_transfer(args: argparse.Namespace) -> int:
-    """``ebdt transfer``: the packaged graph of ``--method``, its paths set from options.
-
-    Everything that can be checked from the files is checked before any node runs
-    (exit status 2, one line naming the file and frame): the example-based methods need
-    at least ``MIN_EXAMPLES`` examples, each at a frame the source has (and that
-    ``--frames`` selects), each with the target's vertex count. ``--method dt`` with
-    examples is refused rather than ignoring them silently.
-    """
-    given = bool(args.examples or args.example)
-    method = args.method or ("ebdt" if given else "dt")
-    if args.example and args.examples:
-        raise UsageError("give --examples GLOB or --example N=PATH, not both")
-    if method == "dt" and given:
-        raise UsageError(
-            "--method dt uses no examples and would ignore them; "
-            "choose --method ebdt or pyun, or drop --examples/--example"
-        )
-    if method != "dt" and not given:
-        raise UsageError(
-            f"--method {method} needs at least {MIN_EXAMPLES} target examples "
-            "(--examples GLOB or --example N=PATH, repeated)"
-        )
-    values: dict[str, Any] = {
-        "source_ref": args.source_ref,
-        "source": args.source,
-        "target": args.target,
-        "examples": args.examples,
-        "markers": args.markers,
-        "out": args.out,
-        "format": args.format,
-        "fps": args.fps,
-    }
-    for option in ("source_ref", "source", "target", "examples", "markers", "out"):
-        if values[option] is not None:
-            values[option] = str(Path(values[option]).expanduser().absolute())
-    if values["examples"] is not None and Path(values["examples"]).is_dir():
-        values["examples"] = _mesh_files(Path(values["examples"]))
-    examples: dict[int, str] = {}
-    if args.example:
-        for item in args.example:
-            number, sep, path = item.partition("=")
-            if not sep or not re.fullmatch(r"\s*-?\d+\s*", number) or not path:
-                raise UsageError(f"--example expects N=PATH, got {item!r}")
-            if int(number) in examples:
-                raise UsageError(
-                    f"--example {item}: frame {int(number)} already has {examples[int(number)]}"
-                )
-            examples[int(number)] = str(Path(path).expanduser().absolute())
-        values["example"] = examples
-    _check_transfer(values, examples, method, _frame_selection(args))
-    overrides = []
-    for option, templates in TRANSFER_OVERRIDES.items():
-        value = values.get(option)
-        if value is None:
-            continue
-        if isinstance(value, dict):  # a YAML flow mapping with integer keys
-            text = "{" + ", ".join(f"{k}: {json.dumps(v)}" for k, v in value.items()) + "}"
-        else:
-            text = json.dumps(value)
-        for template in templates:
-            overrides.append(template.format(text) if "{}" in template else template)
-    graph = load_graph(method, [*overrides, *args.set], out=args.out)
-    result = _execute(graph, args)
-    _report(result, args.report, quiet=args.quiet, title=f"ebdt transfer --method {method}")
-    print(f"{method}: results in {Path(args.out).resolve()}:")
-    for line in _file_listing(_written(result)):
-        print(f"  {line}")
-    return 0
-
-
-def _mesh_files(folder: Path) -> list[str]:
-    """The frame files (OBJ / PLY / OFF) directly in ``folder``, sorted."""
-    from ebdt.nodes.io import FRAME_SUFFIXES
-
-    files = sorted(str(p) for p in folder.iterdir() if p.suffix.lower() in FRAME_SUFFIXES)
-    if not files:
-        raise UsageError(f"--examples {folder}: no {'/'.join(FRAME_SUFFIXES)} files in it")
-    return files
-
-
-def _check_transfer(
-    values: Mapping[str, Any],
-    examples: Mapping[int, str],
-    method: str,
-    selection: list[int] | None,
-) -> None:
-    """Check ``ebdt transfer``'s files before running; ``UsageError`` names file and frame.
-
-    Reads the source frames' numbers (not their vertices), the target's vertex count and
-    each example's vertices.
-    """
-    from ebdt.nodes import io  # the transfer command is about meshes; the runner is not
-
-    try:
-        source = io.read_frames(values["source"], lazy=True).numbers
-    except (OSError, ValueError) as error:  # missing files, unnumbered names, bad formats
-        raise UsageError(f"--source {values['source']}: {error}") from None
-    if values["examples"] is not None:
-        try:
-            numbered = io.frame_numbers(io.expand_paths(values["examples"]))
-        except (OSError, ValueError) as error:
-            given = values["examples"]
-            label = given if isinstance(given, str) else str(Path(given[0]).parent)
-            raise UsageError(
-                f"--examples {label}: {error}; or number them explicitly with --example N=PATH"
-            ) from None
-        examples = {n: str(p) for n, p in numbered.items()}
-    for number, path in examples.items():
-        if not Path(path).is_file():
-            raise UsageError(f"example {path} (frame {number}): file not found")
-    if method == "dt":
-        return
-    if len(examples) < MIN_EXAMPLES:
-        listed = ", ".join(f"{p} (frame {n})" for n, p in examples.items())
-        raise UsageError(
-            f"--method {method} needs at least {MIN_EXAMPLES} target examples, got "
-            f"{len(examples)}: {listed}"
-        )
-    span = _span(source)
-    for number, path in examples.items():
-        if number not in source:
-            raise UsageError(
-                f"example {path} is for frame {number}, but the source has no frame {number} "
-                f"(source frames: {span})"
-            )
-        if selection is not None and number not in selection:
-            raise UsageError(
-                f"example {path} is for frame {number}, which --frames does not select "
-                f"(selected: {_span(selection)}); key frames must be transferred"
-            )
-    try:
-        count = len(io.read_vertices(values["target"]))
-    except (OSError, ValueError) as error:
-        raise UsageError(f"target {values['target']}: {error}") from None
-    for number, path in examples.items():
-        try:
-            example = len(io.read_vertices(path))
-        except (OSError, ValueError) as error:
-            raise UsageError(f"example {path} (frame {number}): {error}") from None
-        if example != count:
-            raise UsageError(
-                f"example {path} (frame {number}) has {example} vertices, but the target "
-                f"{values['target']} has {count}"
-            )
-
-
-def _span(numbers: Sequence[int]) -> str:
-    return repr(Frames(dict.fromkeys(numbers)))[7:-1]
-
-
-def _frame_selection(args: argparse.Namespace) -> list[int] | None:
+def frame_selection(args: argparse.Namespace) -> list[int] | None:
     """The ``--frames`` selection, or None."""
     if not getattr(args, "frames", None):
         return None
@@ -468,8 +262,8 @@ def _frame_selection(args: argparse.Namespace) -> list[int] | None:
         raise GraphError(f"--frames {args.frames}", None, str(error)) from None
 
 
-def _execute(graph: Graph, args: argparse.Namespace) -> RunResult:
-    frames = _frame_selection(args)
+def execute(graph: Graph, args: argparse.Namespace) -> RunResult:
+    frames = frame_selection(args)
     result = run(
         graph,
         cache=None if args.no_cache else args.cache,
@@ -500,7 +294,7 @@ def _scalar(text: str) -> Any:
         return text
 
 
-def _written(result: RunResult) -> list[str]:
+def written(result: RunResult) -> list[str]:
     return sorted({f for files in written_files(result).values() for f in files})
 
 

@@ -15,8 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ebdt.app import cli as cli_module
 from ebdt.nodes import io, synthetic
-from ebdt.runner import cli as cli_module
+from ebdt.runner.cli import main as ebdt_main
+from ebdt.runner.graph import GraphError
 
 FRAMES = 8
 OFFSET = 10  # source frame n of the creature is written as frame OFFSET + n
@@ -67,7 +69,7 @@ def cli(*args: str | Path, cwd: Path) -> tuple[int, str, str]:
     out, err = text_io.StringIO(), text_io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), contextlib.chdir(cwd):
         try:
-            cli_module.main([str(a) for a in args])
+            ebdt_main([str(a) for a in args])
             status = 0
         except SystemExit as exit:
             status = exit.code if isinstance(exit.code, int) else 1
@@ -244,7 +246,7 @@ def test_options_become_overrides(data, monkeypatch):
 
     def fake_load_graph(name, overrides, out=None):
         seen.update(name=name, overrides=list(overrides))
-        raise cli_module.GraphError("stop", None, "captured")
+        raise GraphError("stop", None, "captured")
 
     monkeypatch.setattr(cli_module, "load_graph", fake_load_graph)
     folder = data["folder"]

@@ -1,0 +1,255 @@
+"""The mesh app's commands: ``ebdt transfer`` (a packaged graph, its paths set from
+options, every file checked before work) and ``ebdt demo`` (the synthetic creature).
+
+Registered with the runner's command line through the ``ebdt.commands`` entry point.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from ebdt.runner import cli
+from ebdt.runner.graph import load_graph
+from ebdt.runner.types import Frames
+
+# How `ebdt transfer` options become `--set` overrides of the packaged graph
+# `<method>.yaml`. `{}` is replaced by the option's value as YAML (JSON-quoted).
+# `--example N=PATH` (repeatable) becomes one mapping {N: PATH, ...} for io.load_frames'
+# `files` parameter, so the files may have any names.
+TRANSFER_OVERRIDES: dict[str, list[str]] = {
+    "source_ref": ["load_source_ref.params.path={}"],
+    "source": ["load_source.params.pattern={}"],
+    "target": ["load_target.params.path={}"],
+    "examples": ["load_examples.params.pattern={}"],
+    "example": ["load_examples.params.files={}"],
+    "markers": ["correspondence.node=correspondence.markers", "correspondence.params.markers={}"],
+    "out": ["write.params.folder={}"],
+    "format": ["write.params.format={}"],
+    "fps": ["write.params.fps={}"],
+}
+TRANSFER_METHODS = ("dt", "ebdt", "pyun")
+MIN_EXAMPLES = 2
+"""Fewest target examples the example-based methods accept (ebdt, pyun)."""
+
+
+def register(commands: Any) -> list[tuple[str, str]]:
+    """Add ``demo`` and ``transfer`` to the ``ebdt`` subcommands; returns help examples."""
+    p = commands.add_parser("demo", help="run the built-in demo (synthetic creature)")
+    cli.graph_options(p)
+    cli.run_options(p, out_default="ebdt-demo", report_default="OUT/report")
+    p.set_defaults(handler=_cmd_demo)
+
+    p = commands.add_parser("transfer", help="transfer a source animation onto a target")
+    p.add_argument("--source-ref", required=True, metavar="S0", help="source reference mesh")
+    p.add_argument("--source", required=True, metavar="GLOB", help="source frames, e.g. 'd/*.obj'")
+    p.add_argument("--target", required=True, metavar="T0", help="target reference mesh")
+    p.add_argument(
+        "--method",
+        choices=TRANSFER_METHODS,
+        default=None,
+        help="default: dt, or ebdt when examples are given (ebdt and pyun need at least "
+        f"{MIN_EXAMPLES}; dt refuses examples rather than ignore them)",
+    )
+    p.add_argument(
+        "--examples",
+        metavar="DIR|GLOB",
+        help="target example poses: a folder or a glob of files numbered by their names "
+        "(key_012.obj is the example of source frame 12)",
+    )
+    p.add_argument(
+        "--example",
+        action="append",
+        default=[],
+        metavar="N=PATH",
+        help="target example for source frame N, any file name (repeatable)",
+    )
+    p.add_argument("--markers", metavar="FILE", help="marker file: correspondence.markers")
+    p.add_argument("--format", choices=("obj", "npz", "ply", "pc2", "glb"), default=None)
+    p.add_argument(
+        "--fps", type=float, default=None, help="frames per second of a glb (default 24)"
+    )
+    cli.graph_options(p)
+    cli.run_options(p, out_required=True)
+    p.set_defaults(handler=_cmd_transfer)
+    return [
+        ("ebdt demo", "the built-in synthetic creature, with a report"),
+        ("ebdt run demo --set blend.node=blend.linear --explain", "swap a variant, say why"),
+        (
+            "ebdt sweep demo --grid weights.params.beta=0,2 --out sweep",
+            "a comparison table of two settings",
+        ),
+        ("ebdt show ebdt", "the paper's graph: nodes, variants, wiring, missing inputs"),
+        ("ebdt nodes blend", "what the blend variants take"),
+        (
+            "ebdt transfer --source-ref s0.obj --source 'anim/*.obj' --target t0.obj --out out",
+            "plain deformation transfer of your own meshes",
+        ),
+    ]
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    graph = load_graph("demo", args.set, out=args.out)
+    result = cli.execute(graph, args)
+    report = args.report or str(Path(args.out) / "report")
+    cli.report(result, report, quiet=True, title="ebdt demo: the synthetic creature")
+    print(f"demo results in {Path(args.out).resolve()}:")
+    for line in cli.file_listing(cli.written(result)):
+        print(f"  {line}")
+    print(f"  report: {Path(report).resolve() / 'index.html'}")
+    return 0
+
+
+def _cmd_transfer(args: argparse.Namespace) -> int:
+    """``ebdt transfer``: the packaged graph of ``--method``, its paths set from options.
+
+    Everything that can be checked from the files is checked before any node runs
+    (exit status 2, one line naming the file and frame): the example-based methods need
+    at least ``MIN_EXAMPLES`` examples, each at a frame the source has (and that
+    ``--frames`` selects), each with the target's vertex count. ``--method dt`` with
+    examples is refused rather than ignoring them silently.
+    """
+    given = bool(args.examples or args.example)
+    method = args.method or ("ebdt" if given else "dt")
+    if args.example and args.examples:
+        raise cli.UsageError("give --examples GLOB or --example N=PATH, not both")
+    if method == "dt" and given:
+        raise cli.UsageError(
+            "--method dt uses no examples and would ignore them; "
+            "choose --method ebdt or pyun, or drop --examples/--example"
+        )
+    if method != "dt" and not given:
+        raise cli.UsageError(
+            f"--method {method} needs at least {MIN_EXAMPLES} target examples "
+            "(--examples GLOB or --example N=PATH, repeated)"
+        )
+    values: dict[str, Any] = {
+        "source_ref": args.source_ref,
+        "source": args.source,
+        "target": args.target,
+        "examples": args.examples,
+        "markers": args.markers,
+        "out": args.out,
+        "format": args.format,
+        "fps": args.fps,
+    }
+    for option in ("source_ref", "source", "target", "examples", "markers", "out"):
+        if values[option] is not None:
+            values[option] = str(Path(values[option]).expanduser().absolute())
+    if values["examples"] is not None and Path(values["examples"]).is_dir():
+        values["examples"] = _mesh_files(Path(values["examples"]))
+    examples: dict[int, str] = {}
+    if args.example:
+        for item in args.example:
+            number, sep, path = item.partition("=")
+            if not sep or not re.fullmatch(r"\s*-?\d+\s*", number) or not path:
+                raise cli.UsageError(f"--example expects N=PATH, got {item!r}")
+            if int(number) in examples:
+                raise cli.UsageError(
+                    f"--example {item}: frame {int(number)} already has {examples[int(number)]}"
+                )
+            examples[int(number)] = str(Path(path).expanduser().absolute())
+        values["example"] = examples
+    _check_transfer(values, examples, method, cli.frame_selection(args))
+    overrides = []
+    for option, templates in TRANSFER_OVERRIDES.items():
+        value = values.get(option)
+        if value is None:
+            continue
+        if isinstance(value, dict):  # a YAML flow mapping with integer keys
+            text = "{" + ", ".join(f"{k}: {json.dumps(v)}" for k, v in value.items()) + "}"
+        else:
+            text = json.dumps(value)
+        for template in templates:
+            overrides.append(template.format(text) if "{}" in template else template)
+    graph = load_graph(method, [*overrides, *args.set], out=args.out)
+    result = cli.execute(graph, args)
+    cli.report(result, args.report, quiet=args.quiet, title=f"ebdt transfer --method {method}")
+    print(f"{method}: results in {Path(args.out).resolve()}:")
+    for line in cli.file_listing(cli.written(result)):
+        print(f"  {line}")
+    return 0
+
+
+def _mesh_files(folder: Path) -> list[str]:
+    """The frame files (OBJ / PLY / OFF) directly in ``folder``, sorted."""
+    from ebdt.nodes.io import FRAME_SUFFIXES
+
+    files = sorted(str(p) for p in folder.iterdir() if p.suffix.lower() in FRAME_SUFFIXES)
+    if not files:
+        raise cli.UsageError(f"--examples {folder}: no {'/'.join(FRAME_SUFFIXES)} files in it")
+    return files
+
+
+def _check_transfer(
+    values: Mapping[str, Any],
+    examples: Mapping[int, str],
+    method: str,
+    selection: list[int] | None,
+) -> None:
+    """Check ``ebdt transfer``'s files before running; ``cli.UsageError`` names file and frame.
+
+    Reads the source frames' numbers (not their vertices), the target's vertex count and
+    each example's vertices.
+    """
+    from ebdt.nodes import io
+
+    try:
+        source = io.read_frames(values["source"], lazy=True).numbers
+    except (OSError, ValueError) as error:  # missing files, unnumbered names, bad formats
+        raise cli.UsageError(f"--source {values['source']}: {error}") from None
+    if values["examples"] is not None:
+        try:
+            numbered = io.frame_numbers(io.expand_paths(values["examples"]))
+        except (OSError, ValueError) as error:
+            given = values["examples"]
+            label = given if isinstance(given, str) else str(Path(given[0]).parent)
+            raise cli.UsageError(
+                f"--examples {label}: {error}; or number them explicitly with --example N=PATH"
+            ) from None
+        examples = {n: str(p) for n, p in numbered.items()}
+    for number, path in examples.items():
+        if not Path(path).is_file():
+            raise cli.UsageError(f"example {path} (frame {number}): file not found")
+    if method == "dt":
+        return
+    if len(examples) < MIN_EXAMPLES:
+        listed = ", ".join(f"{p} (frame {n})" for n, p in examples.items())
+        raise cli.UsageError(
+            f"--method {method} needs at least {MIN_EXAMPLES} target examples, got "
+            f"{len(examples)}: {listed}"
+        )
+    span = _span(source)
+    for number, path in examples.items():
+        if number not in source:
+            raise cli.UsageError(
+                f"example {path} is for frame {number}, but the source has no frame {number} "
+                f"(source frames: {span})"
+            )
+        if selection is not None and number not in selection:
+            raise cli.UsageError(
+                f"example {path} is for frame {number}, which --frames does not select "
+                f"(selected: {_span(selection)}); key frames must be transferred"
+            )
+    try:
+        count = len(io.read_vertices(values["target"]))
+    except (OSError, ValueError) as error:
+        raise cli.UsageError(f"target {values['target']}: {error}") from None
+    for number, path in examples.items():
+        try:
+            example = len(io.read_vertices(path))
+        except (OSError, ValueError) as error:
+            raise cli.UsageError(f"example {path} (frame {number}): {error}") from None
+        if example != count:
+            raise cli.UsageError(
+                f"example {path} (frame {number}) has {example} vertices, but the target "
+                f"{values['target']} has {count}"
+            )
+
+
+def _span(numbers: Sequence[int]) -> str:
+    return repr(Frames(dict.fromkeys(numbers)))[7:-1]
