@@ -87,6 +87,22 @@ def _parser() -> argparse.ArgumentParser:
     run_options(p)
     p.set_defaults(handler=_cmd_run)
 
+    p = commands.add_parser(
+        "sweep", help="run a graph over a grid of settings; a table and a comparison page"
+    )
+    p.add_argument("graph", help="YAML file, or a packaged graph name")
+    p.add_argument(
+        "--grid",
+        action="append",
+        required=True,
+        metavar="KEY=V1,V2",
+        help="a swept setting, KEY as in --set (NODE.node=A,B or NODE.params.P=1,2); "
+        "repeat for the Cartesian product",
+    )
+    graph_options(p)
+    run_options(p, out_required=True, with_report=False)
+    p.set_defaults(handler=_cmd_sweep)
+
     p = commands.add_parser("validate", help="check a graph without running it")
     p.add_argument("graph")
     graph_options(p)
@@ -148,6 +164,7 @@ def run_options(
     out_default: str = ".",
     out_required: bool = False,
     report_default: str = "",
+    with_report: bool = True,
 ) -> None:
     """The options of every command that runs a graph (frames, jobs, cache, out, ...)."""
     p.add_argument("--frames", metavar="SEL", help="frame selection: 1:48, 5, [1,4,9]")
@@ -190,15 +207,16 @@ def run_options(
             metavar="DIR",
             help=f"output folder, ${{OUT}} in graphs (default {out_default})",
         )
-    p.add_argument(
-        "--report",
-        metavar="DIR",
-        default=None,
-        help="write a self-contained HTML report of the run to DIR/index.html"
-        + (f" (default {report_default})" if report_default else ""),
-    )
-    p.add_argument("--explain", action="store_true", help="say why each node was recomputed")
-    p.add_argument("--summary-json", metavar="PATH", help="write the run summary as JSON")
+    if with_report:
+        p.add_argument(
+            "--report",
+            metavar="DIR",
+            default=None,
+            help="write a self-contained HTML report of the run to DIR/index.html"
+            + (f" (default {report_default})" if report_default else ""),
+        )
+        p.add_argument("--explain", action="store_true", help="say why each node was recomputed")
+        p.add_argument("--summary-json", metavar="PATH", help="write the run summary as JSON")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress, no summary table")
 
 
@@ -214,6 +232,38 @@ def _positive(text: str) -> int:
 
 # --------------------------------------------------------------------------------------
 # Commands
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from ebdt.runner import sweep
+    from ebdt.runner.sweep_report import write_sweep_report
+
+    out = Path(args.out)
+    points = sweep.sweep(
+        args.graph,
+        args.grid,
+        out,
+        overrides=args.set,
+        cache=None if args.no_cache else args.cache,
+        backend=args.backend,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        frames=frame_selection(args),
+    )
+    axes = [sweep.parse_axis(text) for text in args.grid]
+    index = write_sweep_report(out / "report", axes, points)
+    if not args.quiet:
+        names = sweep.columns(axes, points)
+        for row in sweep.rows(axes, points):
+            cells = [
+                f"{k}={row[k]:.4g}" if isinstance(row[k], float) else f"{k}={row[k]}"
+                for k in names
+                if k in row
+            ]
+            print("  " + "  ".join(cells), file=sys.stderr)
+    print(f"{len(points)} points: {out.resolve() / 'sweep.csv'}")
+    print(f"report: {index.resolve()}")
+    return 0
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

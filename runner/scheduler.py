@@ -395,6 +395,29 @@ def run(
     return runner.run()
 
 
+@contextlib.contextmanager
+def dask_backend(scheduler: str | None, jobs: int) -> Iterator[None]:
+    """joblib's dask backend on a cluster: the one at ``scheduler``, or a LocalCluster of
+    ``jobs`` single-threaded worker processes (closed on exit)."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise RunError(
+            "the dask backend needs dask.distributed: pip install 'ebdt[dask]'", node="-"
+        ) from None
+    with contextlib.ExitStack() as stack:
+        if scheduler:
+            stack.enter_context(Client(scheduler))
+        else:
+            cluster = LocalCluster(
+                n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None
+            )
+            stack.enter_context(cluster)
+            stack.enter_context(Client(cluster))
+        stack.enter_context(joblib.parallel_config(backend="dask"))
+        yield
+
+
 class _Runner:
     def __init__(
         self,
@@ -479,21 +502,8 @@ class _Runner:
     def _start_dask(self) -> None:
         if self._dask_started:
             return
-        try:
-            from distributed import Client, LocalCluster
-        except ImportError:
-            raise RunError(
-                "the dask backend needs dask.distributed: pip install 'ebdt[dask]'", node="-"
-            ) from None
-        if self.scheduler:
-            self._stack.enter_context(Client(self.scheduler))
-        else:
-            cluster = LocalCluster(
-                n_workers=self.jobs, threads_per_worker=1, processes=True, dashboard_address=None
-            )
-            self._stack.enter_context(cluster)
-            self._stack.enter_context(Client(cluster))
-        self._stack.enter_context(joblib.parallel_config(backend="dask"))
+        assert self._stack is not None
+        self._stack.enter_context(dask_backend(self.scheduler, self.jobs))
         self._dask_started = True
 
     # Keys ----------------------------------------------------------------------------

@@ -1,0 +1,280 @@
+"""Parameter sweeps: the Cartesian product of ``--grid`` values, one shared cache, a table.
+
+``ebdt sweep GRAPH --grid KEY=V1,V2 [--grid ...] --out DIR`` runs the graph once per
+point of the grid, each point's outputs in ``DIR/points/NNN/``, and writes
+``DIR/sweep.csv``: a ``point`` column, each swept KEY as given, one column per scalar
+metric the graph produces (``node.name`` of every top-level number of a ``Metrics``
+output), then ``seconds``. ``DIR/report/index.html`` compares the points.
+
+A KEY is what ``--set`` takes (``NODE.node=VARIANT``, ``NODE.params.P=VALUE``); values
+are split at top-level commas and read as YAML scalars. Every point's graph is loaded
+and validated before any work, so a bad key or value is reported first, by its key.
+
+All points share one cache: what they have in common upstream is computed once. The
+first point runs alone (with the chosen backend parallel over its frames), so that its
+results are there for the others; the other points then run in parallel on the chosen
+backend (loky worker processes, threads, or a Dask cluster), each sequentially inside.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import itertools
+import os
+import tempfile
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ebdt.runner.graph import GraphError, load_graph
+from ebdt.runner.scheduler import RunResult, dask_backend, run
+from ebdt.runner.types import type_name
+
+METRIC_TYPES = ("Metrics",)
+"""Port type names whose top-level numbers become the sweep's metric columns."""
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One ``--grid KEY=V1,V2``: the key as given, the values' texts and their values."""
+
+    key: str
+    texts: tuple[str, ...]
+    values: tuple[Any, ...]
+
+
+@dataclass
+class Point:
+    """One point of a sweep and, once it has run, what it gave."""
+
+    number: int
+    settings: dict[str, str]  # key -> value text
+    out: Path
+    metrics: dict[str, float] = field(default_factory=dict)
+    files: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    computed: int = 0
+    cached: int = 0
+
+    @property
+    def overrides(self) -> list[str]:
+        """The point's settings as ``--set`` strings."""
+        return [f"{key}={text}" for key, text in self.settings.items()]
+
+
+def parse_axis(text: str) -> Axis:
+    """``KEY=V1,V2,...`` as an ``Axis``; ``GraphError`` naming the key when malformed."""
+    key, sep, values = text.partition("=")
+    key = key.strip()
+    where = f"--grid {text}"
+    if not sep or not key or "." not in key and key != "frames":
+        raise GraphError(where, None, "expected KEY=V1,V2 with KEY as in --set (NODE.params.P)")
+    texts = tuple(t.strip() for t in _split_top_level(values))
+    if not texts or any(not t for t in texts):
+        raise GraphError(where, None, f"{key}: expected comma-separated values, got {values!r}")
+    parsed = []
+    for item in texts:
+        try:
+            parsed.append(yaml.safe_load(item))
+        except yaml.YAMLError as error:
+            raise GraphError(where, None, f"{key}: cannot read value {item!r}: {error}") from None
+    return Axis(key, texts, tuple(parsed))
+
+
+def _split_top_level(text: str) -> list[str]:
+    """Split at commas outside brackets and quotes: ``[1,2],3`` -> ``[1,2]``, ``3``."""
+    parts, depth, quote, current = [], 0, "", []
+    for char in text:
+        if quote:
+            quote = "" if char == quote else quote
+        elif char in "'\"":
+            quote = char
+        elif char in "[{":
+            depth += 1
+        elif char in "]}":
+            depth -= 1
+        elif char == "," and depth == 0:
+            parts.append("".join(current))
+            current = []
+            continue
+        current.append(char)
+    parts.append("".join(current))
+    return parts
+
+
+def plan(graph: str, axes: Sequence[Axis], overrides: Sequence[str], out: Path) -> list[Point]:
+    """Every point of the grid, each graph loaded and validated (no work yet).
+
+    Raises ``GraphError`` naming the grid key of the first point that does not load.
+    """
+    keys = [axis.key for axis in axes]
+    if len(set(keys)) != len(keys):
+        raise GraphError("--grid", None, "each key may be swept once")
+    points = []
+    combinations = itertools.product(*(axis.texts for axis in axes))
+    for number, texts in enumerate(combinations):
+        point = Point(number, dict(zip(keys, texts, strict=True)), out / "points" / f"{number:03d}")
+        try:
+            load_graph(graph, [*overrides, *point.overrides], out=point.out)
+        except GraphError as error:
+            raise _name_the_key(error, point) from None
+        points.append(point)
+    return points
+
+
+def _name_the_key(error: GraphError, point: Point) -> GraphError:
+    """A point's graph error, said of the grid key that caused it when there is one."""
+    for key, text in point.settings.items():
+        if any(str(where.file) == f"--set {key}={text}" for where, _ in error.problems):
+            message = next(m for w, m in error.problems if str(w.file) == f"--set {key}={text}")
+            return GraphError(f"--grid {key}", None, f"value {text!r}: {message}")
+    return error
+
+
+def scalar_metrics(result: RunResult) -> dict[str, float]:
+    """``{node.name: number}`` of the top-level numbers of every ``Metrics`` output."""
+    found: dict[str, float] = {}
+    for name, graph_node in result.graph.nodes.items():
+        for port, spec in graph_node.spec.outputs.items():
+            if type_name(spec.type) not in METRIC_TYPES:
+                continue
+            value = result.value(name, port)
+            if not isinstance(value, Mapping):
+                continue
+            label = name if len(graph_node.spec.outputs) == 1 else f"{name}.{port}"
+            for key, item in value.items():
+                if isinstance(item, (int, float)) and not isinstance(item, bool):
+                    found[f"{label}.{key}"] = float(item)
+    return found
+
+
+def run_point(
+    graph: str,
+    overrides: Sequence[str],
+    point: Point,
+    *,
+    cache: str | None,
+    backend: str,
+    jobs: int | None,
+    scheduler: str | None,
+    frames: Sequence[int] | None,
+) -> Point:
+    """Run one point (in this process); returns it with its metrics, files and timing."""
+    start = time.perf_counter()
+    graph_value = load_graph(graph, [*overrides, *point.overrides], out=point.out)
+    result = run(
+        graph_value,
+        cache=cache,
+        frames=frames,
+        backend=backend,
+        jobs=jobs,
+        scheduler=scheduler,
+        progress=False,
+    )
+    point.seconds = time.perf_counter() - start
+    point.metrics = scalar_metrics(result)
+    point.files = sorted(f for files in result.files.values() for f in files)
+    point.computed = sum(s.computed for s in result.summary.values())
+    point.cached = sum(s.cached for s in result.summary.values())
+    return point
+
+
+def sweep(
+    graph: str,
+    grid: Sequence[str],
+    out: str | os.PathLike[str],
+    *,
+    overrides: Sequence[str] = (),
+    cache: str | None = ".ebdt-cache",
+    backend: str = "loky",
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    frames: Sequence[int] | None = None,
+) -> list[Point]:
+    """Run every point of ``grid`` (``KEY=V1,V2`` strings); write ``sweep.csv`` in ``out``.
+
+    Returns the points with their metrics, in grid order.
+    """
+    import joblib
+
+    folder = Path(out).resolve()
+    axes = [parse_axis(text) for text in grid]
+    points = plan(graph, axes, overrides, folder)
+    options = dict(cache=cache, scheduler=scheduler, frames=frames)
+    first = run_point(graph, overrides, points[0], backend=backend, jobs=jobs, **options)
+    rest = points[1:]
+    workers = max(1, jobs or joblib.cpu_count())
+    if rest and backend != "sequential" and workers > 1 and cache is not None:
+        with _points_backend(backend, scheduler, workers) as (name, n_jobs):
+            parallel = joblib.Parallel(n_jobs=n_jobs, backend=name)
+            rest = parallel(
+                joblib.delayed(run_point)(
+                    graph, overrides, p, backend="sequential", jobs=1, **options
+                )
+                for p in rest
+            )
+    else:
+        rest = [run_point(graph, overrides, p, backend=backend, jobs=jobs, **options) for p in rest]
+    done = [first, *rest]
+    write_table(folder / "sweep.csv", axes, done)
+    return done
+
+
+@contextlib.contextmanager
+def _points_backend(
+    backend: str, scheduler: str | None, workers: int
+) -> Iterator[tuple[str | None, int]]:
+    """(joblib backend name, n_jobs) to run points on; a Dask cluster while inside."""
+    if backend == "dask":
+        with dask_backend(scheduler, workers):
+            yield None, -1
+    else:
+        yield backend, workers
+
+
+def columns(axes: Sequence[Axis], points: Sequence[Point]) -> list[str]:
+    """The table's columns: point, each key, each metric (first seen first), seconds."""
+    metrics = list(dict.fromkeys(m for p in points for m in p.metrics))
+    return ["point", *(axis.key for axis in axes), *metrics, "seconds"]
+
+
+def rows(axes: Sequence[Axis], points: Sequence[Point]) -> list[dict[str, Any]]:
+    """One dict per point, by column (values as numbers where they are numbers)."""
+    table = []
+    for point in points:
+        row: dict[str, Any] = {"point": point.number}
+        for axis in axes:
+            text = point.settings[axis.key]
+            row[axis.key] = axis.values[axis.texts.index(text)]
+        row.update(point.metrics)
+        row["seconds"] = round(point.seconds, 4)
+        table.append(row)
+    return table
+
+
+def write_table(path: Path, axes: Sequence[Axis], points: Sequence[Point]) -> None:
+    """Write ``sweep.csv`` atomically (temporary file, then rename)."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns(axes, points), lineterminator="\n")
+    writer.writeheader()
+    for row in rows(axes, points):
+        writer.writerow({k: _cell(v) for k, v in row.items()})
+    path.parent.mkdir(parents=True, exist_ok=True)
+    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=".sweep-", suffix=".tmp")
+    with os.fdopen(descriptor, "w") as handle:
+        handle.write(buffer.getvalue())
+    os.replace(temporary, path)
+
+
+def _cell(value: Any) -> Any:
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, dict)):
+        return yaml.safe_dump(value, default_flow_style=True).strip()
+    return value
