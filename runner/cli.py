@@ -370,8 +370,17 @@ def _json_fallback(value: Any) -> Any:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    graph = load_graph(args.graph, args.set)
+    graph = load_graph(args.graph, args.set, missing_ok=True)
     per_frame = sum(n.spec.per_frame for n in graph.nodes.values())
+    if graph.missing:
+        for where, message in graph.missing:
+            print(f"{where}: {message}", file=sys.stderr)
+        print(
+            f"{graph.path}: valid, but {len(graph.missing)} required parameter(s) are not set "
+            "(the graph's inputs): set them with --set",
+            file=sys.stderr,
+        )
+        return 2
     print(f"{graph.path}: ok ({len(graph.nodes)} nodes, {per_frame} per-frame)")
     return 0
 
@@ -428,7 +437,7 @@ def describe_node(spec: node_api.NodeSpec) -> str:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
-    graph = load_graph(args.graph, args.set)
+    graph = load_graph(args.graph, args.set, missing_ok=True)
     print(format_graph(graph))
     if args.png:
         draw_graph(graph, Path(args.png))
@@ -456,6 +465,9 @@ def format_graph(graph: Graph) -> str:
             lines.append(f"    {port} <- {wire}  ({spec.inputs[port].type_name})")
     for name, wire in graph.outputs.items():
         lines.append(f"output {name} = {wire}")
+    if graph.missing:
+        lines.append("missing inputs (set them with --set before running):")
+        lines += [f"  {message}" for _, message in graph.missing]
     return "\n".join(lines)
 
 

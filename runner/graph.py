@@ -36,6 +36,7 @@ Every problem is a ``GraphError`` naming the file and line (or the ``--set`` arg
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import inspect
 import os
@@ -151,6 +152,11 @@ class Graph:
     out: Path
     files: list[Path] = field(default_factory=list)  # the YAML files read (includes first)
     description: str = ""
+    values: dict[str, Any] = field(default_factory=dict)
+    """In-memory inputs: graph node -> the value it gives (``load_graph(values=...)``)."""
+    missing: list[tuple[Where, str]] = field(default_factory=list)
+    """Required parameters left unset (only with ``load_graph(..., missing_ok=True)``):
+    such a graph can be shown but not run."""
 
     def upstream(self, name: str) -> list[str]:
         """The graph nodes ``name`` depends on, transitively, in topological order."""
@@ -404,26 +410,40 @@ def _yaml_scalar(raw: str, where: Where) -> Any:
 
 
 def load_graph(
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | Mapping[str, Any],
     overrides: Iterable[str] = (),
     *,
     out: str | os.PathLike[str] | None = None,
+    missing_ok: bool = False,
+    values: Mapping[str, Any] | None = None,
 ) -> Graph:
     """Read, merge, override and validate a graph; raises ``GraphError`` on any problem.
 
     Parameters
     ----------
-    path : a YAML file, or the name of a packaged graph (``demo`` -> graphs/demo.yaml)
+    path : a YAML file, the name of a packaged graph (``demo`` -> graphs/demo.yaml), or
+        the graph itself as a dict (as its YAML would read; ``include:`` names a packaged
+        graph or a file relative to the current directory)
     overrides : ``--set`` strings, applied in order before validation
     out : the run's output folder (``${OUT}``; base of relative OutputPath parameters);
         default the current directory
+    missing_ok : list required parameters left unset in ``Graph.missing`` instead of
+        raising (to show or inspect a packaged graph without its input files)
+    values : in-memory inputs: ``{node name: value}`` makes that node give ``value``
+        instead of computing it (keeping its output type, so the wiring is still
+        checked); a node with several outputs takes ``{port: value}``. ``Frames`` ports
+        take a ``Frames``, a ``{frame: value}`` dict or a list (frames 0, 1, ...).
     """
-    file = resolve_graph_path(path)
-    doc, files = _read_with_includes(file)
+    if isinstance(path, Mapping):
+        file = Path.cwd() / "<dict>"
+        doc, files = _from_dict(path, file)
+    else:
+        file = resolve_graph_path(path)
+        doc, files = _read_with_includes(file)
     for text in overrides:
         _apply_override(doc, text)
     out_folder = Path(out if out is not None else ".").resolve()
-    graph = _validate(doc, file, out_folder)
+    graph = _validate(doc, file, out_folder, missing_ok, dict(values or {}))
     graph.files = files
     return graph
 
@@ -453,8 +473,10 @@ def packaged_graphs() -> dict[str, Path]:
 
 
 class _Problems:
-    def __init__(self, doc: _Doc, file: Path) -> None:
+    def __init__(self, doc: _Doc, file: Path, missing_ok: bool = False) -> None:
         self.doc, self.file, self.items = doc, file, []  # type: ignore[var-annotated]
+        self.missing_ok = missing_ok
+        self.missing: list[tuple[Where, str]] = []  # required parameters left unset
 
     def where(self, *key: Any) -> Where:
         for length in range(len(key), 0, -1):
@@ -467,8 +489,15 @@ class _Problems:
         self.items.append((self.where(*key), message))
 
 
-def _validate(doc: _Doc, file: Path, out: Path) -> Graph:
-    problems = _Problems(doc, file)
+def _validate(
+    doc: _Doc,
+    file: Path,
+    out: Path,
+    missing_ok: bool = False,
+    values: Mapping[str, Any] | None = None,
+) -> Graph:
+    problems = _Problems(doc, file, missing_ok)
+    values = dict(values or {})
     data = doc.data
     for key in data:
         if key not in TOP_KEYS:
@@ -486,6 +515,10 @@ def _validate(doc: _Doc, file: Path, out: Path) -> Graph:
         here = ("nodes", name)
         if not isinstance(name, str) or not NODE_NAME.match(name):
             problems.add(here, f"bad node name {name!r}: letters, digits, _ and - only")
+            continue
+        if name in values:
+            nodes[name] = _value_node(name, entry, values[name], problems)
+            raw_inputs[name] = {}
             continue
         if isinstance(entry, str) and entry:
             aliases[name] = entry  # `name: other.port` stands for that output
@@ -519,6 +552,10 @@ def _validate(doc: _Doc, file: Path, out: Path) -> Graph:
         nodes[name] = GraphNode(name, spec, params, {}, problems.where(*here))
 
     resolved = _resolve_aliases(aliases, nodes, raw_nodes, problems)
+
+    for name in values.keys() - raw_nodes.keys():  # a new node holding a value
+        nodes[name] = _value_node(name, None, values[name], problems)
+        raw_inputs[name] = {}
 
     # 2. Wiring: every port known, wired, pointing at an existing output of the right type.
     dag = nx.DiGraph()
@@ -609,7 +646,55 @@ def _validate(doc: _Doc, file: Path, out: Path) -> Graph:
         dag=dag,
         out=out,
         description=str(data.get("description") or ""),
+        missing=problems.missing,
+        values={n: values[n] for n in order if n in values},
     )
+
+
+VALUE_NODE = "value"
+"""The variant name shown for a graph node whose value was given in memory."""
+
+
+def _value_node(name: str, entry: Any, value: Any, problems: _Problems) -> GraphNode:
+    """A graph node that gives an in-memory value, typed like the node it replaces."""
+    outputs: dict[str, node_api.Port] = {"out": node_api.Port("out", Any)}
+    if isinstance(entry, dict) and isinstance(entry.get("node"), str):
+        with contextlib.suppress(node_api.UnknownNodeError):
+            outputs = dict(plugins.get(entry["node"]).outputs)
+    if len(outputs) > 1 and not (isinstance(value, Mapping) and set(value) == set(outputs)):
+        problems.add(
+            ("nodes", name),
+            f"{name}: the value given for it must be a dict of its outputs {sorted(outputs)}",
+        )
+    spec = node_api.NodeSpec(
+        name=VALUE_NODE, version=1, function=_given, inputs={}, outputs=outputs, params={}
+    )
+    return GraphNode(name, spec, {}, {}, problems.where("nodes", name))
+
+
+def _given() -> None:
+    """Stands for a value given in memory (never called)."""
+
+
+def _from_dict(data: Mapping[str, Any], file: Path) -> tuple[_Doc, list[Path]]:
+    """A graph given as a dict, as if read from ``file``; includes are followed."""
+    import copy
+
+    doc = _Doc(copy.deepcopy(dict(data)), {(): Where("<dict>", None, Path.cwd())})
+    include = doc.data.pop("include", None)
+    if include is None:
+        return doc, []
+    merged: _Doc | None = None
+    files: list[Path] = []
+    for target in include if isinstance(include, list) else [include]:
+        path = Path(target)
+        base, base_files = _read_with_includes(
+            path.resolve() if path.is_file() else resolve_graph_path(str(target))
+        )
+        merged = base if merged is None else _merge(merged, base)
+        files += base_files
+    assert merged is not None
+    return _merge(merged, doc), files
 
 
 def _resolve_aliases(
@@ -736,11 +821,14 @@ def _check_params(
             continue
         if param.required:
             if key not in raw:
-                problems.add(
-                    here,
+                message = (
                     f"{name}: {spec.name} needs parameter {key!r} ({describe(param.type)}: "
-                    f"{param.doc}); set it in the graph or with --set {name}.params.{key}=...",
+                    f"{param.doc}); set it in the graph or with --set {name}.params.{key}=..."
                 )
+                if problems.missing_ok:
+                    problems.missing.append((problems.where(*here), message))
+                else:
+                    problems.add(here, message)
             continue
         default = param.default
         if isinstance(default, str):

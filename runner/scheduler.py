@@ -370,6 +370,10 @@ def run(
         from ebdt.runner.graph import load_graph
 
         graph = load_graph(graph, overrides, out=out)
+    if graph.missing:
+        from ebdt.runner.graph import GraphError
+
+        raise GraphError.collect(graph.missing)
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r} (choose from {', '.join(BACKENDS)})")
     store: Store = Cache(cache) if cache is not None else MemoryStore()
@@ -451,7 +455,9 @@ class _Runner:
                     self.summary[name] = summary
                     start = time.perf_counter()
                     try:
-                        if graph_node.spec.per_frame:
+                        if name in self.graph.values:
+                            self._run_value(graph_node, summary)
+                        elif graph_node.spec.per_frame:
                             self._run_per_frame(graph_node, summary)
                         else:
                             self._run_whole(graph_node, summary)
@@ -547,6 +553,26 @@ class _Runner:
                 if path_kind(param.type) in (InputFile, InputGlob) and value:
                     found += expand_files(value, is_glob=False)
         return found
+
+    # Values given in memory ----------------------------------------------------------
+
+    def _run_value(self, graph_node: GraphNode, summary: NodeSummary) -> None:
+        """Store a value given to ``load_graph(values=...)`` by content: its key is what
+        the nodes downstream see, so the same arrays give the same (cached) results."""
+        given = self.graph.values[graph_node.name]
+        ports = graph_node.spec.outputs
+        values = given if len(ports) > 1 else {next(iter(ports)): given}
+        for port, value in values.items():
+            if get_origin(ports[port].type) is Frames or isinstance(value, Frames):
+                frames = _as_frames(value, f"{graph_node.name}.{port}")
+                keys = {f: self.store.put(frames[f], node="value") for f in frames}
+                self.values[(graph_node.name, port)] = _Multi(keys)
+                self.used.update(keys.values())
+            else:
+                key = self.store.put(value, node="value")
+                self.values[(graph_node.name, port)] = _Single(key)
+                self.used.add(key)
+        summary.cached, summary.why = 1, "given in memory"
 
     # Whole nodes ---------------------------------------------------------------------
 
@@ -880,6 +906,21 @@ class _Runner:
         if frame is not None and not loading:
             lines.append("  frames finished before it are cached: a rerun resumes from there")
         return "\n".join(lines)
+
+
+def _as_frames(value: Any, what: str) -> Frames[Any]:
+    """A ``Frames`` from a Frames, a ``{frame: value}`` mapping or a list (frames 0..)."""
+    if isinstance(value, Frames):
+        return value
+    if isinstance(value, Mapping):
+        return Frames({int(f): v for f, v in value.items()})
+    if isinstance(value, (list, tuple)):
+        return Frames(dict(enumerate(value)))
+    raise NodeError(
+        f"{what} takes frames: a Frames, a {{frame: value}} dict or a list, "
+        f"got {type(value).__name__}",
+        node=what,
+    )
 
 
 def _common_frames(mapped: Sequence[_Multi], selection: list[int] | None) -> list[int]:
