@@ -1,0 +1,114 @@
+"""What a loaded graph is: its nodes and wires, and the errors that name file and line."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import networkx as nx
+
+from ebdt.runner import node as node_api
+
+TOP_KEYS = ("include", "description", "frames", "nodes", "outputs")
+NODE_KEYS = ("node", "params", "inputs")
+NODE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")
+
+PathKey = tuple[Any, ...]
+
+
+@dataclass(frozen=True)
+class Where:
+    """Where a value came from: a file and line, or a ``--set`` argument (no line)."""
+
+    file: str
+    line: int | None = None
+    folder: Path | None = None  # base folder for relative paths set there
+    text: str | None = None  # a parameter value as written, if YAML read it as non-text
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}" if self.line is not None else self.file
+
+
+class GraphError(Exception):
+    """A graph cannot be loaded or is invalid; printed as ``FILE:LINE: message``.
+
+    Attributes
+    ----------
+    file, line, message : the first problem (``line`` is None for ``--set`` errors)
+    problems : list of ``(Where, message)``, every problem found
+    """
+
+    def __init__(
+        self, file: str | Path, line: int | None, message: str, *, more: Sequence[Any] = ()
+    ) -> None:
+        self.file, self.line, self.message = str(file), line, message
+        self.problems: list[tuple[Where, str]] = [(Where(str(file), line), message), *more]
+        super().__init__(str(self))
+
+    @classmethod
+    def at(cls, where: Where, message: str) -> GraphError:
+        """The error of one problem at ``where``."""
+        return cls(where.file, where.line, message)
+
+    @classmethod
+    def collect(cls, problems: list[tuple[Where, str]]) -> GraphError:
+        """One error reporting several problems (the first one gives file, line, message)."""
+        (first, message), rest = problems[0], problems[1:]
+        return cls(first.file, first.line, message, more=rest)
+
+    def __str__(self) -> str:
+        return "\n".join(f"{where}: {message}" for where, message in self.problems)
+
+
+@dataclass(frozen=True)
+class Wire:
+    """The output ``port`` of graph node ``node`` (as written, e.g. ``load.mesh``)."""
+
+    node: str
+    port: str
+
+    def __str__(self) -> str:
+        return f"{self.node}.{self.port}"
+
+
+@dataclass
+class GraphNode:
+    """One node of a validated graph."""
+
+    name: str
+    spec: node_api.NodeSpec
+    params: dict[str, Any]  # every parameter, defaults filled in, values checked
+    inputs: dict[str, Wire]  # wired input ports (optional ports may be absent)
+    where: Where
+
+    @property
+    def variant(self) -> str:
+        """The registered node name this graph node runs."""
+        return self.spec.name
+
+
+@dataclass
+class Graph:
+    """A validated graph: nodes in topological order, ready to run."""
+
+    path: Path
+    nodes: dict[str, GraphNode]
+    frames: list[int] | None
+    outputs: dict[str, Wire]
+    dag: nx.DiGraph
+    out: Path
+    files: list[Path] = field(default_factory=list)  # the YAML files read (includes first)
+    description: str = ""
+    values: dict[str, Any] = field(default_factory=dict)
+    """In-memory inputs: graph node -> the value it gives (``load_graph(values=...)``)."""
+    missing: list[tuple[Where, str]] = field(default_factory=list)
+    """Required parameters left unset (only with ``load_graph(..., missing_ok=True)``):
+    such a graph can be shown but not run."""
+
+    def upstream(self, name: str) -> list[str]:
+        """The graph nodes ``name`` depends on, transitively, in topological order."""
+        ancestors = nx.ancestors(self.dag, name)
+        return [n for n in self.nodes if n in ancestors]
