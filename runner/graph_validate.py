@@ -72,13 +72,13 @@ class _Parts:
 
 
 def validate(
-    """The ``Graph`` of a composed document; one ``GraphError`` listing every problem."""
     doc: Doc,
     file: Path,
     out: Path,
     missing_ok: bool = False,
     values: Mapping[str, Any] | None = None,
 ) -> Graph:
+    """The ``Graph`` of a composed document; one ``GraphError`` listing every problem."""
     problems = _Problems(doc, file, missing_ok)
     values = dict(values or {})
     data = doc.data
