@@ -87,7 +87,8 @@ def _mark_inherited(
     node: dict[str, Any], prefix: PathKey, own: dict[str, Any], inherited: set[PathKey]
 ) -> None:
     for section in ("params", "inputs"):
-        mine = own.get(section) if isinstance(own.get(section), dict) else {}
+        given = own.get(section)
+        mine: dict[Any, Any] = given if isinstance(given, dict) else {}
         values = node.get(section)
         if isinstance(values, dict):
             inherited.update(prefix + (section, k) for k in values if k not in mine)

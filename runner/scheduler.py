@@ -33,7 +33,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Any, get_origin
+from typing import Any, TypeAlias, get_origin
 
 import joblib
 
@@ -63,7 +63,7 @@ worker processes only when the time saved (estimated from a first frame) exceeds
 PROGRESS_DELAY = 1.0
 """Seconds of work before a progress bar appears."""
 
-Store = Cache | MemoryStore
+Store: TypeAlias = Cache | MemoryStore
 
 
 class RunError(Exception):
@@ -821,6 +821,7 @@ class _Runner:
                     graph_node, first, True, result_keys, manifests, summary, bar
                 )
                 todo = todo[1:]
+                assert outcome is not None  # the first frame ran (or raised)
                 saved = outcome.seconds * len(todo) * (1 - 1 / self.jobs)
                 in_process = saved < STARTUP_SECONDS[self.backend] + outcome.setup_seconds
             batches = batches_of(todo, 1 if in_process else self.jobs)
@@ -1009,17 +1010,19 @@ def _short(value: Any) -> str:
 def format_summary(result: RunResult | Mapping[str, NodeSummary], *, explain: bool = False) -> str:
     """The end-of-run table: node, variant, frames computed, from cache, seconds[, why]."""
     summary = result.summary if isinstance(result, RunResult) else result
-    rows = [("node", "variant", "computed", "cached", "seconds") + (("why",) if explain else ())]
+    rows: list[tuple[str, ...]] = [
+        ("node", "variant", "computed", "cached", "seconds") + (("why",) if explain else ())
+    ]
     for s in summary.values():
         row = (s.name, s.variant, str(s.computed), str(s.cached), f"{s.seconds:.2f}")
         rows.append(row + ((s.why,) if explain else ()))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     right = {2, 3, 4}
     lines = []
-    for row in rows:
+    for cells_of_row in rows:
         cells = [
             c.rjust(w) if i in right else c.ljust(w)
-            for i, (c, w) in enumerate(zip(row, widths, strict=True))
+            for i, (c, w) in enumerate(zip(cells_of_row, widths, strict=True))
         ]
         lines.append("  ".join(cells).rstrip())
     total = sum(s.seconds for s in summary.values())

@@ -89,7 +89,9 @@ def parse_axis(text: str) -> Axis:
 
 def _split_top_level(text: str) -> list[str]:
     """Split at commas outside brackets and quotes: ``[1,2],3`` -> ``[1,2]``, ``3``."""
-    parts, depth, quote, current = [], 0, "", []
+    parts: list[str] = []
+    current: list[str] = []
+    depth, quote = 0, ""
     for char in text:
         if quote:
             quote = "" if char == quote else quote
@@ -206,7 +208,7 @@ def sweep(
     folder = Path(out).resolve()
     axes = [parse_axis(text) for text in grid]
     points = plan(graph, axes, overrides, folder)
-    options = dict(cache=cache, scheduler=scheduler, frames=frames)
+    options: dict[str, Any] = dict(cache=cache, scheduler=scheduler, frames=frames)
     first = run_point(graph, overrides, points[0], backend=backend, jobs=jobs, **options)
     rest = points[1:]
     workers = max(1, jobs or joblib.cpu_count())
