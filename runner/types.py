@@ -84,6 +84,13 @@ class Frame(Generic[T]):
     """Annotation marker: one frame of a ``Frames[T]`` port (per-frame nodes only)."""
 
 
+def per_frame_element(annotation: Any) -> Any | None:
+    """``T`` when ``annotation`` is ``Frame[T]`` (a per-frame input), else None."""
+    if get_origin(annotation) is Frame:
+        return get_args(annotation)[0]
+    return None
+
+
 class InputFile(str):
     """A parameter naming one input file; its bytes enter the cache key."""
 

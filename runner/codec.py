@@ -1,0 +1,210 @@
+"""Data-only serialization of node values: JSON plus raw arrays, never pickles.
+
+A cache folder is data, never code: reading an entry must not run anything that the
+entry's bytes choose. So values are written as
+
+- a JSON document describing the value's structure (``encode``), in which every numeric
+  array is replaced by a reference ``{"array": i}``;
+- the arrays themselves, each as ``.npy`` bytes (dtype, shape, data), read back with
+  ``numpy.lib.format.read_array(..., allow_pickle=False)``: object arrays are refused.
+
+Plain values need nothing: None, booleans, numbers, strings, lists, tuples, dicts
+(any hashable JSON-able keys, e.g. frame numbers), numpy arrays and scalars, and
+``Frames``. Other types are *registered* with ``register``: a name and two functions that
+turn the value into plain values and back (``Mesh`` becomes its arrays and name). Only
+registered names can be decoded, so an entry can never make the reader construct an
+arbitrary class. ``check_encodable`` tells at node registration whether an output type
+can be stored at all.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import struct
+from collections.abc import Callable
+from typing import Annotated, Any, get_args, get_origin
+
+import numpy as np
+import numpy.lib.format as npy
+
+from ebdt.runner.types import Frames
+
+
+class CodecError(TypeError):
+    """A value (or a type) that the data-only format cannot hold, or bytes it cannot read."""
+
+
+@dataclasses.dataclass(frozen=True)
+class _Codec:
+    name: str
+    type: type
+    to_plain: Callable[[Any], Any]
+    from_plain: Callable[[Any], Any]
+
+
+_BY_NAME: dict[str, _Codec] = {}
+_BY_TYPE: dict[type, _Codec] = {}
+
+PLAIN_TYPES: tuple[type, ...] = (
+    type(None),
+    bool,
+    int,
+    float,
+    str,
+    list,
+    tuple,
+    dict,
+    np.ndarray,
+    np.generic,
+    Frames,
+)
+"""Runtime types stored without a registered codec."""
+
+
+def register(
+    cls: type,
+    to_plain: Callable[[Any], Any] | None = None,
+    from_plain: Callable[[Any], Any] | None = None,
+    *,
+    name: str | None = None,
+) -> None:
+    """Let values of ``cls`` be stored: ``to_plain(value)`` gives plain values (dicts,
+    lists, arrays, numbers, strings, or other registered types) and ``from_plain`` builds
+    the value back. For a dataclass both default to its fields (``cls(**fields)``)."""
+    if to_plain is None or from_plain is None:
+        if not dataclasses.is_dataclass(cls):
+            raise CodecError(f"{cls.__qualname__}: give to_plain and from_plain (not a dataclass)")
+        names = [f.name for f in dataclasses.fields(cls) if f.init]
+        to_plain = to_plain or (lambda value: {n: getattr(value, n) for n in names})
+        from_plain = from_plain or (lambda plain: cls(**plain))
+    codec = _Codec(name or f"{cls.__module__}.{cls.__qualname__}", cls, to_plain, from_plain)
+    _BY_NAME[codec.name] = codec
+    _BY_TYPE[cls] = codec
+
+
+def check_encodable(annotation: Any) -> str | None:
+    """Why values of a port type cannot be stored (None when they can, or may: ``Any``)."""
+    runtime = _runtime_type(annotation)
+    if runtime is None or isinstance(runtime, type) and issubclass(runtime, PLAIN_TYPES):
+        return None
+    if isinstance(runtime, type) and any(issubclass(runtime, t) for t in _BY_TYPE):
+        return None
+    name = getattr(runtime, "__qualname__", repr(runtime))
+    return f"values of type {name} have no data-only codec (ebdt.runner.codec.register)"
+
+
+def _runtime_type(annotation: Any) -> Any:
+    """The class values of an annotation have (None when it says nothing: Any, unions)."""
+    origin = get_origin(annotation)
+    if origin is Annotated:
+        return _runtime_type(get_args(annotation)[0])
+    if origin is not None:
+        return origin if isinstance(origin, type) else None
+    return annotation if isinstance(annotation, type) else None
+
+
+# --------------------------------------------------------------------------------------
+# Encoding
+
+
+def dumps(value: Any) -> bytes:
+    """The bytes of ``value``: a length-prefixed JSON document, then each array's .npy."""
+    arrays: list[np.ndarray] = []
+    document = json.dumps(_encode(value, arrays), separators=(",", ":"), allow_nan=True)
+    chunks = [struct.pack("<Q", len(document)), document.encode()]
+    for array in arrays:
+        buffer = io.BytesIO()
+        npy.write_array(buffer, np.ascontiguousarray(array), allow_pickle=False)
+        data = buffer.getvalue()
+        chunks += [struct.pack("<Q", len(data)), data]
+    return b"".join(chunks)
+
+
+def _encode(value: Any, arrays: list[np.ndarray]) -> Any:
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return (
+            {"float": repr(value)} if isinstance(value, float) and not np.isfinite(value) else value
+        )
+    if isinstance(value, np.ndarray):
+        if value.dtype.hasobject:
+            raise CodecError("arrays of Python objects cannot be stored")
+        arrays.append(value)
+        return {"array": len(arrays) - 1}
+    if isinstance(value, np.generic):
+        return _encode(value.item(), arrays)
+    if isinstance(value, Frames):
+        return {"frames": [[n, _encode(value[n], arrays)] for n in value.numbers]}
+    if isinstance(value, (list, tuple)):
+        return {"list" if isinstance(value, list) else "tuple": [_encode(v, arrays) for v in value]}
+    if isinstance(value, dict):
+        return {"dict": [[_encode(k, arrays), _encode(v, arrays)] for k, v in value.items()]}
+    codec = _codec_of(type(value))
+    if codec is None:
+        raise CodecError(
+            f"a value of type {type(value).__qualname__} has no data-only codec "
+            "(register one with ebdt.runner.codec.register)"
+        )
+    return {"type": codec.name, "value": _encode(codec.to_plain(value), arrays)}
+
+
+def _codec_of(cls: type) -> _Codec | None:
+    for klass in cls.__mro__:
+        if klass in _BY_TYPE:
+            return _BY_TYPE[klass]
+    return None
+
+
+# --------------------------------------------------------------------------------------
+# Decoding
+
+
+def loads(data: bytes | memoryview) -> Any:
+    """The value ``dumps`` wrote; ``CodecError`` for bytes it did not write."""
+    view = memoryview(data)
+    try:
+        (length,) = struct.unpack_from("<Q", view, 0)
+        document = json.loads(bytes(view[8 : 8 + length]))
+        offset, arrays = 8 + length, []
+        while offset < len(view):
+            (size,) = struct.unpack_from("<Q", view, offset)
+            buffer = io.BytesIO(view[offset + 8 : offset + 8 + size])
+            arrays.append(npy.read_array(buffer, allow_pickle=False))
+            offset += 8 + size
+        return _decode(document, arrays)
+    except CodecError:
+        raise
+    except (ValueError, KeyError, IndexError, TypeError, struct.error) as error:
+        raise CodecError(f"not a data-only value: {type(error).__name__}: {error}") from None
+
+
+def _decode(node: Any, arrays: list[np.ndarray]) -> Any:
+    if node is None or isinstance(node, (bool, int, float, str)):
+        return node
+    if not isinstance(node, dict) or len(node) not in (1, 2):
+        raise CodecError(f"unexpected element {str(node)[:60]!r}")
+    if "array" in node:
+        return arrays[node["array"]]
+    if "float" in node:
+        return float(node["float"])
+    if "list" in node:
+        return [_decode(v, arrays) for v in node["list"]]
+    if "tuple" in node:
+        return tuple(_decode(v, arrays) for v in node["tuple"])
+    if "dict" in node:
+        return {_key(_decode(k, arrays)): _decode(v, arrays) for k, v in node["dict"]}
+    if "frames" in node:
+        return Frames({int(n): _decode(v, arrays) for n, v in node["frames"]})
+    if "type" in node:
+        codec = _BY_NAME.get(node["type"])
+        if codec is None:
+            raise CodecError(f"no codec is registered for {node['type']!r}")
+        return codec.from_plain(_decode(node["value"], arrays))
+    raise CodecError(f"unexpected element {str(node)[:60]!r}")
+
+
+def _key(value: Any) -> Any:
+    return tuple(value) if isinstance(value, list) else value
