@@ -29,9 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ebdt.nodes.evaluate import truth_error
-from ebdt.nodes.io import read_mesh, read_obj_vertices
-from ebdt.nodes.markers import (
+from ebdt.nodes.correspondence import (
     RELEASE,
     THRESHOLD,
     W_CLOSEST,
@@ -42,6 +40,8 @@ from ebdt.nodes.markers import (
     read_markers,
     triangle_correspondence,
 )
+from ebdt.nodes.evaluate import truth_error
+from ebdt.nodes.io import read_mesh, read_obj_vertices
 from ebdt.nodes.transfer import DeformationTransfer
 from ebdt.nodes.types import Mesh
 

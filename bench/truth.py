@@ -2,11 +2,12 @@
 
 For each seed and case, runs ``graphs/demo.yaml`` (the built-in creature, automatic
 segmentation and RBF width β) through ``ebdt.runner.run``, with ``--set`` overrides only:
-the case's creature parameters, plus one extra blend (and reconstruct) node per variant,
-wired exactly like the graph's own ``blend`` node. Methods: plain deformation transfer
-(dt), Pyun et al.'s displacement blending (pyun), ``blend.linear`` and
-``blend.polar_exp``, each with ``side`` right and left; the graph's own ``blend`` (the
-default: polar_exp, side right) is marked ``*``.
+the case's creature parameters, plus one extra blend and reconstruct node per variant,
+wired exactly like the graph's own ``blend`` and ``reconstruct`` nodes (every blend
+variant outputs gradients: the stage's contract, ``ebdt.nodes.blend``). Methods: plain
+deformation transfer (dt), Pyun et al.'s displacement blending (pyun), ``blend.linear``
+and ``blend.polar_exp``, each with ``side`` right and left; the graph's own ``blend``
+(the default: polar_exp, side right) is marked ``*``.
 
 Per seed it prints a table: mean error on the non-example frames (``evaluate.truth``:
 mean vertex distance after removing the best translation, % of the target's bounding-box
@@ -78,8 +79,8 @@ class Method:
 
     @property
     def reconstructs(self) -> bool:
-        """Whether the method outputs gradients (then ``reconstruct.poisson`` follows)."""
-        return self.variant in ("blend.linear", "blend.polar_exp")
+        """Whether the method blends (then ``reconstruct.poisson`` follows its gradients)."""
+        return self.variant is not None
 
 
 METHODS: tuple[Method, ...] = (
@@ -134,7 +135,7 @@ class Measured:
 def _variant_overrides(graph: Graph, method: Method) -> list[str]:
     """``--set`` strings adding ``method`` as nodes wired like the graph's ``blend``.
 
-    Adds ``blend_<slug>`` (+ ``reconstruct_<slug>`` for gradient blends) and
+    Adds ``blend_<slug>`` and ``reconstruct_<slug>`` (every blend outputs gradients) and
     ``evaluate_<slug>`` (``evaluate.truth`` wired like ``evaluate_ebdt``).
     """
     blend, reconstruct, evaluate = (

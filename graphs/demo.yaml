@@ -1,52 +1,26 @@
-# The demo: the built-in synthetic creature (no data needed). Plain deformation transfer
-# copies the source's bulging muscles and its twist onto the target; the example-based
-# method restores the target's own creases from the examples at the key frames.
+# The demo: the built-in synthetic creature (no data needed) through the example-based
+# pipeline of ebdt.yaml. Plain deformation transfer copies the source's bulging muscles
+# and its twist onto the target; the example-based method restores the target's own
+# creases from the examples at the key frames. Pictures and metrics compare the two with
+# the creature's ground truth.
+include: ebdt.yaml
 nodes:
   creature:
     node: synthetic.creature
     params: {seed: 0, frames: 24}
-  correspondence:
-    node: correspondence.identity
-    inputs: {source: creature.source_ref, target: creature.target}
-  transfer:
-    node: transfer.sumner
-    inputs:
-      source_ref: creature.source_ref
-      source: creature.source
-      target: creature.target
-      correspondence: correspondence.correspondence
-  segmentation:
-    node: segmentation.deformation_distance
-    inputs: {target: creature.target, transferred: transfer}
-  features:
-    node: parameterize.patch_rotations
-    inputs: {target: creature.target, segmentation: segmentation, transferred: transfer}
-  weights:
-    node: weights.rbf
-    inputs: {features: features, examples: creature.examples}
-  blend:
-    node: blend.polar_exp
-    params: {side: right}
-    inputs:
-      target: creature.target
-      key_transferred: transfer
-      examples: creature.examples
-      segmentation: segmentation
-      transferred: transfer
-      weights: weights
-  reconstruct:
-    node: reconstruct.poisson
-    inputs: {target: creature.target, gradients: blend, placement: transfer}
+  # The pipeline's inputs are the creature's outputs (aliases: no files to load).
+  load_source_ref: creature.source_ref
+  load_source: creature.source
+  load_target: creature.target
+  load_examples: creature.examples
+  write:
+    params: {folder: "${OUT}/frames"}
   evaluate_dt:
     node: evaluate.truth
     inputs: {result: transfer, truth: creature.truth, reference: creature.target}
   evaluate_ebdt:
     node: evaluate.truth
     inputs: {result: reconstruct, truth: creature.truth, reference: creature.target}
-  write:
-    node: io.write_frames
-    params: {folder: "${OUT}/frames", format: obj}
-    inputs: {frames: reconstruct, mesh: creature.target}
   write_metrics_dt:
     node: io.write_metrics
     params: {path: "${OUT}/metrics-dt.json"}

@@ -1,7 +1,8 @@
 # Example-based deformation transfer (Chu & Lin 2009): blend the examples' corrections
 # of the deformation gradients (polar decomposition, exp/log of rotations, Eq. 7-8),
 # then reconstruct the vertices from the refined gradients.
-# Variants one --set away: blend.node=blend.linear, blend.params.side=left.
+# Every blend takes these inputs and gives gradients, so a variant is one --set away:
+# blend.node=blend.linear, blend.node=blend.displacement (pyun.yaml), blend.params.side=left.
 include: pose.yaml
 nodes:
   blend:
@@ -9,10 +10,9 @@ nodes:
     params: {side: right}
     inputs:
       target: load_target
-      key_transferred: transfer
+      transferred: transfer          # the key frames are those of the examples
       examples: load_examples
       segmentation: segmentation
-      transferred: transfer
       weights: weights
   reconstruct:
     node: reconstruct.poisson

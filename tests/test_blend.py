@@ -120,7 +120,7 @@ def test_key_frame_reproduces_the_examples_gradients(side, prepare, run):
     for j, k in enumerate(keys.numbers):
         w = np.zeros((1, 2))
         w[0, j] = 1.0
-        G = run(state, keys[k], w, frame=k)
+        G = run(state, w, frame=k)  # the key frame is read from the transferred frames
         np.testing.assert_allclose(G, gradients(mesh.vertices, examples[k], mesh.faces), atol=1e-9)
 
 
@@ -131,15 +131,15 @@ def test_right_side_rides_with_the_limb_left_side_does_not():
     mesh = limb()
     S = np.diag([1.0, 1.4, 0.8])
     R = rotation_z(np.pi / 2)
-    keys = Frames({0: mesh.vertices})
     examples = Frames({0: mesh.vertices @ S.T})
     turned = mesh.vertices @ R.T
+    transferred = Frames({0: mesh.vertices, 5: turned})  # key frame 0, frame 5 to blend
     truth = gradients(mesh.vertices, examples[0] @ R.T, mesh.faces)
     w = np.ones((1, 1))
     errors = {}
     for side in ("left", "right"):
-        state = blend.prepare_polar_exp(mesh, keys, examples, one_patch(mesh), side=side)
-        errors[side] = np.abs(blend.polar_exp(state, turned, w, frame=5) - truth).max()
+        state = blend.prepare_polar_exp(mesh, transferred, examples, one_patch(mesh), side=side)
+        errors[side] = np.abs(blend.polar_exp(state, w, frame=5) - truth).max()
     assert errors["right"] < 1e-12
     assert errors["left"] > 0.3  # S R: the thickening stays along world y
 
@@ -147,14 +147,21 @@ def test_right_side_rides_with_the_limb_left_side_does_not():
 def test_displacement_blends_vertex_offsets():
     mesh = limb()
     keys, examples = key_setup(mesh)
-    state = blend.prepare_displacement(mesh, keys, examples, one_patch(mesh))
+    transferred = Frames({**{k: keys[k] for k in keys}, 1: mesh.vertices})
+    state = blend.prepare_displacement(mesh, transferred, examples, one_patch(mesh))
     np.testing.assert_allclose(
-        blend.displacement(state, keys[3], np.array([[1.0, 0.0]]), frame=3), examples[3], atol=1e-12
+        blend.displaced(state, keys[3], np.array([[1.0, 0.0]]), 3), examples[3], atol=1e-12
     )
     T = mesh.vertices
-    half = blend.displacement(state, T, np.array([[0.5, 0.25]]), frame=1)
+    half = blend.displaced(state, T, np.array([[0.5, 0.25]]), 1)
     expected = T + 0.5 * (examples[3] - keys[3]) + 0.25 * (examples[8] - keys[8])
     np.testing.assert_allclose(half, expected, atol=1e-12)
+    # the node gives the displaced frame's gradients, which integrate back to it
+    from ebdt.nodes.reconstruct import GradientSolver
+
+    G = blend.displacement(state, np.array([[0.5, 0.25]]), frame=1)
+    np.testing.assert_allclose(G, gradients(T, expected, mesh.faces), atol=1e-12)
+    np.testing.assert_allclose(GradientSolver(mesh).solve(G, expected), expected, atol=1e-9)
 
 
 def test_errors_name_the_problem():
@@ -165,8 +172,10 @@ def test_errors_name_the_problem():
     with pytest.raises(blend.BlendError, match="frame 8"):
         blend.prepare_linear(mesh, Frames({3: keys[3]}), examples, one_patch(mesh))
     state = blend.prepare_polar_exp(mesh, keys, examples, one_patch(mesh))
-    with pytest.raises(blend.BlendError, match="frame 4"):
-        blend.polar_exp(state, keys[3], np.ones((2, 2)), frame=4)
+    with pytest.raises(blend.BlendError, match="weights of frame 3"):
+        blend.polar_exp(state, np.ones((2, 2)), frame=3)
+    with pytest.raises(blend.BlendError, match="frame 4 has weights but no transferred frame"):
+        blend.polar_exp(state, np.ones((1, 2)), frame=4)
 
 
 @pytest.mark.parametrize("side", ["left", "right"])
@@ -177,7 +186,7 @@ def test_key_frame_reconstructs_the_example(side):
     keys, examples = key_setup(mesh, seed=1)
     state = blend.prepare_polar_exp(mesh, keys, examples, one_patch(mesh), side=side)
     solver = GradientSolver(mesh)
-    G = blend.polar_exp(state, keys[8], np.array([[0.0, 1.0]]), frame=8)
+    G = blend.polar_exp(state, np.array([[0.0, 1.0]]), frame=8)
     V = solver.solve(G, examples[8])  # centroid placed at the example's
     np.testing.assert_allclose(V, examples[8], atol=1e-8)
 
@@ -212,11 +221,13 @@ def test_creature_example_based_beats_plain_transfer_and_displacement():
 
     dt = np.mean([error(T[k], k) for k in others])
     ebdt = np.mean(
+        [error(solver.solve(blend.polar_exp(polar_state, W[k], frame=k), T[k]), k) for k in others]
+    )
+    pyun = np.mean(
         [
-            error(solver.solve(blend.polar_exp(polar_state, T[k], W[k], frame=k), T[k]), k)
+            error(solver.solve(blend.displacement(shift_state, W[k], frame=k), T[k]), k)
             for k in others
         ]
     )
-    pyun = np.mean([error(blend.displacement(shift_state, T[k], W[k], frame=k), k) for k in others])
     assert ebdt <= 0.6 * dt
     assert ebdt < pyun

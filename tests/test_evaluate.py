@@ -1,4 +1,4 @@
-"""Evaluation measures on analytic cases (nodes/evaluate.py)."""
+"""Evaluation measures on analytic cases (nodes/evaluate/)."""
 
 from __future__ import annotations
 

@@ -13,6 +13,7 @@ import pytest
 import trimesh
 
 from ebdt.nodes import io
+from ebdt.nodes.io import sequences
 from ebdt.nodes.types import Mesh, MeshError
 from ebdt.runner import node as node_api
 from ebdt.runner.types import Frames
@@ -282,7 +283,9 @@ def test_lazy_frames_read_only_what_is_accessed(tmp_path, monkeypatch):
     io.write_frames(frames, F, tmp_path, "obj")
     reads: list[str] = []
     original = io.read_vertices
-    monkeypatch.setattr(io, "read_vertices", lambda p: reads.append(Path(p).name) or original(p))
+    monkeypatch.setattr(  # the reader that frame sequences use
+        sequences, "read_vertices", lambda p: reads.append(Path(p).name) or original(p)
+    )
     lazy = io.read_frames(str(tmp_path / "*.obj"))
     assert reads == [] and len(lazy) == 4 and lazy.numbers == [7, 8, 9, 10]
     assert np.array_equal(lazy[9], frames[9])

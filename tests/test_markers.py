@@ -14,8 +14,7 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from ebdt.nodes.geometry import bbox_diagonal, edge_lengths, face_normals
-from ebdt.nodes.markers import (
+from ebdt.nodes.correspondence import (
     THRESHOLD,
     MarkerError,
     TargetSurface,
@@ -26,6 +25,7 @@ from ebdt.nodes.markers import (
     read_markers,
     triangle_correspondence,
 )
+from ebdt.nodes.geometry import bbox_diagonal, edge_lengths, face_normals
 from ebdt.nodes.types import Correspondence, Mesh
 
 # --------------------------------------------------------------------------- marker files

@@ -1,4 +1,4 @@
-"""Reconstruction from gradients (nodes/reconstruct.py): a mesh from its own gradients."""
+"""Reconstruction from gradients (nodes/reconstruct/poisson.py): a mesh from its own gradients."""
 
 from __future__ import annotations
 

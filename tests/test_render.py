@@ -3,6 +3,7 @@ requested size with real content; nodes write their files atomically."""
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 import matplotlib.image as mpimg
@@ -13,6 +14,7 @@ from matplotlib.colors import rgb_to_hsv
 
 from ebdt.nodes import render
 from ebdt.nodes.evaluate import truth_error
+from ebdt.nodes.render import layout
 from ebdt.nodes.types import Mesh, Segmentation
 from ebdt.runner import node as node_api
 from ebdt.runner.types import Frames
@@ -165,7 +167,7 @@ def test_no_partial_picture_on_failure(tmp_path, monkeypatch):
     def broken(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(render, "shade", broken)
+    monkeypatch.setattr(layout, "shade", broken)  # the renderer the layout calls
     with pytest.raises(KeyboardInterrupt):
         render.render_meshes([("", sphere.vertices, sphere.faces, None)], tmp_path / "x.png")
     assert list(tmp_path.iterdir()) == []
@@ -223,7 +225,8 @@ def test_error_heatmap_node_shows_the_worst_frame(tmp_path, monkeypatch):
         shown.update(V=V, error=error, title=kwargs["title"])
         return original(V, F, error, path, view, **kwargs)
 
-    monkeypatch.setattr(render, "error_heatmap", spy)
+    module = importlib.import_module("ebdt.nodes.render.error_heatmap")  # (its function
+    monkeypatch.setattr(module, "error_heatmap", spy)  # shadows it on the package)
     out = render.render_error_heatmap(result, truth, sphere, path=str(tmp_path / "e.png"))
     assert np.array_equal(shown["V"], result[6])  # the error grows with the frame number
     assert shown["title"].startswith("frame 6:")

@@ -8,6 +8,7 @@ import pytest
 from sklearn.metrics import adjusted_rand_score
 
 from ebdt.nodes import segmentation as seg
+from ebdt.nodes.geometry import face_adjacency
 from ebdt.nodes.types import Mesh
 from ebdt.runner.types import Frames
 
@@ -101,9 +102,9 @@ def test_rotation_clusters_recovers_two_rigid_halves(bent_tube):
     result = seg.rotation_clusters(mesh, poses)
     assert adjusted_rand_score(truth_halves(mesh), result.labels) >= 0.9
     # connectivity: every patch is one connected piece of the dual graph
-    pairs = seg.face_adjacency(mesh.faces)
+    pairs = face_adjacency(mesh.faces)
     for patch in range(result.count):
-        inside = seg._components(result.labels == patch, pairs, len(mesh.faces))
+        inside = seg.mask_components(result.labels == patch, pairs, len(mesh.faces))
         assert inside.max() == 0
 
 
@@ -112,7 +113,7 @@ def test_small_patches_merge_into_most_similar_neighbour():
     pairs = np.array([[0, 1], [1, 2], [2, 3], [3, 4], [4, 5]])
     cost = np.array([0.0, 0.0, 5.0, 1.0, 0.0])
     labels = np.array([0, 0, 0, 1, 2, 2])
-    merged = seg._merge_small(labels, pairs, cost, min_faces=2)
+    merged = seg.merge_small(labels, pairs, cost, min_faces=2)
     assert merged.tolist() == [0, 0, 0, 1, 1, 1]
 
 
@@ -264,7 +265,7 @@ def test_rigid_refinement_recovers_a_bulging_twisting_chain(chain):
 
 def test_split_rigid_cuts_at_the_joint_only(bent_tube):
     mesh, poses = bent_tube
-    pairs = seg.face_adjacency(mesh.faces)
+    pairs = face_adjacency(mesh.faces)
     whole = np.zeros(len(mesh.faces), dtype=np.int64)
     moments = seg.face_moments(mesh.vertices, [poses[k] for k in poses.numbers], mesh.faces)
     split = seg.split_rigid(whole, pairs, moments)
@@ -277,7 +278,7 @@ def test_split_rigid_cuts_at_the_joint_only(bent_tube):
 
 def test_merge_rigid_joins_rigid_pieces_and_keeps_a_joint(bent_tube):
     mesh, poses = bent_tube
-    pairs = seg.face_adjacency(mesh.faces)
+    pairs = face_adjacency(mesh.faces)
     halves = truth_halves(mesh)
     # a rigid motion of the whole tube: the halves are one rigid body (misfit round-off)
     R, t = rotation_y(0.8), np.array([1.0, 2.0, 3.0])

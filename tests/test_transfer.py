@@ -1,4 +1,4 @@
-"""Deformation transfer against analytic cases (nodes/transfer.py, correspondence.identity)."""
+"""Deformation transfer against analytic cases (nodes/transfer/, correspondence.identity)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Weights of the key frames for every frame: per-patch radial basis functions (seed Eq. 4–5).
+"""``weights.rbf``: per-patch radial basis weights of the key frames (seed Eq. 4–5).
 
 Per patch P, with the key features F_1 … F_K (the transferred frames that have examples),
 the cardinal RBF interpolants y_j(F) = Σ_k c_jk φ(||F − F_k||), φ(d) = exp(−β d²)

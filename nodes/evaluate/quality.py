@@ -1,8 +1,8 @@
-"""Evaluation: error against ground truth, and mesh quality without truth (SPEC §3.7).
+"""``evaluate.quality``: mesh quality per frame without ground truth.
 
-All distances are relative to the reference mesh's bounding-box diagonal, so figures
-compare across meshes; angles are in degrees. Whole nodes read their ``Frames`` one frame
-at a time (they may be lazy), so memory does not grow with the number of frames.
+Flipped triangles, edge-length and angle distortion, per-face smoothness of the
+deformation gradients, and fidelity at the example frames; distances relative to the
+reference bounding-box diagonal, angles in degrees.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from ebdt.nodes.evaluate.truth import UNITS, errors_over_frames
 from ebdt.nodes.geometry import (
-    bbox_diagonal,
     corner_angles,
     face_adjacency,
     face_normals,
@@ -25,78 +25,6 @@ from ebdt.nodes.geometry import frames as triangle_frames
 from ebdt.nodes.types import Mesh, Metrics, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frames
-
-UNITS = "fraction of the reference bounding-box diagonal"
-
-
-# --------------------------------------------------------------------------- truth
-
-
-def truth_error(
-    result_V: np.ndarray, truth_V: np.ndarray, reference_V: np.ndarray
-) -> tuple[float, float]:
-    """Mean and max vertex error after removing the best translation.
-
-    Parameters
-    ----------
-    result_V, truth_V : (V, 3) float64
-        Computed and true vertex positions (same connectivity).
-    reference_V : (V', 3) float64
-        Vertices of the reference mesh whose bounding-box diagonal is the unit.
-
-    Returns
-    -------
-    mean, max : float
-        Of ||(r_i − t_i) − d̄||, d̄ = mean_i (r_i − t_i) the least-squares translation
-        (centroid difference), divided by bbox diagonal(reference_V).
-    """
-    result_V = np.asarray(result_V, dtype=np.float64)
-    truth_V = np.asarray(truth_V, dtype=np.float64)
-    if result_V.shape != truth_V.shape:
-        raise ValueError(f"result {result_V.shape} and truth {truth_V.shape} differ in shape")
-    difference = result_V - truth_V
-    difference -= difference.mean(axis=0)  # best translation = centroid difference
-    error = np.linalg.norm(difference, axis=1) / bbox_diagonal(reference_V)
-    return float(error.mean()), float(error.max())
-
-
-def _errors_over_frames(
-    result: Frames[Vertices], truth: Frames[Vertices], reference: Mesh, what: str
-) -> dict[str, object]:
-    numbers = [n for n in result if n in truth]
-    if not numbers:
-        raise ValueError(
-            f"no frame has both a result and a {what}: result frames {list(result)}, "
-            f"{what} frames {list(truth)}"
-        )
-    count = len(reference.vertices)
-    means, maxima = [], []
-    for n in numbers:  # one frame at a time: Frames may be lazy
-        r = require_vertices(result[n], count, f"result frame {n}")
-        t = require_vertices(truth[n], count, f"{what} frame {n}")
-        mean, maximum = truth_error(r, t, reference.vertices)
-        means.append(mean)
-        maxima.append(maximum)
-    return {"frames": numbers, "mean": means, "max": maxima}
-
-
-@node("evaluate.truth", version=1)
-def evaluate_truth(result: Frames[Vertices], truth: Frames[Vertices], reference: Mesh) -> Metrics:
-    """Per-frame mean/max vertex error against ground truth, relative to the bbox diagonal.
-
-    The best translation (centroid difference) is removed per frame; frames present in
-    both ``result`` and ``truth`` are compared.
-    """
-    per_frame = _errors_over_frames(result, truth, reference, "truth")
-    return {
-        **per_frame,
-        "overall_mean": float(np.mean(per_frame["mean"])),
-        "overall_max": float(np.max(per_frame["max"])),
-        "units": UNITS,
-    }
-
-
-# --------------------------------------------------------------------------- quality
 
 
 @dataclass(frozen=True)
@@ -199,7 +127,7 @@ def frame_quality(reference: QualityReference, V: np.ndarray) -> dict[str, float
     }
 
 
-def _quality_over_frames(result: Frames[Vertices], reference: Mesh) -> dict[str, object]:
+def quality_over_frames(result: Frames[Vertices], reference: Mesh) -> dict[str, object]:
     prepared = QualityReference.of(reference)
     count = len(reference.vertices)
     numbers = list(result)
@@ -232,9 +160,9 @@ def evaluate_quality(
     mean/max error of the result against the example after removing the best
     translation, relative to the reference bbox diagonal.
     """
-    metrics = _quality_over_frames(result, reference)
+    metrics = quality_over_frames(result, reference)
     if examples is not None:
-        fidelity = _errors_over_frames(result, examples, reference, "example")
+        fidelity = errors_over_frames(result, examples, reference, "example")
         metrics["fidelity"] = fidelity
         metrics["overall_fidelity_mean"] = float(np.mean(fidelity["mean"]))
         metrics["overall_fidelity_max"] = float(np.max(fidelity["max"]))

@@ -1,4 +1,4 @@
-"""Pose features of the transferred frames (seed §5.1, "Parameterization").
+"""``parameterize.patch_rotations``: pose features of the transferred frames (seed §5.1).
 
 Each near-rigid patch P is treated as a solid: its best rotation R_P from the target
 reference to the transferred frame (seed Eq. 3, Besl–McKay / Kabsch) is written as a

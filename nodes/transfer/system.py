@@ -1,37 +1,27 @@
-"""Deformation transfer (Sumner & Popović 2004), the baseline ``[9]`` of the seed (§4).
+"""The least-squares gradient system shared by transfer, reconstruction and the marker fit.
 
-Two parts, as in the paper: the one-time work depends only on the target reference and
-the correspondence (assemble the normal matrix, factorize it); the per-frame work is the
-source's deformation gradients (seed Eq. 1), a right-hand side and one back-substitution.
-
-``GradientSystem`` is the shared least-squares system "find target vertices whose
-per-face gradients match given 3×3 matrices"; ``DeformationTransfer`` feeds it the source's
-gradients through the correspondence, and ``ebdt.nodes.reconstruct.GradientSolver`` feeds
-it refined gradients (seed Eq. 9).
+"Find target vertices whose per-face gradients match given 3×3 matrices": the gradient
+operator x -> T_f(x) of Sumner & Popović 2004 (4th vertices as unknowns), the weighted
+normal equations of min Σ_f w_f ||T_f(x) − C_f||²_F, factorized once (``GradientSystem``),
+and the sparse SPD factorization itself (``factorize``: cholespy or SuperLU). The one-time
+work depends only on the mesh; each right-hand side is one back-substitution.
 """
 
 from __future__ import annotations
 
 import importlib.util
 from collections.abc import Callable
-from typing import Annotated, Literal
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ebdt.nodes.correspondence import check_pairs
 from ebdt.nodes.geometry import (
-    bbox_diagonal,
     components,
     face_areas,
-    frames,
     inverse_frames,
 )
-from ebdt.nodes.geometry import require_vertices as _require_vertices
-from ebdt.nodes.types import Correspondence, Mesh, MeshError, Vertices
-from ebdt.runner.node import node
-from ebdt.runner.types import Frame
+from ebdt.nodes.types import Mesh, MeshError
 
 Solve = Callable[[np.ndarray], np.ndarray]
 
@@ -272,193 +262,3 @@ def face_weights(mesh: Mesh, weighting: str, counts: np.ndarray | None = None) -
 def stack_columns(M: np.ndarray) -> np.ndarray:
     """(K, 3, 3) -> (3K, 3) with row 3k + c = column c of M_k (the system's RHS layout)."""
     return M.transpose(0, 2, 1).reshape(-1, 3)  # B[3k + c, r] = M_k[r, c]
-
-
-# --------------------------------------------------------------------------------------
-# Deformation transfer.
-# --------------------------------------------------------------------------------------
-
-
-def _parse_anchor(anchor: str, vertex_count: int) -> tuple[str, int]:
-    if anchor in ("centroid", "none"):
-        return anchor, -1
-    if anchor.startswith("vertex:"):
-        try:
-            index = int(anchor.split(":", 1)[1])
-        except ValueError:
-            index = -1
-        if 0 <= index < vertex_count:
-            return "vertex", index
-        raise ValueError(f"anchor {anchor!r}: the target has vertices 0..{vertex_count - 1}")
-    raise ValueError(f"unknown anchor {anchor!r}; use 'centroid', 'none' or 'vertex:<i>'")
-
-
-class DeformationTransfer:
-    """Sumner & Popović 2004 deformation transfer, factorized once per target.
-
-    Minimizes Σ over pairs (s, t) ||Q_s − T_t(x)||²_F, Q_s the gradient of source face s
-    from the source reference to the frame (seed Eq. 1), T_t(x) that of target face t
-    from the target reference to the unknown x, 4th vertices as unknowns.
-
-    Many-to-many pairs reduce to one term per target face: with n_t the number of pairs
-    naming t and Q̄_t = (1/n_t) Σ_{s:(s,t)} Q_s their mean,
-    Σ_{s:(s,t)} ||Q_s − T_t||² = n_t ||Q̄_t − T_t||² + Σ_s ||Q_s − Q̄_t||²
-    (expand the square; the cross term vanishes because Σ_s (Q_s − Q̄_t) = 0), and the
-    last sum does not depend on x. So the system is ``GradientSystem`` with targets Q̄_t
-    and face weights w_t; target faces without pairs drop out with their 4th vertex.
-
-    ``weighting`` chooses w_t:
-
-    - ``"area"`` (default): w_t = area of t / mean area, the discretization of the
-      surface integral ∫ ||T − Q̄||² dA over the target. The result does not depend on how
-      densely the correspondence covers a region of the target (on Sumner's cat → lion
-      it reproduces his lion-0k closer: mean 0.0057 vs 0.0070 of the bbox diagonal, max
-      0.044 vs 0.047; ``bench/cat_lion.py``);
-    - ``"pairs"``: w_t = n_t, Sumner & Popović's sum over pairs literally.
-
-    Both agree when every target face has one pair and all faces have one area, and
-    both are exact where an exact solution exists (a target equal to the source).
-
-    The global translation is free; it is fixed by ``anchor``:
-
-    - ``"centroid"`` (default): the target's vertex centroid moves by the source centroid's
-      displacement from the source reference, times bbox diag(target) / bbox diag(source);
-    - ``"vertex:<i>"``: target vertex i stays at its reference position;
-    - ``"none"``: the target centroid stays at its reference centroid.
-
-    (A target with several connected components keeps each component's centroid at its
-    reference place before that global translation.)
-
-    Parameters
-    ----------
-    source_ref : Mesh
-        Source reference pose; the source faces named by ``pairs`` must not be degenerate.
-    target : Mesh
-        Target reference pose.
-    pairs : (K, 2) int64, optional
-        (source face, target face) rows; ``None`` = identity (needs equal face counts).
-    anchor : str
-        See above.
-    weighting : {"area", "pairs"}
-        See above.
-    solver : {"auto", "cholespy", "splu"}
-
-    Raises
-    ------
-    CorrespondenceError, DegenerateFaceError, UnconstrainedVertexError, ValueError
-    """
-
-    def __init__(
-        self,
-        source_ref: Mesh,
-        target: Mesh,
-        pairs: np.ndarray | None = None,
-        anchor: str = "centroid",
-        *,
-        weighting: str = "area",
-        solver: str = "auto",
-    ) -> None:
-        self.source_ref, self.target = source_ref, target
-        self.anchor, self._anchor_vertex = _parse_anchor(anchor, len(target.vertices))
-        pairs = check_pairs(pairs, len(source_ref.faces), len(target.faces))
-        # 1. per target face: pair count n_t, the weight w_t, the averaging of its sources
-        counts = np.bincount(pairs[:, 1], minlength=len(target.faces)).astype(np.float64)
-        self.system = GradientSystem(target, face_weights(target, weighting, counts), solver=solver)
-        self.source_faces, source_column = np.unique(pairs[:, 0], return_inverse=True)
-        target_row = np.searchsorted(self.system.faces, pairs[:, 1])
-        self._mean = sp.csr_matrix(
-            (1.0 / counts[pairs[:, 1]], (target_row, source_column.ravel())),
-            shape=(len(self.system.faces), len(self.source_faces)),
-        )  # Qbar_t = (1/n_t) sum_s Q_s
-        # 2. inverse reference frames of the source faces that are needed (seed Eq. 1)
-        self._source_inverse = inverse_frames(
-            source_ref.vertices,
-            source_ref.faces[self.source_faces],
-            source_ref.name or "source reference",
-            self.source_faces,
-        )
-        self._scale = bbox_diagonal(target.vertices) / bbox_diagonal(source_ref.vertices)
-        self._source_centroid = source_ref.vertices.mean(axis=0)
-
-    def source_gradients(self, source_V: np.ndarray) -> np.ndarray:
-        """Q_s (S, 3, 3) of the needed source faces ``self.source_faces`` (seed Eq. 1)."""
-        O = frames(source_V, self.source_ref.faces[self.source_faces])
-        return O @ self._source_inverse  # Q_s = V_s(frame) V_s(ref)^-1, seed Eq. 1
-
-    def transfer(self, source_V: np.ndarray, where: str = "source frame") -> np.ndarray:
-        """Transfer one source frame onto the target: one back-substitution.
-
-        Parameters
-        ----------
-        source_V : (V_s, 3) float64
-            Source vertex positions, the source reference's connectivity.
-        where : str
-            Name of the frame for error messages (e.g. "source frame 12").
-
-        Returns
-        -------
-        (V_t, 3) float64 target vertex positions, translation fixed by ``anchor``.
-        """
-        source_V = _require_vertices(source_V, len(self.source_ref.vertices), where)
-        displacement = source_V.mean(axis=0) - self._source_centroid
-        return self._place(self._solve_sources(self.source_gradients(source_V)), displacement)
-
-    def transfer_gradients(
-        self, Q: np.ndarray, source_displacement: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Transfer given source gradients Q (F_s, 3, 3) onto the target.
-
-        ``source_displacement`` (3,) is the source centroid's displacement used by the
-        ``"centroid"`` anchor (default 0: the target centroid stays put).
-        """
-        Q = np.asarray(Q, dtype=np.float64)
-        if Q.shape != (len(self.source_ref.faces), 3, 3):
-            raise ValueError(
-                f"expected ({len(self.source_ref.faces)}, 3, 3) source gradients, got {Q.shape}"
-            )
-        displacement = np.zeros(3) if source_displacement is None else source_displacement
-        return self._place(self._solve_sources(Q[self.source_faces]), np.asarray(displacement))
-
-    def _solve_sources(self, Q_needed: np.ndarray) -> np.ndarray:
-        # targets = mean of the paired Q_s per target face (one sparse product); each
-        # component's centroid stays at its reference centroid
-        Q_mean = (self._mean @ Q_needed.reshape(len(Q_needed), 9)).reshape(-1, 3, 3)
-        return self.system.solve(Q_mean)
-
-    def _place(self, X: np.ndarray, source_displacement: np.ndarray) -> np.ndarray:
-        if self.anchor == "centroid":
-            return X + self._scale * source_displacement
-        if self.anchor == "vertex":
-            i = self._anchor_vertex
-            return X + (self.target.vertices[i] - X[i])
-        return X
-
-
-def _sumner_setup(
-    source_ref: Mesh,
-    target: Mesh,
-    correspondence: Correspondence,
-    *,
-    anchor: Annotated[
-        str, "translation: 'centroid' (follows the source, scaled), 'vertex:<i>' or 'none'"
-    ] = "centroid",
-    weighting: Annotated[
-        Literal["area", "pairs"], "target face weights: 'area' (surface integral) or 'pairs'"
-    ] = "area",
-    solver: Annotated[str, "sparse factorization: 'auto', 'cholespy' or 'splu'"] = "auto",
-) -> DeformationTransfer:
-    return DeformationTransfer(
-        source_ref, target, correspondence.pairs, anchor, weighting=weighting, solver=solver
-    )
-
-
-@node("transfer.sumner", version=2, setup=_sumner_setup)
-def transfer_sumner(
-    transfer: DeformationTransfer, source: Frame[Vertices], *, frame: int
-) -> Vertices:
-    """Deformation transfer (Sumner & Popović 2004): the source frame's pose on the target.
-
-    Setup factorizes the target's normal matrix once (per worker); every frame is the
-    source gradients (seed Eq. 1) and one back-substitution.
-    """
-    return transfer.transfer(source, where=f"source frame {frame}")

@@ -1,10 +1,11 @@
-"""Reconstruction of vertices from per-face deformation gradients (seed §5.2, Eq. 9).
+"""``reconstruct.poisson``: vertices from per-face deformation gradients (seed §5.2, Eq. 9).
 
 The refined gradients G_f of a frame are made consistent by the least-squares problem
 min_x Σ_f ||T_f(x) − G_f||²_F over the target's vertices (and 4th vertices), T_f(x) the
 gradient of face f from the target reference to x — the same system as deformation
-transfer (``ebdt.nodes.transfer.GradientSystem``), with the same face weighting (area by
-default: Σ_f A_f ||T_f(x) − G_f||², the discretized surface integral), factorized once.
+transfer (``ebdt.nodes.transfer.system.GradientSystem``), with the same face weighting
+(area by default: Σ_f A_f ||T_f(x) − G_f||², the discretized surface integral),
+factorized once.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import Annotated, Literal
 import numpy as np
 
 from ebdt.nodes.geometry import require_vertices
-from ebdt.nodes.transfer import GradientSystem, face_weights
+from ebdt.nodes.transfer.system import GradientSystem, face_weights
 from ebdt.nodes.types import Gradients, Mesh, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frame

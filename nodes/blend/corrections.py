@@ -1,4 +1,4 @@
-"""Blending the examples' corrections into every transferred frame (seed §5.2, Eq. 6–8).
+"""The math the blend variants share: rotation log / exp, corrections, blend laws (seed §5.2).
 
 Per key frame j and face f, the correction from the transferred key model T_j to its
 example E_j is expressed in one of two frames (``side``):
@@ -8,15 +8,10 @@ example E_j is expressed in one of two frames (``side``):
 - ``right`` (rest frame): C_jf = Q_jf^−1 Q_f(T_ref → E_j), applied as G_if = Q_if C_if;
   it rides along with the limb's rotation.
 
-Q_if is the gradient of transferred frame i relative to the target reference. The
-blended correction of frame i uses the weights of f's patch:
-
-- ``blend.polar_exp`` (Eq. 7–8): M = R S (polar), exp(Σ w log R) · (Σ w S + (1 − Σ w) I);
-- ``blend.linear`` (Eq. 6): Σ w M + (1 − Σ w) I;
-- ``blend.displacement`` (Pyun et al. 2003): per-vertex T_i + Σ w (E_j − T_j).
-
-At a key frame (weights e_j) the first two give exactly the example's gradients, so
-``reconstruct.poisson`` of them gives the example back.
+Q_if is the gradient of transferred frame i relative to the target reference (seed
+Eq. 1). ``KeyCorrections`` is the one-time state of every blend node: the key frames, the
+transferred frames (read one at a time) and what the variant precomputes from the
+examples.
 """
 
 from __future__ import annotations
@@ -27,14 +22,16 @@ from typing import Annotated, Literal
 import numpy as np
 import scipy.sparse as sp
 
-from ebdt.nodes.geometry import gradients, polar, require_vertices, vertex_faces
+from ebdt.nodes.geometry import gradients, require_vertices
 from ebdt.nodes.parameterize import quaternions
-from ebdt.nodes.types import Gradients, Mesh, Segmentation, Vertices, Weights
-from ebdt.runner.node import node
-from ebdt.runner.types import Frame, Frames
+from ebdt.nodes.types import Mesh, Segmentation, Vertices
+from ebdt.runner.types import Frames
 
 Side = Literal["right", "left"]
 SIDES = ("right", "left")
+
+SideParam = Annotated[str, "correction frame: right (rest frame) or left (the paper, world)"]
+"""The ``side`` parameter of the gradient blends."""
 
 SMALL_ANGLE = 1e-6
 """Below this rotation angle (radians) log/exp use their Taylor series."""
@@ -177,7 +174,7 @@ def apply(D: np.ndarray, Q: np.ndarray, side: Side) -> np.ndarray:
     return D @ Q if side == "left" else Q @ D
 
 
-# -- setup shared by the three nodes -------------------------------------------------
+# -- the one-time state of the blend nodes ---------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -191,8 +188,9 @@ class KeyCorrections:
     faces : (F, 3) target faces
     labels : (F,) patch of each face
     side : "left" | "right"
-    M : (K, F, 3, 3) corrections (None for displacement)
-    log_rotations, S : polar factors of M (polar_exp only)
+    transferred : the transferred frames T_i (may be lazy: each frame is read on use)
+    M : (K, F, 3, 3) corrections (linear only)
+    log_rotations, S : polar factors of the corrections (polar_exp only)
     displacement : (K, V, 3) E_j − T_j (displacement only)
     vertex_patch : (V, P) sparse, row-normalized face-patch incidence (displacement only)
     """
@@ -202,31 +200,60 @@ class KeyCorrections:
     faces: np.ndarray
     labels: np.ndarray
     side: Side
+    transferred: Frames[Vertices]
     M: np.ndarray | None = None
     log_rotations: np.ndarray | None = None
     S: np.ndarray | None = None
     displacement: np.ndarray | None = None
     vertex_patch: sp.csr_matrix | None = None
 
+    def frame(self, number: int) -> np.ndarray:
+        """T_i, the transferred frame ``number``, (V, 3), checked."""
+        if number not in self.transferred:
+            raise BlendError(f"frame {number} has weights but no transferred frame")
+        return require_vertices(
+            self.transferred[number], len(self.reference), f"transferred frame {number}"
+        )
 
-def _key_models(
-    target: Mesh, key_transferred: Frames[Vertices], examples: Frames[Vertices]
+    def weights(self, weights: np.ndarray, number: int) -> np.ndarray:
+        """Frame ``number``'s per-patch weights (P, K) checked, as per-face weights (F, K)."""
+        w = np.asarray(weights, dtype=np.float64)
+        P = int(self.labels.max()) + 1
+        if w.shape != (P, len(self.keys)):
+            raise BlendError(
+                f"weights of frame {number}: expected ({P}, {len(self.keys)}) "
+                f"(patches, key frames {self.keys}), got {w.shape}"
+            )
+        return face_weights(w, self.labels)
+
+    def gradients(self, V: np.ndarray) -> np.ndarray:
+        """Q_i = Q(T_ref → V) of a frame's vertices V (V, 3), (F, 3, 3) (seed Eq. 1)."""
+        return gradients(self.reference, V, self.faces)
+
+
+def key_models(
+    target: Mesh, transferred: Frames[Vertices], examples: Frames[Vertices]
 ) -> tuple[list[int], np.ndarray, np.ndarray]:
-    """The key frame numbers and the stacked T_j and E_j, each (K, V, 3)."""
+    """The key frame numbers and the stacked T_j and E_j, each (K, V, 3).
+
+    The key frames are the examples' frame numbers; only those frames of ``transferred``
+    are read.
+    """
     keys = examples.numbers
     if not keys:
         raise BlendError("blending needs at least one example frame")
     count = len(target.vertices)
     T, E = [], []
     for k in keys:  # only the key frames are read
-        if k not in key_transferred:
+        if k not in transferred:
             raise BlendError(f"example frame {k} has no transferred frame to correct")
-        T.append(require_vertices(key_transferred[k], count, f"transferred key frame {k}"))
+        T.append(require_vertices(transferred[k], count, f"transferred key frame {k}"))
         E.append(require_vertices(examples[k], count, f"example frame {k}"))
     return keys, np.stack(T), np.stack(E)
 
 
-def _check(target: Mesh, segmentation: Segmentation, side: str) -> None:
+def check_inputs(target: Mesh, segmentation: Segmentation, side: str) -> None:
+    """``BlendError`` unless ``side`` is known and the labels cover the target's faces."""
     if side not in SIDES:
         raise BlendError(f"side must be one of {SIDES}, got {side!r}")
     if len(segmentation.labels) != len(target.faces):
@@ -236,168 +263,23 @@ def _check(target: Mesh, segmentation: Segmentation, side: str) -> None:
         )
 
 
-def prepare_linear(
+def key_corrections(
     target: Mesh,
-    key_transferred: Frames[Vertices],
+    transferred: Frames[Vertices],
     examples: Frames[Vertices],
     segmentation: Segmentation,
-    *,
-    side: Annotated[str, "correction frame: right (rest frame) or left (the paper, world)"] = (
-        "right"
-    ),
-) -> KeyCorrections:
-    """Setup of ``blend.linear``: the per-key, per-face corrections (K, F, 3, 3)."""
-    _check(target, segmentation, side)
-    keys, T, E = _key_models(target, key_transferred, examples)
+    side: str,
+) -> tuple[KeyCorrections, np.ndarray]:
+    """The state shared by the gradient blends and the corrections M (K, F, 3, 3)."""
+    check_inputs(target, segmentation, side)
+    keys, T, E = key_models(target, transferred, examples)
     M = corrections(target.vertices, T, E, target.faces, side)  # type: ignore[arg-type]
-    return KeyCorrections(keys, target.vertices, target.faces, segmentation.labels, side, M=M)  # type: ignore[arg-type]
-
-
-def prepare_polar_exp(
-    target: Mesh,
-    key_transferred: Frames[Vertices],
-    examples: Frames[Vertices],
-    segmentation: Segmentation,
-    *,
-    side: Annotated[str, "correction frame: right (rest frame) or left (the paper, world)"] = (
-        "right"
-    ),
-) -> KeyCorrections:
-    """Setup of ``blend.polar_exp``: corrections, polar-decomposed once (seed Eq. 7)."""
-    _check(target, segmentation, side)
-    keys, T, E = _key_models(target, key_transferred, examples)
-    M = corrections(target.vertices, T, E, target.faces, side)  # type: ignore[arg-type]
-    R, S = polar(M)  # Eq. 7: M = R S
-    return KeyCorrections(
+    state = KeyCorrections(
         keys,
         target.vertices,
         target.faces,
         segmentation.labels,
-        side,  # type: ignore[arg-type]
-        log_rotations=rotation_log(R),
-        S=S,
+        side,
+        transferred,  # type: ignore[arg-type]
     )
-
-
-def prepare_displacement(
-    target: Mesh,
-    key_transferred: Frames[Vertices],
-    examples: Frames[Vertices],
-    segmentation: Segmentation,
-) -> KeyCorrections:
-    """Setup of ``blend.displacement``: displacements E_j − T_j and vertex-patch weights."""
-    _check(target, segmentation, "right")
-    keys, T, E = _key_models(target, key_transferred, examples)
-    labels = segmentation.labels
-    P = segmentation.count
-    face_patch = sp.csr_matrix(
-        (np.ones(len(labels)), (np.arange(len(labels)), labels)), shape=(len(labels), P)
-    )
-    incidence = vertex_faces(target.faces, len(target.vertices)) @ face_patch  # (V, P)
-    row = np.asarray(incidence.sum(axis=1)).ravel()
-    vertex_patch = sp.csr_matrix(sp.diags(1.0 / np.maximum(row, 1.0)) @ incidence)
-    return KeyCorrections(
-        keys,
-        target.vertices,
-        target.faces,
-        labels,
-        "right",
-        displacement=E - T,
-        vertex_patch=vertex_patch,
-    )
-
-
-def _weights(state: KeyCorrections, weights: np.ndarray, frame: int) -> np.ndarray:
-    w = np.asarray(weights, dtype=np.float64)
-    P = int(state.labels.max()) + 1
-    if w.shape != (P, len(state.keys)):
-        raise BlendError(
-            f"weights of frame {frame}: expected ({P}, {len(state.keys)}) "
-            f"(patches, key frames {state.keys}), got {w.shape}"
-        )
-    return w
-
-
-def _gradients(state: KeyCorrections, transferred: np.ndarray, frame: int) -> np.ndarray:
-    V = require_vertices(transferred, len(state.reference), f"transferred frame {frame}")
-    return gradients(state.reference, V, state.faces)  # Q_i, seed Eq. 1
-
-
-@node("blend.linear", version=1, setup=prepare_linear)
-def linear(
-    state: KeyCorrections,
-    transferred: Frame[Vertices],
-    weights: Frame[Weights],
-    *,
-    frame: int,
-) -> Gradients:
-    """Refined gradients with entrywise-blended corrections (seed Eq. 6; a baseline).
-
-    Parameters
-    ----------
-    state : KeyCorrections
-        From the setup (ports target, key_transferred, examples, segmentation; param side).
-    transferred : (V, 3) float64, transferred frame i
-    weights : (P, K) float64, frame i's weights of the key frames
-
-    Returns
-    -------
-    (F, 3, 3) float64, G_i = D_i Q_i (left) or Q_i C_i (right).
-    """
-    w = face_weights(_weights(state, weights, frame), state.labels)
-    Q = _gradients(state, transferred, frame)
-    return apply(blend_linear(state.M, w), Q, state.side)
-
-
-@node("blend.polar_exp", version=1, setup=prepare_polar_exp)
-def polar_exp(
-    state: KeyCorrections,
-    transferred: Frame[Vertices],
-    weights: Frame[Weights],
-    *,
-    frame: int,
-) -> Gradients:
-    """Refined gradients with corrections blended by polar decomposition (seed Eq. 7–8).
-
-    Parameters
-    ----------
-    state : KeyCorrections
-        From the setup (ports target, key_transferred, examples, segmentation; param side).
-    transferred : (V, 3) float64, transferred frame i
-    weights : (P, K) float64, frame i's weights of the key frames
-
-    Returns
-    -------
-    (F, 3, 3) float64, G_i = D_i Q_i (left) or Q_i C_i (right), with the blended
-    correction exp(Σ w log R) (Σ w S + (1 − Σ w) I).
-    """
-    w = face_weights(_weights(state, weights, frame), state.labels)
-    Q = _gradients(state, transferred, frame)
-    return apply(blend_polar_exp(state.log_rotations, state.S, w), Q, state.side)
-
-
-@node("blend.displacement", version=1, setup=prepare_displacement)
-def displacement(
-    state: KeyCorrections,
-    transferred: Frame[Vertices],
-    weights: Frame[Weights],
-    *,
-    frame: int,
-) -> Vertices:
-    """Blended per-vertex displacements of the examples (Pyun et al. 2003; a baseline).
-
-    Parameters
-    ----------
-    state : KeyCorrections
-        From the setup (ports target, key_transferred, examples, segmentation).
-    transferred : (V, 3) float64, transferred frame i (T_i)
-    weights : (P, K) float64, frame i's weights; a vertex takes the mean of the weights
-        of the patches of its faces
-
-    Returns
-    -------
-    (V, 3) float64, T_i + Σ_j w_j (E_j − T_j), in vertex units.
-    """
-    V = require_vertices(transferred, len(state.reference), f"transferred frame {frame}")
-    w = state.vertex_patch @ _weights(state, weights, frame)  # (V, K)
-    return V + np.einsum("vk,kva->va", w, state.displacement)
+    return state, M

@@ -1,0 +1,80 @@
+"""``blend.polar_exp``: corrections blended by polar decomposition and exp / log (seed Eq. 7–8).
+
+Each key correction is split once into M = R S (polar, Eq. 7); a frame's blended
+correction is exp(Σ w log R) · (Σ w S + (1 − Σ w) I) (Eq. 8) with the weights of the
+face's patch, so rotations blend as rotations (no shrinking where the corrections differ
+by large angles, unlike ``blend.linear``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ebdt.nodes.blend.corrections import (
+    KeyCorrections,
+    SideParam,
+    apply,
+    blend_polar_exp,
+    key_corrections,
+    rotation_log,
+)
+from ebdt.nodes.geometry import polar
+from ebdt.nodes.types import Gradients, Mesh, Segmentation, Vertices, Weights
+from ebdt.runner.node import node
+from ebdt.runner.types import Frame, Frames
+
+
+def prepare_polar_exp(
+    target: Mesh,
+    transferred: Frames[Vertices],
+    examples: Frames[Vertices],
+    segmentation: Segmentation,
+    *,
+    side: SideParam = "right",
+) -> KeyCorrections:
+    """Setup of ``blend.polar_exp``: corrections, polar-decomposed once (seed Eq. 7).
+
+    Parameters
+    ----------
+    target : Mesh, the target reference
+    transferred : Frames[Vertices], every transferred frame (V, 3); the key frames are
+        read here, the others one at a time by the frame function
+    examples : Frames[Vertices], the examples E_j (V, 3) at the key frames
+    segmentation : Segmentation of the target's faces
+    side : "right" (rest frame, default) or "left" (world, the paper literally)
+    """
+    state, M = key_corrections(target, transferred, examples, segmentation, side)
+    R, S = polar(M)  # Eq. 7: M = R S
+    return dataclasses.replace(state, log_rotations=rotation_log(R), S=S)
+
+
+def refine(state: KeyCorrections, V: np.ndarray, weights: np.ndarray, frame: int) -> np.ndarray:
+    """Refined gradients of one transferred frame V (V, 3) with per-patch weights (P, K).
+
+    Returns
+    -------
+    (F, 3, 3) float64, G_i = D_i Q_i (left) or Q_i C_i (right), with the blended
+    correction exp(Σ w log R) (Σ w S + (1 − Σ w) I) (seed Eq. 8).
+    """
+    w = state.weights(weights, frame)
+    correction = blend_polar_exp(state.log_rotations, state.S, w)  # Eq. 8
+    return apply(correction, state.gradients(V), state.side)
+
+
+@node("blend.polar_exp", version=2, setup=prepare_polar_exp)
+def polar_exp(state: KeyCorrections, weights: Frame[Weights], *, frame: int) -> Gradients:
+    """Refined gradients with corrections blended by polar decomposition (seed Eq. 7–8).
+
+    Parameters
+    ----------
+    state : KeyCorrections
+        From the setup (ports target, transferred, examples, segmentation; param side).
+    weights : (P, K) float64, frame i's weights of the key frames
+
+    Returns
+    -------
+    (F, 3, 3) float64, dimensionless: G_i = D_i Q_i (left) or Q_i C_i (right).
+    """
+    return refine(state, state.frame(frame), weights, frame)

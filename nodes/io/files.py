@@ -1,0 +1,109 @@
+"""Writing files atomically, and the frame-access helpers every format shares.
+
+Every writer of ``ebdt.nodes.io`` goes through ``atomic_write``: it writes a temporary
+file in the destination folder and renames it over the destination (``os.replace``), so
+an error or Ctrl-C never leaves a partial output file behind.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager, suppress
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from ebdt.nodes.types import Mesh, MeshError
+from ebdt.runner.types import Frames
+
+
+class FrameNameError(ValueError):
+    """Frame files cannot be numbered: no integer in a name, or two files, one number."""
+
+
+PathLike = str | os.PathLike[str]
+
+
+# --------------------------------------------------------------------------- writing
+
+
+@contextmanager
+def atomic_write(path: PathLike) -> Iterator[IO[bytes]]:
+    """Open ``path`` for binary writing so that it appears whole or not at all.
+
+    Parameters
+    ----------
+    path : destination file; its folder is created if missing.
+
+    Yields
+    ------
+    A binary file object on a temporary file in the same folder; on a clean exit it
+    is renamed over ``path`` (``os.replace``, atomic on one file system), on any
+    exception (including ``KeyboardInterrupt``) it is deleted.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            yield handle
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, path)
+    except BaseException:
+        with suppress(FileNotFoundError):
+            os.unlink(temporary)
+        raise
+
+
+def as_frames(loaders: Mapping[int, Callable[[], np.ndarray]], lazy: bool) -> Frames[np.ndarray]:
+    ordered = dict(sorted(loaders.items()))
+    if lazy:
+        return Frames(loaders=ordered)
+    return Frames({n: load() for n, load in ordered.items()})
+
+
+def frame_access(
+    frames: Mapping[int, np.ndarray] | Sequence[np.ndarray] | np.ndarray,
+) -> tuple[list[int], Callable[[int], np.ndarray]]:
+    """(ascending frame numbers, number -> (V, 3)) of a mapping, sequence or (N, V, 3)."""
+    if isinstance(frames, Mapping):
+        numbers = sorted(int(n) for n in frames)
+        get = frames.__getitem__
+    else:
+        sequence = list(frames) if not isinstance(frames, np.ndarray) else frames
+        numbers = list(range(len(sequence)))
+        get = sequence.__getitem__
+    if not numbers:
+        raise ValueError("no frames to write")
+    return numbers, get
+
+
+def frame_vertices(V: Any, number: int | str, count: int | None) -> np.ndarray:
+    """``V`` as (V, 3) float64, checked (finite, shape, vertex count); errors name the frame."""
+    V = np.asarray(V, dtype=np.float64)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise MeshError(f"frame {number}: vertices must be [V,3], got {list(V.shape)}")
+    if count is not None and len(V) != count:
+        raise MeshError(f"frame {number} has {len(V)} vertices, expected {count}")
+    if not np.isfinite(V).all():
+        bad = int(np.flatnonzero(~np.isfinite(V).all(axis=1))[0])
+        raise MeshError(f"frame {number}: vertex {bad} is not finite")
+    return V
+
+
+def stack_frames(numbers: list[int], get: Callable[[int], np.ndarray]) -> np.ndarray:
+    """(N, V, 3) float64 of all frames, checked frame by frame."""
+    first = frame_vertices(get(numbers[0]), numbers[0], None)
+    stack = np.empty((len(numbers), *first.shape))
+    stack[0] = first
+    for k, number in enumerate(numbers[1:], start=1):
+        stack[k] = frame_vertices(get(number), number, len(first))
+    return stack
+
+
+def check_mesh_arrays(V: np.ndarray, F: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray]:
+    mesh = Mesh(V, F, where)  # validates shapes, indices and finiteness
+    return mesh.vertices, mesh.faces

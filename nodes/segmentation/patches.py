@@ -1,0 +1,199 @@
+"""Patches as face labels over the dual graph: what every segmentation variant shares.
+
+Labels are (F,) int64 patch numbers; the dual graph's edges are the pairs of faces that
+share an edge (``geometry.face_adjacency``). Everything is vectorized over faces and dual
+edges; loops run over rounds (merges: tens), never over faces.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+import networkx as nx
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from ebdt.nodes.geometry import (
+    require_vertices,
+    shared_edge_lengths,
+)
+from ebdt.nodes.types import Vertices
+from ebdt.runner.types import Frames
+
+MIN_FACES_FRACTION = 0.01
+"""Automatic minimum patch size: this fraction of the face count (at least 1 face)."""
+
+
+class SegmentationError(ValueError):
+    """Segmentation input is inconsistent (label count, frames, file contents)."""
+
+
+def automatic_min_faces(face_count: int) -> int:
+    """Default minimum patch size: ``MIN_FACES_FRACTION`` of the faces, at least 1."""
+    return max(1, math.ceil(MIN_FACES_FRACTION * face_count))
+
+
+def mask_components(mask: np.ndarray, pairs: np.ndarray, face_count: int) -> np.ndarray:
+    """Connected components of the faces in ``mask`` over dual edges inside the mask.
+
+    Returns (F,) int64 labels 0..C-1 for faces in the mask, −1 elsewhere.
+    """
+    inside = mask[pairs[:, 0]] & mask[pairs[:, 1]]
+    a, b = pairs[inside, 0], pairs[inside, 1]
+    graph = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(face_count, face_count))
+    _, component = csgraph.connected_components(graph, directed=False)
+    labels = np.full(face_count, -1, dtype=np.int64)
+    _, labels[mask] = np.unique(component[mask], return_inverse=True)
+    return labels
+
+
+def dilate(mask: np.ndarray, pairs: np.ndarray, rings: int) -> np.ndarray:
+    """Faces in ``mask`` plus every face within ``rings`` dual-graph steps of one, (F,) bool."""
+    mask = mask.copy()
+    for _ in range(rings):
+        grown = mask.copy()
+        grown[pairs[mask[pairs[:, 1]], 0]] = True
+        grown[pairs[mask[pairs[:, 0]], 1]] = True
+        mask = grown
+    return mask
+
+
+def grow(labels: np.ndarray, pairs: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """Give every unlabelled face (−1) the label of its most similar labelled neighbour.
+
+    Front propagation: in each round, every unlabelled face next to a labelled one takes
+    the label across its cheapest such dual edge (``cost``); rounds repeat until no face
+    changes. Faces in components without any label stay −1.
+    """
+    labels = labels.copy()
+    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    c = np.concatenate([cost, cost])
+    while True:
+        front = (labels[a] < 0) & (labels[b] >= 0)
+        if not front.any():
+            return labels
+        fa, fb, fc = a[front], b[front], c[front]
+        order = np.lexsort((fc, fa))  # per face, cheapest edge first
+        faces, first = np.unique(fa[order], return_index=True)
+        labels[faces] = labels[fb[order][first]]
+
+
+def patch_sums(
+    labels: np.ndarray, pairs: np.ndarray, value: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Patch pairs that touch, (M, 2) with p < q, and the sum and count of ``value``
+    over the dual edges they share, each (M,)."""
+    la, lb = labels[pairs[:, 0]], labels[pairs[:, 1]]
+    crossing = la != lb
+    both = np.stack([np.minimum(la, lb)[crossing], np.maximum(la, lb)[crossing]], axis=1)
+    key, inverse = np.unique(both, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    total = np.bincount(inverse, weights=value[crossing], minlength=len(key))
+    count = np.bincount(inverse, minlength=len(key))
+    return key.reshape(-1, 2), total, count
+
+
+def merge_small(
+    labels: np.ndarray, pairs: np.ndarray, cost: np.ndarray, min_faces: int
+) -> np.ndarray:
+    """Merge every patch smaller than ``min_faces`` into its most similar neighbour.
+
+    Similarity of two patches = mean ``cost`` over the dual edges they share (lower is
+    more similar). Each round, every small patch is joined to its most similar neighbour
+    (groups formed by these links merge at once); rounds repeat until no small patch has
+    a neighbour. Returns labels renumbered 0..P-1.
+    """
+    labels = renumber(labels)
+    while True:
+        sizes = np.bincount(labels)
+        small = sizes < min_faces
+        if not small.any():
+            return labels
+        key, total, count = patch_sums(labels, pairs, cost)
+        mean_cost = total / np.maximum(count, 1)
+        if len(key) == 0:
+            return labels
+        # directed links small patch -> neighbour, cheapest first
+        src = np.concatenate([key[:, 0], key[:, 1]])
+        dst = np.concatenate([key[:, 1], key[:, 0]])
+        c = np.concatenate([mean_cost, mean_cost])
+        keep = small[src]
+        if not keep.any():
+            return labels
+        src, dst, c = src[keep], dst[keep], c[keep]
+        order = np.lexsort((c, src))
+        patches, first = np.unique(src[order], return_index=True)
+        target = dst[order][first]
+        n = len(sizes)
+        graph = sp.coo_matrix((np.ones(patches.size), (patches, target)), shape=(n, n))
+        _, group = csgraph.connected_components(graph, directed=False)
+        labels = renumber(group[labels])
+
+
+def renumber(labels: np.ndarray) -> np.ndarray:
+    """Labels renumbered 0..P-1 in the order of each patch's first face."""
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    return rank[inverse.ravel()]
+
+
+def patch_graph(labels: np.ndarray, V: np.ndarray, F: np.ndarray, pairs: np.ndarray) -> nx.Graph:
+    """Patch adjacency graph: nodes 0..P-1, edge attribute ``length`` = shared boundary length.
+
+    Parameters
+    ----------
+    labels : (F,) int64, patches 0..P-1
+    V : (V, 3) float64, reference vertices (lengths in their unit)
+    F : (F, 3) int64
+    pairs : (E, 2) int64, adjacent face pairs
+    """
+    graph = nx.Graph()
+    graph.add_nodes_from(range(int(labels.max()) + 1 if labels.size else 0))
+    lengths = shared_edge_lengths(V, F, pairs)
+    key, total, _ = patch_sums(labels, pairs, lengths)
+    graph.add_edges_from(
+        (int(p), int(q), {"length": float(t)}) for (p, q), t in zip(key, total, strict=True)
+    )
+    return graph
+
+
+def checked_poses(transferred: Frames[Vertices], vertex_count: int) -> Iterable[np.ndarray]:
+    """The transferred poses one at a time, each checked (error names the frame)."""
+    for number in transferred.numbers:
+        yield require_vertices(transferred[number], vertex_count, f"transferred frame {number}")
+
+
+def evenly_spaced(numbers: list[int], count: int) -> list[int]:
+    """At most ``count`` of the frame ``numbers``, evenly spaced, first and last included.
+
+    The rigid steps keep per-face moments of every pose they use ((N, F, 13) floats), so
+    they use a bounded subset: memory stays flat however long the animation is, while
+    Lee et al.'s deformation distances still see every frame. ``count`` ≤ 0: all.
+    """
+    if count <= 0 or len(numbers) <= count:
+        return list(numbers)
+    picks = np.unique(np.linspace(0, len(numbers) - 1, count).round().astype(int))
+    return [numbers[i] for i in picks]
+
+
+def keep_connected(labels: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Keep each patch's largest connected piece; the other pieces join a neighbour."""
+    count = len(labels)
+    inside = labels[pairs[:, 0]] == labels[pairs[:, 1]]
+    a, b = pairs[inside, 0], pairs[inside, 1]
+    graph = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(count, count))
+    _, piece = csgraph.connected_components(graph, directed=False)
+    size = np.bincount(piece)
+    # per label, the piece with most faces (ties: lowest piece number)
+    order = np.lexsort((piece, -size[piece], labels))
+    _, first = np.unique(labels[order], return_index=True)
+    keep = np.zeros(len(size), dtype=bool)
+    keep[piece[order][first]] = True
+    out = np.where(keep[piece], labels, -1)
+    if (out < 0).any():
+        out = grow(out, pairs, np.ones(len(pairs)))
+    return renumber(out)
