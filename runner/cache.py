@@ -1,13 +1,14 @@
 """Content-addressed result store and the cache keys of node results.
 
 **Keys.** A node result's key is the xxh3-128 hash of the canonical JSON of its
-*ingredients* (``ingredients()``): registered name and version; the source bytes of the
-node's modules and of every module they import from the ``ebdt`` namespace (or from the
-node's own top-level plugin package), transitively, found by parsing the sources with
-``ast`` (``ebdt.runner`` is the framework and is not hashed: it changes results only
-through ``FORMAT``); the versions of numpy / scipy / trimesh; the canonical parameters;
-the keys of the inputs (Merkle); the bytes of the files named by ``InputFile`` /
-``InputGlob`` parameters (glob expanded, sorted); and, for per-frame nodes, the frame.
+*ingredients*: registered name and version; the code it runs (``ebdt.runner.codehash``:
+one digest per function, class and constant of the ``ebdt`` namespace or of the node's
+own package that the node uses, comments and docstrings left out; the framework
+``ebdt.runner`` counts only through ``FORMAT``); the versions of the third-party
+libraries that code imports (``library_versions``);
+the canonical parameters; the keys of the inputs (Merkle); the bytes of the files named
+by ``InputFile`` / ``InputGlob`` parameters (glob expanded, sorted); and, for per-frame
+nodes, the frame.
 
 **Entries.** A node result (a whole node, or one frame of a per-frame node) is a small
 manifest stored at its key, naming for each output port the *content key* of the value
@@ -34,7 +35,6 @@ import ast
 import contextlib
 import glob
 import importlib.metadata
-import importlib.util
 import io
 import json
 import os
@@ -53,8 +53,6 @@ import xxhash
 FORMAT = 2
 """Version of the entry format and of the runner's semantics; part of every key."""
 
-HASHED_LIBRARIES = ("numpy", "scipy", "trimesh")
-FRAMEWORK_PACKAGE = "ebdt.runner"
 _MAGIC = "ebdt-cache"
 _CHUNK = 1 << 20
 TEMP_SUFFIX = ".tmp"
@@ -106,119 +104,68 @@ def sub_key(key: str, *parts: Any) -> str:
     return digest(canonical([key, *parts]))
 
 
-# --------------------------------------------------------------------------------------
-# Source code of modules and what they import
+_IMPORTS: dict[str, frozenset[str]] = {}
+_VERSIONS: dict[str, str] = {}
 
 
-_SOURCE_MEMO: dict[tuple[str, int, int], tuple[str, list[str], list[str]]] = {}
+def library_versions(code: Iterable[str]) -> dict[str, str]:
+    """``{distribution: version}`` of the third-party libraries the given code imports.
 
-
-def module_sources(modules: Iterable[str]) -> dict[str, str]:
-    """``{module: digest of its source}`` for ``modules`` and what they import, transitively.
-
-    Followed imports: modules of the ``ebdt`` namespace (except the framework,
-    ``ebdt.runner``) and of each starting module's own top-level package (plugins).
+    ``code`` holds qualified names of functions (the keys of ``code_digests``). The
+    modules defining them are read for their imports; every top-level package that is
+    neither the standard library nor followed code (``ebdt``) counts, by the version of
+    the distribution that provides it, so a node that uses trimesh is keyed by trimesh's
+    version and a node that does not is not.
     """
-    result: dict[str, str] = {}
-    todo = list(modules)
-    roots = {m.split(".")[0] for m in todo}
-    while todo:
-        name = todo.pop()
-        if name in result:
-            continue
-        origin = _origin(name)
-        if origin is None:  # a namespace package or a compiled module: no source to hash
-            result[name] = ""
-            continue
-        source_digest, imported, maybe_modules = _parse_module(name, origin)
-        result[name] = source_digest
-        parents = _with_parents(name)[:-1]  # importing a.b.c runs a/__init__, a/b/__init__
-
-        def followed(other: str) -> bool:
-            top = other.split(".")[0]
-            return (top in roots or top == "ebdt") and not _is_framework(other)
-
-        # `from pkg import x` imports module pkg.x if there is one; look only where we
-        # follow (finding a spec imports the parent package: never matplotlib & co.)
-        submodules = [m for m in maybe_modules if followed(m) and _origin(m) is not None]
-        for other in parents + imported + submodules:
-            if followed(other) and other not in result:
-                todo.append(other)
-    return {name: value for name, value in sorted(result.items()) if value}
+    modules = {name.rpartition(".")[0] for name in code} | set(code)
+    packages: set[str] = set()
+    for module in modules:
+        packages |= _third_party_imports(module)
+    provided = _distributions()
+    versions = {}
+    for package in sorted(packages):
+        for distribution in provided.get(package, [package]):
+            if distribution not in _VERSIONS:
+                try:
+                    _VERSIONS[distribution] = importlib.metadata.version(distribution)
+                except importlib.metadata.PackageNotFoundError:
+                    _VERSIONS[distribution] = "absent"
+            versions[distribution] = _VERSIONS[distribution]
+    return {name: version for name, version in sorted(versions.items()) if version != "absent"}
 
 
-def _is_framework(name: str) -> bool:
-    return name == FRAMEWORK_PACKAGE or name.startswith(FRAMEWORK_PACKAGE + ".")
-
-
-def _origin(name: str) -> str | None:
-    module = sys.modules.get(name)
-    origin = getattr(module, "__file__", None) if module is not None else None
-    if origin is None:
+def _third_party_imports(module: str) -> frozenset[str]:
+    """Top-level packages that ``module``'s source imports, less stdlib and ``ebdt``."""
+    if module in _IMPORTS:
+        return _IMPORTS[module]
+    found: set[str] = set()
+    loaded = sys.modules.get(module)
+    origin = getattr(loaded, "__file__", None)
+    if origin and origin.endswith(".py") and os.path.isfile(origin):
         try:
-            spec = importlib.util.find_spec(name)
-        except (ImportError, ValueError, AttributeError):
-            return None
-        origin = spec.origin if spec is not None else None
-    if origin is None or not origin.endswith(".py") or not os.path.isfile(origin):
-        return None
-    return origin
-
-
-def _parse_module(name: str, origin: str) -> tuple[str, list[str], list[str]]:
-    """(digest of the source, modules it imports, names that may be modules it imports)."""
-    stat = os.stat(origin)
-    memo_key = (origin, stat.st_mtime_ns, stat.st_size)
-    if memo_key in _SOURCE_MEMO:
-        return _SOURCE_MEMO[memo_key]
-    source = Path(origin).read_bytes()
-    is_package = os.path.basename(origin) == "__init__.py"
-    package = name if is_package else name.rpartition(".")[0]
-    imported: list[str] = []
-    maybe_modules: list[str] = []
-    try:
-        tree = ast.parse(source, filename=origin)
-    except SyntaxError:
-        tree = ast.Module(body=[], type_ignores=[])
-    for statement in ast.walk(tree):
-        if isinstance(statement, ast.Import):
-            for alias in statement.names:
-                imported += _with_parents(alias.name)
-        elif isinstance(statement, ast.ImportFrom):
-            if statement.level:
-                parts = package.split(".")
-                if statement.level > 1:
-                    parts = parts[: len(parts) - statement.level + 1]
-                base = ".".join(parts + ([statement.module] if statement.module else []))
-            else:
-                base = statement.module or ""
-            imported += _with_parents(base)
-            maybe_modules += [f"{base}.{alias.name}" for alias in statement.names]
-    result = (digest(source), list(dict.fromkeys(imported)), list(dict.fromkeys(maybe_modules)))
-    _SOURCE_MEMO[memo_key] = result
+            tree = ast.parse(Path(origin).read_bytes())
+        except SyntaxError:
+            tree = ast.Module(body=[], type_ignores=[])
+        for statement in ast.walk(tree):
+            if isinstance(statement, ast.Import):
+                found.update(alias.name.split(".")[0] for alias in statement.names)
+            elif isinstance(statement, ast.ImportFrom) and statement.module and not statement.level:
+                found.add(statement.module.split(".")[0])
+    result = frozenset(
+        name for name in found if name not in sys.stdlib_module_names and name != "ebdt"
+    )
+    _IMPORTS[module] = result
     return result
 
 
-def _with_parents(name: str) -> list[str]:
-    parts = name.split(".")
-    return [".".join(parts[: i + 1]) for i in range(len(parts)) if parts[0]]
+_DISTRIBUTIONS: dict[str, list[str]] | None = None
 
 
-_LIBRARY_VERSIONS: dict[str, str] | None = None
-
-
-def library_versions() -> dict[str, str]:
-    """Installed versions of the numerical libraries whose results enter the keys."""
-    global _LIBRARY_VERSIONS
-    if _LIBRARY_VERSIONS is None:
-        versions = {}
-        for name in HASHED_LIBRARIES:
-            try:
-                versions[name] = importlib.metadata.version(name)
-            except importlib.metadata.PackageNotFoundError:
-                versions[name] = "absent"
-        _LIBRARY_VERSIONS = versions
-    return dict(_LIBRARY_VERSIONS)
+def _distributions() -> dict[str, list[str]]:
+    global _DISTRIBUTIONS
+    if _DISTRIBUTIONS is None:
+        _DISTRIBUTIONS = dict(importlib.metadata.packages_distributions())
+    return _DISTRIBUTIONS
 
 
 _FILE_MEMO: dict[tuple[str, int, int], str] = {}

@@ -29,8 +29,6 @@ def markdown_table(specs: dict[str, NodeSpec] | None = None) -> str:
         "|---|---|---|---|---|",
     ]
     for name, spec in specs.items():
-        if name.split(".", 1)[0] in {"toy", "test"}:
-            continue
         inputs = ", ".join(
             f"{p.name}{'?' if p.optional else ''}: {p.type_name}" for p in spec.inputs.values()
         )

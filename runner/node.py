@@ -30,18 +30,22 @@ A node is an ordinary function; its signature is its interface::
 
 Decorating registers the function and returns it unchanged, so every algorithm stays
 testable with numpy arrays alone, without a graph or a cache.
+
+**The registry.** ``get(name)`` and ``registry()`` first import the node modules that
+applications and plugins declare (entry points, ``$EBDT_PLUGINS``: see
+``ebdt.runner.plugins``). ``scoped_registry()`` keeps the nodes registered inside a
+``with`` block out of the global registry, so that test nodes never show in
+``ebdt nodes`` or the catalogue.
 """
 
 from __future__ import annotations
 
+import contextlib
 import difflib
-import importlib
 import inspect
-import os
-import pkgutil
 import types
 import typing
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping, MutableMapping
 from dataclasses import dataclass, field
 from typing import Annotated, Any, get_args, get_origin
 
@@ -160,7 +164,63 @@ class NodeSpec:
         return dict(result)
 
 
-_REGISTRY: dict[str, NodeSpec] = {}
+class Registry(MutableMapping[str, NodeSpec]):
+    """Registered nodes by name: the global ones, overlaid by the active scoped registries.
+
+    ``node()`` registers into the innermost active scope, or globally when none is active;
+    a lookup sees every active scope and the global nodes. A scope adds names: a name
+    registered anywhere visible cannot be registered again by another function.
+    """
+
+    def __init__(self) -> None:
+        self.nodes: dict[str, NodeSpec] = {}  # the global registry
+        self._scopes: list[dict[str, NodeSpec]] = []
+        self._global_only = 0
+
+    def _layers(self) -> list[dict[str, NodeSpec]]:
+        """Innermost first; the global registry last."""
+        return [self.nodes] if self._global_only else [*reversed(self._scopes), self.nodes]
+
+    def __getitem__(self, name: str) -> NodeSpec:
+        for layer in self._layers():
+            if name in layer:
+                return layer[name]
+        raise KeyError(name)
+
+    def __setitem__(self, name: str, spec: NodeSpec) -> None:
+        self._layers()[0][name] = spec
+
+    def __delitem__(self, name: str) -> None:
+        del self._layers()[0][name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(dict.fromkeys(n for layer in reversed(self._layers()) for n in layer))
+
+    def __len__(self) -> int:
+        return len(set().union(*self._layers()))
+
+    @contextlib.contextmanager
+    def scoped(self, nodes: Mapping[str, NodeSpec] | None = None) -> Iterator[dict[str, NodeSpec]]:
+        """A new innermost scope (starting with ``nodes``) while the block lasts."""
+        scope = dict(nodes or {})
+        self._scopes.append(scope)
+        try:
+            yield scope
+        finally:
+            self._scopes = [s for s in self._scopes if s is not scope]
+
+    @contextlib.contextmanager
+    def global_only(self) -> Iterator[None]:
+        """Register into (and look up in) the global registry only, even inside a scope:
+        discovery imports a module once per process, so its nodes must outlive scopes."""
+        self._global_only += 1
+        try:
+            yield
+        finally:
+            self._global_only -= 1
+
+
+_REGISTRY = Registry()
 
 
 def node(
@@ -178,6 +238,9 @@ def node(
         previous = _REGISTRY.get(name)
         if previous is not None and previous.function.__qualname__ != function.__qualname__:
             raise NodeDefinitionError(f"node {name!r} is registered twice")
+        from ebdt.runner.stages import check_node  # the stage's contract (runner/stages.py)
+
+        check_node(spec)
         _REGISTRY[name] = spec
         return function
 
@@ -185,35 +248,44 @@ def node(
 
 
 def get(name: str) -> NodeSpec:
-    """The node registered as ``name``; ``UnknownNodeError`` with suggestions otherwise."""
-    discover()
+    """The node registered as ``name`` (after discovery); ``UnknownNodeError`` otherwise,
+    with suggestions and the node modules that failed to import."""
+    from ebdt.runner import plugins  # (it imports this module)
+
+    plugins.discover()
     try:
         return _REGISTRY[name]
     except KeyError:
-        close = difflib.get_close_matches(name, list(_REGISTRY), n=3, cutoff=0.5)
-        raise UnknownNodeError(name, close) from None
+        pass
+    close = difflib.get_close_matches(name, list(_REGISTRY), n=3, cutoff=0.5)
+    error = UnknownNodeError(name, close)
+    if note := plugins.note():
+        error.args = (f"{error.args[0]}; note: {note}",)
+    raise error
 
 
 def registry() -> dict[str, NodeSpec]:
-    """Every registered node by name (after discovering the node packages)."""
-    discover()
+    """Every registered node by name, sorted (after discovering the node modules)."""
+    from ebdt.runner import plugins  # (it imports this module)
+
+    plugins.discover()
     return dict(sorted(_REGISTRY.items()))
 
 
-_DISCOVERED = False
+def scoped_registry(
+    nodes: Mapping[str, NodeSpec] | None = None,
+) -> contextlib.AbstractContextManager[dict[str, NodeSpec]]:
+    """A registry of its own for the nodes registered inside a ``with`` block::
 
+        with scoped_registry() as toy_nodes:
+            import my_toy_nodes              # registers into toy_nodes only
+        with scoped_registry(toy_nodes):     # a fresh scope starting with them
+            run(graph)                       # sees them and the global nodes
 
-def discover() -> None:
-    """Import every module of ``ebdt.nodes`` and of ``$EBDT_PLUGINS`` (comma-separated)."""
-    global _DISCOVERED
-    if _DISCOVERED:
-        return
-    _DISCOVERED = True
-    packages = ["ebdt.nodes"] + [p for p in os.environ.get("EBDT_PLUGINS", "").split(",") if p]
-    for package_name in packages:
-        package = importlib.import_module(package_name)
-        for info in pkgutil.iter_modules(getattr(package, "__path__", []), package_name + "."):
-            importlib.import_module(info.name)
+    Once the block ends its nodes are gone from ``get``, ``registry()``, ``ebdt nodes``
+    and the catalogue. The tests' fixtures give every test such a scope.
+    """
+    return _REGISTRY.scoped(nodes)
 
 
 def _build_spec(

@@ -1,41 +1,90 @@
-"""Finding the node modules without letting one broken module stop everything.
+"""Where nodes come from: the modules that installed packages declare, imported once.
 
-``discover()`` imports every module of ``ebdt.nodes`` and of the packages named in
-``$EBDT_PLUGINS`` (comma-separated) like ``ebdt.runner.node.discover``, but a module that
-fails to import is recorded in ``broken()`` instead of raising: graphs that do not use
-its nodes still run, and an unknown node name mentions the modules that failed.
+An application or a plugin names its modules of nodes in its ``pyproject.toml``::
+
+    [project.entry-points."ebdt.nodes"]
+    myplugin = "myplugin"        # a module; a package has its modules imported too
+
+The first lookup of a node (``get``, ``registry``, ``ebdt nodes``, loading a graph)
+imports them, in the order of the entry points' names. The mesh app registers itself
+the same way (see ``pyproject.toml``): the runner names no application.
+``$EBDT_PLUGINS`` (comma-separated module names) adds modules without installing
+anything: a folder of nodes on ``PYTHONPATH``, a script's helper module, the runner's toy
+test nodes in a subprocess.
+
+A module that fails to import is recorded in ``broken()`` instead of raising: graphs that
+do not use its nodes still run, ``ebdt nodes`` warns, and an unknown node's error names
+it. Discovery registers into the global registry even inside ``node.scoped_registry()``
+(a module is imported once per process, so its nodes must outlive the scope).
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 import os
 import pkgutil
+import threading
 
 from ebdt.runner import node as node_api
 
+GROUP = "ebdt.nodes"
+"""The entry-point group of the modules of nodes (the group's name, not a package)."""
+
+ENVIRONMENT = "EBDT_PLUGINS"
+"""More modules of nodes, comma-separated, imported after the entry points'."""
+
+_LOCK = threading.RLock()
+_DISCOVERED = False
 _BROKEN: dict[str, str] = {}
+_IMPORTED: list[str] = []
 
 
 def discover() -> dict[str, str]:
-    """Import the node modules once; returns ``{module: error}`` of those that failed."""
-    if node_api._DISCOVERED:
-        return dict(_BROKEN)
-    node_api._DISCOVERED = True
-    packages = ["ebdt.nodes"] + [p for p in os.environ.get("EBDT_PLUGINS", "").split(",") if p]
-    for package_name in packages:
-        try:
-            package = importlib.import_module(package_name.strip())
-        except Exception as error:
-            _BROKEN[package_name] = f"{type(error).__name__}: {error}"
-            continue
-        prefix = package.__name__ + "."
-        for info in pkgutil.iter_modules(getattr(package, "__path__", []), prefix):
-            try:
-                importlib.import_module(info.name)
-            except Exception as error:
-                _BROKEN[info.name] = f"{type(error).__name__}: {error}"
+    """Import the node modules once per process; returns ``broken()``."""
+    global _DISCOVERED
+    with _LOCK:  # re-entrant: a module may look up another node while it is imported
+        if not _DISCOVERED:
+            _DISCOVERED = True
+            with node_api._REGISTRY.global_only():
+                for name in node_modules():
+                    _import(name)
     return dict(_BROKEN)
+
+
+def node_modules() -> list[str]:
+    """The modules to import: the ``GROUP`` entry points' (by name), then ``$EBDT_PLUGINS``."""
+    names = []
+    # Every distribution's, as pluggy does: a stale copy of a distribution's metadata
+    # earlier on sys.path (an old ``*.egg-info`` in the working folder) hides nothing.
+    points = [
+        point
+        for distribution in importlib.metadata.distributions()
+        for point in distribution.entry_points
+        if point.group == GROUP
+    ]
+    for point in sorted(points, key=lambda p: (p.name, p.value)):
+        if point.attr:
+            _BROKEN[point.value] = f"entry point {point.name!r} must name a module, not an object"
+        else:
+            names.append(point.module)
+    names += [n.strip() for n in os.environ.get(ENVIRONMENT, "").split(",") if n.strip()]
+    return list(dict.fromkeys(names))  # a distribution seen twice on sys.path counts once
+
+
+def _import(name: str) -> None:
+    """Import module ``name`` and, for a package, its modules (one level down)."""
+    try:
+        module = importlib.import_module(name)
+    except Exception as error:
+        _BROKEN[name] = f"{type(error).__name__}: {error}"
+        return
+    _IMPORTED.append(name)
+    for info in pkgutil.iter_modules(getattr(module, "__path__", []), module.__name__ + "."):
+        try:
+            importlib.import_module(info.name)
+        except Exception as error:
+            _BROKEN[info.name] = f"{type(error).__name__}: {error}"
 
 
 def broken() -> dict[str, str]:
@@ -44,19 +93,29 @@ def broken() -> dict[str, str]:
     return dict(_BROKEN)
 
 
-def get(name: str) -> node_api.NodeSpec:
-    """The node registered as ``name``; ``UnknownNodeError`` naming broken modules too."""
+def imported() -> list[str]:
+    """The node modules (and packages) that were imported, in order."""
     discover()
-    try:
-        return node_api.get(name)
-    except node_api.UnknownNodeError as error:
-        if _BROKEN:
-            notes = "; ".join(f"{m} ({e})" for m, e in sorted(_BROKEN.items()))
-            error.args = (f"{error.args[0]}; note: could not import {notes}",)
-        raise
+    return list(_IMPORTED)
+
+
+def note() -> str:
+    """What an unknown node's error adds: modules that failed, or that none were found."""
+    if problems := broken():
+        return "could not import " + "; ".join(f"{m} ({e})" for m, e in sorted(problems.items()))
+    if not imported():
+        return (
+            f"no modules of nodes found: no {GROUP!r} entry points are installed and "
+            f"${ENVIRONMENT} is empty (is the application installed? pip install -e .)"
+        )
+    return ""
+
+
+def get(name: str) -> node_api.NodeSpec:
+    """The node registered as ``name`` (``ebdt.runner.node.get``)."""
+    return node_api.get(name)
 
 
 def registry() -> dict[str, node_api.NodeSpec]:
-    """Every registered node by name, after discovery."""
-    discover()
+    """Every registered node by name (``ebdt.runner.node.registry``)."""
     return node_api.registry()

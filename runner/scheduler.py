@@ -50,9 +50,9 @@ from ebdt.runner.cache import (
     file_digest,
     key_of,
     library_versions,
-    module_sources,
     sub_key,
 )
+from ebdt.runner.codehash import code_digests
 from ebdt.runner.graph import Graph, GraphNode
 from ebdt.runner.types import Frames, InputFile, InputGlob, path_kind
 
@@ -530,12 +530,13 @@ class _Runner:
             if kind in (InputFile, InputGlob) and graph_node.params.get(name) is not None:
                 paths = expand_files(graph_node.params[name], kind is InputGlob)
                 files[name] = [[os.path.basename(p), file_digest(p)] for p in paths]
+        code = code_digests(spec.function, spec.setup)
         return {
             "format": FORMAT,
             "node": spec.name,
             "version": spec.version,
-            "sources": module_sources(spec.modules),
-            "libraries": library_versions(),
+            "code": code,
+            "libraries": library_versions(code),
             "params": json.loads(
                 canonical(sink_files.key_params(spec.params, graph_node.params))
             ),
@@ -780,7 +781,7 @@ class _Runner:
             {
                 "node": spec.name,
                 "version": spec.version,
-                "sources": module_sources(spec.modules),
+                "code": code_digests(spec.setup),
                 "setup_params": {n: graph_node.params.get(n) for n in spec.setup_params},
                 "setup_inputs": {
                     p: broadcast[p].digest() for p in spec.setup_inputs if p in broadcast
@@ -964,16 +965,23 @@ def explain_change(previous: Mapping[str, Any] | None, current: Mapping[str, Any
         reasons.append(f"node changed: {previous.get('node')} -> {current.get('node')}")
     elif previous.get("version") != current.get("version"):
         reasons.append(f"version changed: {previous.get('version')} -> {current.get('version')}")
-    old_sources, new_sources = previous.get("sources", {}), current.get("sources", {})
-    if previous.get("node") != current.get("node"):
-        old_sources = new_sources  # another variant: its modules differ, say nothing more
-    for module in sorted(old_sources.keys() | new_sources.keys()):
-        if module not in old_sources:
-            reasons.append(f"now imports {module}")
-        elif module not in new_sources:
-            reasons.append(f"no longer imports {module}")
-        elif old_sources[module] != new_sources[module]:
-            reasons.append(f"source of {module} changed")
+    # The code: {qualified name: digest} of the functions, classes and constants used.
+    old_code, new_code = previous.get("code"), current.get("code", {})
+    if old_code is None and "sources" in previous:  # recorded by an older ebdt
+        reasons.append("keys now hash the functions a node uses, not whole modules")
+    elif old_code is not None and previous.get("node") == current.get("node"):
+
+        def names(found: list[str]) -> str:
+            more = f" (+{len(found) - 3} more)" if len(found) > 3 else ""
+            return ", ".join(found[:3]) + more
+
+        edited = sorted(n for n in old_code.keys() & new_code.keys() if old_code[n] != new_code[n])
+        if edited:
+            reasons.append(f"code of {names(edited)} changed")
+        if added := sorted(new_code.keys() - old_code.keys()):
+            reasons.append(f"now uses {names(added)}")
+        if removed := sorted(old_code.keys() - new_code.keys()):
+            reasons.append(f"no longer uses {names(removed)}")
     old_libs, new_libs = previous.get("libraries", {}), current.get("libraries", {})
     for library in sorted(old_libs.keys() | new_libs.keys()):
         if old_libs.get(library) != new_libs.get(library):

@@ -1,4 +1,9 @@
-"""Shared fixtures of the runner's tests: the toy nodes, graph files, an in-process CLI."""
+"""Shared fixtures of the runner's tests: the toy nodes, graph files, an in-process CLI.
+
+The toy nodes live in a registry of their own (``scoped_registry``): every test sees them
+plus the global nodes, and what a test registers is gone after it. They never reach the
+global registry, so ``ebdt nodes`` and the README's catalogue do not list them.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +19,18 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
-import ebdt_toy_nodes  # noqa: E402,F401  (registers the toy nodes)
+from ebdt.runner.node import scoped_registry  # noqa: E402
+
+with scoped_registry() as TOY_NODES:
+    import ebdt_toy_nodes  # noqa: E402,F401  (registers the toy nodes into TOY_NODES)
+assert TOY_NODES, "ebdt_toy_nodes was imported before this conftest: its nodes are global"
+
+
+@pytest.fixture(autouse=True)
+def toy_nodes():
+    """The registry of this test: the toy nodes, and the nodes the test registers."""
+    with scoped_registry(TOY_NODES) as nodes:
+        yield nodes
 
 
 @pytest.fixture

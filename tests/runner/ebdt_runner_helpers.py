@@ -11,7 +11,11 @@ HERE = Path(__file__).resolve().parent
 
 
 def toy_environment(*extra_paths: Path, plugins: str = "ebdt_toy_nodes") -> dict[str, str]:
-    """Environment for an ``ebdt`` subprocess that knows the toy nodes."""
+    """Environment for an ``ebdt`` subprocess that knows the toy nodes.
+
+    ``$EBDT_PLUGINS`` names the modules of nodes to import besides the installed entry
+    points (``plugins=""``: none); ``extra_paths`` go on ``PYTHONPATH`` with this folder.
+    """
     env = dict(os.environ)
     paths = [str(p) for p in (*extra_paths, HERE)]
     env["PYTHONPATH"] = os.pathsep.join(paths + [env.get("PYTHONPATH", "")]).rstrip(os.pathsep)

@@ -1,6 +1,8 @@
 """Toy nodes for the runner's tests (numbers and small arrays; no meshes).
 
-Importing this module registers them; subprocess tests name it in ``EBDT_PLUGINS``.
+Importing this module registers them into the active registry: the tests' conftest
+imports it inside ``scoped_registry()`` (so they stay out of ``ebdt nodes`` and the
+catalogue), and the subprocess tests name it in ``$EBDT_PLUGINS``.
 """
 
 from __future__ import annotations

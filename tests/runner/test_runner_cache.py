@@ -1,9 +1,7 @@
-"""The cache store and the ingredients of keys."""
+"""The cache store and the ingredients of keys (the code's: ``test_codehash.py``)."""
 
 from __future__ import annotations
 
-import sys
-import textwrap
 import threading
 
 import numpy as np
@@ -15,7 +13,6 @@ from ebdt.runner.cache import (
     array_digest,
     canonical,
     expand_files,
-    module_sources,
 )
 
 
@@ -86,52 +83,6 @@ def test_array_digest_sees_dtype_and_shape():
     assert array_digest(a) != array_digest(a.astype(np.float32))
     assert array_digest(a) == array_digest(np.zeros(6))
     assert canonical({"b": 1, "a": (1, 2)}) == '{"a":[1,2],"b":1}'
-
-
-def test_module_sources_follow_imports_transitively(tmp_path, monkeypatch):
-    package = tmp_path / "srcpkg"
-    (package / "sub").mkdir(parents=True)
-    (package / "__init__.py").write_text("")
-    (package / "sub" / "__init__.py").write_text("")
-    (package / "node.py").write_text(
-        textwrap.dedent(
-            """
-            import json
-            from ebdt.runner.types import Frames
-            from . import helper
-            from .sub.deep import thing
-            """
-        )
-    )
-    (package / "helper.py").write_text("def lazy():\n    from srcpkg import late\n")
-    (package / "late.py").write_text("X = 1\n")
-    (package / "sub" / "deep.py").write_text("from ..helper import lazy as thing\n")
-    (package / "unused.py").write_text("")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    sources = module_sources(["srcpkg.node"])
-    assert set(sources) == {
-        "srcpkg",
-        "srcpkg.node",
-        "srcpkg.helper",
-        "srcpkg.late",  # imported inside a function
-        "srcpkg.sub",
-        "srcpkg.sub.deep",
-    }
-    assert not any(name.startswith("ebdt.runner") for name in sources)  # the framework
-    before = sources["srcpkg.late"]
-    (package / "late.py").write_text("X = 2\n")
-    assert module_sources(["srcpkg.node"])["srcpkg.late"] != before
-    for name in list(sys.modules):
-        if name.startswith("srcpkg"):
-            del sys.modules[name]
-
-
-def test_ebdt_node_modules_include_their_ebdt_helpers():
-    import ebdt.nodes.types  # noqa: F401  (a module every node module imports)
-
-    sources = module_sources(["ebdt.nodes.types"])
-    assert "ebdt.nodes.types" in sources
-    assert "ebdt.nodes" in sources
 
 
 def test_expand_files_sorts_globs(tmp_path):

@@ -117,10 +117,10 @@ def test_editing_an_imported_helper_invalidates_its_users(write_graph, tmp_path)
         "total": (1, 0),
         "plain": (0, 1),
     }
-    assert "source of toyplug.helper changed" in second.stderr
+    assert "code of toyplug.helper.factor changed" in second.stderr
 
     # A change that leaves the results alike: the node reruns, its consumers do not.
-    (plug / "helper.py").write_text("def factor():\n    # same value\n    return 3.0\n")
+    (plug / "helper.py").write_text("def factor():\n    return 6.0 / 2\n")
     third = run_ebdt(*args, cwd=tmp_path, env=env)
     assert third.returncode == 0, third.stderr
     assert summary_of(summary)["double"] == (6, 0)

@@ -30,6 +30,14 @@ def score(x: Number, y: Number) -> Metrics:
     return {"sum": x + y, "product": x * y, "label": "not a number", "series": [1, 2]}
 
 
+@node("sweeptoy.counted")
+def counted(x: Number, *, log: Annotated[str, "file that gets a line per computation"]) -> Number:
+    """x, noting each computation in the log."""
+    with open(log, "a") as handle:
+        handle.write(f"{x}\\n")
+    return x
+
+
 @node("sweeptoy.picture", sink=True)
 def picture(x: Number, *, path: Annotated[OutputPath, "PNG file"]) -> dict:
     """A 1x1 grey PNG whose shade is x."""
@@ -52,6 +60,9 @@ nodes:
   seq: {node: toy.sequence, params: {count: 4}}
   slow: {node: toy.slow, params: {seconds: 0.25}, inputs: {x: seq}}
   total: {node: toy.sum, inputs: {values: slow}}
+  c: {node: toy.constant, params: {value: 7}}
+  shared: {node: sweeptoy.counted, params: {log: "${LOG}"}, inputs: {x: c}}
+  per_a: {node: sweeptoy.counted, params: {log: "${LOG}"}, inputs: {x: a}}
   score: {node: sweeptoy.score, inputs: {x: a, y: b}}
   picture: {node: sweeptoy.picture, params: {path: "${OUT}/shade.png"}, inputs: {x: b}}
 """
@@ -61,7 +72,9 @@ nodes:
 def sweep_env(tmp_path):
     (tmp_path / "sweeptoy.py").write_text(textwrap.dedent(SWEEP_NODES))
     (tmp_path / "g.yaml").write_text(textwrap.dedent(GRAPH))
-    return toy_environment(tmp_path, plugins="ebdt_toy_nodes,sweeptoy")
+    env = toy_environment(tmp_path, plugins="ebdt_toy_nodes,sweeptoy")
+    env["LOG"] = str(tmp_path / "computed.log")
+    return env
 
 
 def read_table(path: Path) -> list[dict[str, str]]:
@@ -101,6 +114,8 @@ def test_sweep_writes_a_row_per_point_and_a_second_sweep_is_cached(sweep_env, tm
         point = tmp_path / "s" / "points" / f"{int(row['point']):03d}"
         assert (point / "shade.png").read_bytes()[:4] == b"\x89PNG"
     assert [row["point"] for row in table] == [str(n) for n in range(6)]
+    # shared upstream work ran once for all six points; per_a once per value of a
+    assert sorted((tmp_path / "computed.log").read_text().split()) == ["1.0", "2.0", "7.0"]
     page = (tmp_path / "s" / "report" / "index.html").read_text()
     assert page.count("<img ") == 6 and "score.product" in page and "<svg" in page
     for image in (tmp_path / "s" / "report" / "images").rglob("*.png"):
@@ -113,8 +128,9 @@ def test_sweep_writes_a_row_per_point_and_a_second_sweep_is_cached(sweep_env, tm
     table_again = read_table(tmp_path / "s" / "sweep.csv")
     strip = [{k: v for k, v in row.items() if k != "seconds"} for row in table_again]
     assert strip == [{k: v for k, v in row.items() if k != "seconds"} for row in table]
-    # the slow node (4 frames x 0.25 s, shared by every point) is not run again
-    assert warm < cold and sum(float(r["seconds"]) for r in table_again) < 1.0
+    # nothing ran again: the log is as it was, the slow node (1 s) was not rerun
+    assert sorted((tmp_path / "computed.log").read_text().split()) == ["1.0", "2.0", "7.0"]
+    assert warm < cold
 
 
 def test_a_bad_grid_is_reported_before_any_work(sweep_env, tmp_path):
