@@ -13,7 +13,8 @@ and validated before any work, so a bad key or value is reported first, by its k
 All points share one cache: what they have in common upstream is computed once. The
 first point runs alone (with the chosen backend parallel over its frames), so that its
 results are there for the others; the other points then run in parallel on the chosen
-backend (loky worker processes, threads, or a Dask cluster), each sequentially inside.
+backend (loky worker processes, threads, or a Dask cluster), each sequentially inside,
+unless the first point was all cache hits (then they are read in this process).
 """
 
 from __future__ import annotations
@@ -212,7 +213,10 @@ def sweep(
     first = run_point(graph, overrides, points[0], backend=backend, jobs=jobs, **options)
     rest = points[1:]
     workers = max(1, jobs or joblib.cpu_count())
-    if rest and backend != "sequential" and workers > 1 and cache is not None:
+    # When the first point computed nothing, the others are most likely cached too: then
+    # starting worker processes would cost more than reading the cache in this one.
+    parallel_points = first.computed > 0 and backend != "sequential" and workers > 1
+    if rest and parallel_points and cache is not None:
         with _points_backend(backend, scheduler, workers) as (name, n_jobs):
             parallel = joblib.Parallel(n_jobs=n_jobs, backend=name)
             rest = parallel(

@@ -29,6 +29,7 @@ th{background:#f3f3f3;cursor:pointer;position:sticky;top:0}
 td.k{text-align:left}
 .plots{display:flex;flex-wrap:wrap;gap:12px}
 .plot{border:1px solid #ddd;padding:6px}
+.legend{font-size:11px}
 .pictures{display:flex;gap:8px;overflow-x:auto}
 .pictures figure{margin:0}
 .pictures img{max-width:360px;border:1px solid #ddd}
@@ -96,7 +97,7 @@ def _table(names: Sequence[str], table: Sequence[dict[str, Any]], keys: set[str]
 def _plot(metric: str, axis: Axis, axes: Sequence[Axis], table: Sequence[dict[str, Any]]) -> str:
     """An SVG of ``metric`` against ``axis``'s values (in grid order, as categories when
     they are not all numbers); one series per combination of the other keys."""
-    width, height, margin = 260, 160, 34
+    width, height, margin, left = 300, 170, 34, 64
     numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in axis.values)
     xs = sorted(set(axis.values)) if numeric else list(dict.fromkeys(axis.values))
     ys = [row[metric] for row in table if isinstance(row.get(metric), (int, float))]
@@ -110,7 +111,7 @@ def _plot(metric: str, axis: Axis, axes: Sequence[Axis], table: Sequence[dict[st
             t = (value - xs[0]) / (xs[-1] - xs[0])
         else:
             t = xs.index(value) / max(1, len(xs) - 1) if len(xs) > 1 else 0.5
-        return margin + t * (width - 2 * margin)
+        return left + t * (width - left - margin)
 
     def sy(value: float) -> float:
         return height - margin - (value - low) / span * (height - 2 * margin)
@@ -119,7 +120,7 @@ def _plot(metric: str, axis: Axis, axes: Sequence[Axis], table: Sequence[dict[st
     series: dict[tuple[Any, ...], list[tuple[float, float]]] = {}
     for row in table:
         if isinstance(row.get(metric), (int, float)):
-            label = tuple(repr(row[k]) for k in others)
+            label = tuple(str(row[k]) for k in others)
             series.setdefault(label, []).append((sx(row[axis.key]), sy(row[metric])))
     colours = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
     shapes = []
@@ -134,20 +135,27 @@ def _plot(metric: str, axis: Axis, axes: Sequence[Axis], table: Sequence[dict[st
             "</title></circle>"
             for x, y in xy
         ]
+    anchors = ["start"] + ["middle"] * (len(xs) - 2) + ["end"] if len(xs) > 1 else ["middle"]
     ticks = "".join(
         f"<text x='{sx(v):.1f}' y='{height - margin + 14}' font-size='10' "
-        f"text-anchor='middle'>{_e(_format(v))}</text>"
-        for v in xs
+        f"text-anchor='{anchor}'>{_e(_format(v))}</text>"
+        for v, anchor in zip(xs, anchors, strict=True)
+    )
+    legend = "".join(
+        f"<div style='color:{colours[i % len(colours)]}'>&#9679; "
+        f"{_e(', '.join(f'{k}={v}' for k, v in zip(others, label, strict=True)))}</div>"
+        for i, label in enumerate(series)
+        if others
     )
     return (
         f"<div class='plot'><svg width='{width}' height='{height}' role='img'>"
         f"<text x='4' y='12' font-size='11'>{_e(metric)}</text>"
         f"<text x='4' y='{sy(high) + 4:.1f}' font-size='9'>{_e(_format(high))}</text>"
         f"<text x='4' y='{sy(low) + 4:.1f}' font-size='9'>{_e(_format(low))}</text>"
-        f"<line x1='{margin}' y1='{height - margin}' x2='{width - margin}' "
+        f"<line x1='{left}' y1='{height - margin}' x2='{width - margin}' "
         f"y2='{height - margin}' stroke='#999'/>{ticks}{''.join(shapes)}"
         f"<text x='{width / 2}' y='{height - 4}' font-size='10' text-anchor='middle'>"
-        f"{_e(axis.key)}</text></svg></div>"
+        f"{_e(axis.key)}</text></svg><div class='legend'>{legend}</div></div>"
     )
 
 
