@@ -25,21 +25,26 @@ import json
 import math
 import os
 import sys
-import threading
 import time
-import traceback
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
-from typing import Any, TypeAlias, get_origin
+from typing import Any, get_origin
 
 import joblib
 
-from ebdt.runner import node as node_api
 from ebdt.runner import outputs as sink_files
-from ebdt.runner import resources
+from ebdt.runner.batches import (
+    Batch,
+    InlineRef,
+    Outcome,
+    StoredRef,
+    dask_backend,
+    failure,
+    manifest_of,
+    release_workers,
+    run_batch,
+)
 from ebdt.runner.cache import (
     FORMAT,
     Cache,
@@ -53,280 +58,26 @@ from ebdt.runner.cache import (
     sub_key,
 )
 from ebdt.runner.codehash import code_digests
+from ebdt.runner.explain import explain_change
 from ebdt.runner.graph import Graph, GraphNode
+from ebdt.runner.results import (
+    FrameError,
+    FramesValue,
+    NodeError,
+    NodeSummary,
+    RunError,
+    RunResult,
+    SingleValue,
+    Store,
+    Value,
+)
+from ebdt.runner.summary import format_summary, progress_bar
 from ebdt.runner.types import Frames, InputFile, InputGlob, path_kind
 
 BACKENDS = ("loky", "threading", "sequential", "dask")
 STARTUP_SECONDS = {"loky": 1.0, "dask": 2.0}
 """Rough start-up cost of the process backends: with ``adaptive`` runs, frames go to
 worker processes only when the time saved (estimated from a first frame) exceeds it."""
-PROGRESS_DELAY = 1.0
-"""Seconds of work before a progress bar appears."""
-
-Store: TypeAlias = Cache | MemoryStore
-
-
-class RunError(Exception):
-    """A node failed while running (exit status 1); ``details`` holds the traceback."""
-
-    def __init__(self, message: str, *, node: str, details: str = "") -> None:
-        super().__init__(message)
-        self.node, self.details = node, details
-        self.summary: dict[str, NodeSummary] = {}  # what the run did before failing
-
-
-class NodeError(RunError):
-    """A whole node raised."""
-
-
-class FrameError(RunError):
-    """A per-frame node raised on one frame."""
-
-    def __init__(self, message: str, *, node: str, frame: int, details: str = "") -> None:
-        super().__init__(message, node=node, details=details)
-        self.frame = frame
-
-
-@dataclass
-class NodeSummary:
-    """What one graph node did in a run."""
-
-    name: str
-    variant: str
-    per_frame: bool
-    computed: int = 0
-    cached: int = 0
-    seconds: float = 0.0
-    why: str = ""
-
-
-@dataclass
-class RunResult:
-    """The outcome of ``run``: graph outputs by name, per-node summary, any node's value."""
-
-    graph: Graph
-    summary: dict[str, NodeSummary]
-    outputs: dict[str, Any]
-    store: Store
-    _values: dict[tuple[str, str], _Value] = field(repr=False, default_factory=dict)
-    files: dict[str, list[str]] = field(default_factory=dict)
-    """Sink node -> the files it wrote (their destinations), once the run has written them."""
-
-    def value(self, node: str, port: str | None = None) -> Any:
-        """The output ``port`` (default: the only one) of graph node ``node``."""
-        ports = [p for (n, p) in self._values if n == node]
-        if not ports:
-            raise KeyError(f"no node {node!r} in this run")
-        if port is None:
-            if len(ports) != 1:
-                raise KeyError(f"{node} has several outputs {ports}: name one")
-            port = ports[0]
-        value = self._values[(node, port)].get(self.store)
-        graph_node = self.graph.nodes.get(node)
-        if graph_node is not None and graph_node.spec.sink:
-            return sink_files.localize(
-                value, sink_files.output_params(graph_node.spec.params, graph_node.params)
-            )
-        return value
-
-    def summary_json(self) -> dict[str, Any]:
-        """``{"nodes": {name: {"computed": int, "cached": int, "seconds": float}}}``."""
-        return {
-            "nodes": {
-                s.name: {"computed": s.computed, "cached": s.cached, "seconds": round(s.seconds, 6)}
-                for s in self.summary.values()
-            }
-        }
-
-
-# --------------------------------------------------------------------------------------
-# Values flowing between nodes (by key; loaded on demand)
-
-
-@dataclass(frozen=True)
-class _Single:
-    key: str
-
-    def get(self, store: Store) -> Any:
-        return _load(store, self.key)
-
-    def digest(self) -> str:
-        return self.key
-
-
-@dataclass(frozen=True)
-class _Multi:
-    keys: Mapping[int, str]
-
-    def get(self, store: Store) -> Frames[Any]:
-        return Frames(loaders={f: partial(_load, store, k) for f, k in self.keys.items()})
-
-    def digest(self) -> str:
-        return sub_key("frames", sorted(self.keys.items()))
-
-
-_Value = _Single | _Multi
-
-
-def _load(store: Store, key: str) -> Any:
-    try:
-        return store.load(key)
-    except CacheMissError:
-        raise RunError(
-            f"cache entry {key} vanished or is corrupted during the run (cleared by another "
-            "process?); run again",
-            node="?",
-        ) from None
-
-
-@dataclass(frozen=True)
-class _StoredRef:
-    """A picklable loader of one entry of a cache folder (used in worker processes)."""
-
-    folder: str
-    key: str
-
-    def __call__(self) -> Any:
-        return Cache(self.folder).load(self.key)
-
-
-@dataclass(frozen=True)
-class _InlineRef:
-    """A value shipped with the task (``--no-cache``)."""
-
-    key: str
-    value: Any
-
-    def __call__(self) -> Any:
-        return self.value
-
-
-# --------------------------------------------------------------------------------------
-# Work shipped to workers
-
-
-@dataclass
-class _Batch:
-    node: str
-    variant: str
-    spec: node_api.NodeSpec  # pickled by reference (by value for nodes defined in __main__)
-    setup_key: str
-    params: dict[str, Any]
-    setup_inputs: dict[str, Any]  # port -> ref | {frame: ref}
-    broadcast: dict[str, Any]
-    frames: list[tuple[int, str, dict[str, Any]]]  # frame, result key, port -> ref
-    folder: str | None  # cache folder, or None: return the values
-
-
-@dataclass
-class _Outcome:
-    frame: int
-    seconds: float
-    setup_seconds: float = 0.0  # the setup's time, on a batch's first frame
-    values: dict[str, Any] | None = None  # --no-cache: the outputs
-    manifest: dict[str, Any] | None = None  # with a cache: where they were stored
-    error: str | None = None
-    where: str = ""
-    details: str = ""
-
-
-def _materialize(ref: Any) -> Any:
-    if isinstance(ref, dict):
-        return Frames(loaders=ref)
-    return ref()
-
-
-_SERVING: dict[str, str | None] = {"key": None}
-_SERVING_LOCK = threading.Lock()
-
-
-def _serve(setup_key: str) -> None:
-    """Forget the setup states and broadcast values of other nodes when this process
-    starts serving another node: a process holds one node's state at a time, so a worker
-    that served transfer, blend and reconstruct does not keep three factorizations (nodes
-    run one after the other; batches of one node share its key and its state)."""
-    with _SERVING_LOCK:
-        if _SERVING["key"] != setup_key:
-            resources.clear()
-            _SERVING["key"] = setup_key
-
-
-def _release_workers() -> None:
-    """Shut the loky worker pool down once a per-frame node is done.
-
-    Idle workers would keep that node's setup state (a factorization: hundreds of MB on a
-    large mesh) while the main process runs the next whole node, so the memory of a run
-    would depend on which nodes happened to use workers. The next per-frame node starts
-    a fresh pool (about a second), and holds only its own state.
-    """
-    from joblib.externals.loky import reusable_executor
-
-    executor = getattr(reusable_executor, "_executor", None)
-    if executor is not None:
-        executor.shutdown(wait=True, kill_workers=True)
-
-
-def _run_batch(batch: _Batch) -> list[_Outcome]:
-    """Run a batch of frames of one per-frame node (in a worker or in-process)."""
-    outcomes: list[_Outcome] = []
-    try:
-        spec = batch.spec
-        _serve(batch.setup_key)
-        setup_values = lambda: {p: _materialize(r) for p, r in batch.setup_inputs.items()}  # noqa: E731
-        started = time.perf_counter()
-        state = (
-            resources.state(batch.setup_key, lambda: spec.prepare(setup_values(), batch.params))
-            if spec.setup is not None
-            else None
-        )
-        setup_seconds = time.perf_counter() - started
-        broadcast = {
-            p: resources.value(r.key, r) if not isinstance(r, dict) else _materialize(r)
-            for p, r in batch.broadcast.items()
-        }
-    except Exception as error:
-        return [_failure(batch.frames[0][0], 0.0, error, "setup: ")]
-    cache = Cache(batch.folder) if batch.folder is not None else None
-    for frame, result_key, refs in batch.frames:
-        start = time.perf_counter()
-        try:
-            inputs = {**broadcast, **{p: r() for p, r in refs.items()}}
-            values = spec.run_frame(state, inputs, batch.params, frame)
-        except Exception as error:
-            outcomes.append(_failure(frame, time.perf_counter() - start, error))
-            break
-        if cache is None:
-            outcomes.append(_Outcome(frame, time.perf_counter() - start, values=values))
-            continue
-        try:
-            manifest = _manifest(cache, values, batch.variant)
-            cache.store(result_key, manifest, node=batch.variant)
-        except Exception as error:
-            outcomes.append(_failure(frame, 0.0, error, "cannot store the result: "))
-            break
-        outcomes.append(_Outcome(frame, time.perf_counter() - start, manifest=manifest))
-    if outcomes:
-        outcomes[0].setup_seconds = setup_seconds
-    return outcomes
-
-
-def _manifest(store: Store, values: Mapping[str, Any], node: str) -> dict[str, Any]:
-    """Store one result's output values by content; the manifest that names them."""
-    ports = {p: {"kind": "value", "key": store.put(v, node=node)} for p, v in values.items()}
-    return {"ports": ports}
-
-
-def _failure(frame: int, seconds: float, error: BaseException, prefix: str = "") -> _Outcome:
-    stack = traceback.extract_tb(error.__traceback__)
-    last = stack[-1] if stack else None
-    where = f"{last.filename}:{last.lineno} in {last.name}" if last else ""
-    return _Outcome(
-        frame,
-        seconds,
-        error=f"{prefix}{type(error).__name__}: {error}",
-        where=where,
-        details="".join(traceback.format_exception(error)),
-    )
 
 
 # --------------------------------------------------------------------------------------
@@ -399,29 +150,6 @@ def run(
     return runner.run()
 
 
-@contextlib.contextmanager
-def dask_backend(scheduler: str | None, jobs: int) -> Iterator[None]:
-    """joblib's dask backend on a cluster: the one at ``scheduler``, or a LocalCluster of
-    ``jobs`` single-threaded worker processes (closed on exit)."""
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise RunError(
-            "the dask backend needs dask.distributed: pip install 'ebdt[dask]'", node="-"
-        ) from None
-    with contextlib.ExitStack() as stack:
-        if scheduler:
-            stack.enter_context(Client(scheduler))
-        else:
-            cluster = LocalCluster(
-                n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None
-            )
-            stack.enter_context(cluster)
-            stack.enter_context(Client(cluster))
-        stack.enter_context(joblib.parallel_config(backend="dask"))
-        yield
-
-
 class _Runner:
     def __init__(
         self,
@@ -439,7 +167,7 @@ class _Runner:
         self.adaptive = adaptive
         self.graph, self.store, self.selection = graph, store, frames
         self.backend, self.jobs, self.scheduler, self.progress = backend, jobs, scheduler, progress
-        self.values: dict[tuple[str, str], _Value] = {}
+        self.values: dict[tuple[str, str], Value] = {}
         self.summary: dict[str, NodeSummary] = {}
         self.used: set[str] = set()
         self.sinks: dict[str, dict[str, list[list[Any]]]] = {}  # node -> manifest files
@@ -537,9 +265,7 @@ class _Runner:
             "version": spec.version,
             "code": code,
             "libraries": library_versions(code),
-            "params": json.loads(
-                canonical(sink_files.key_params(spec.params, graph_node.params))
-            ),
+            "params": json.loads(canonical(sink_files.key_params(spec.params, graph_node.params))),
             "files": files,
             "inputs": dict(inputs),
         }
@@ -567,11 +293,11 @@ class _Runner:
             if get_origin(ports[port].type) is Frames or isinstance(value, Frames):
                 frames = _as_frames(value, f"{graph_node.name}.{port}")
                 keys = {f: self.store.put(frames[f], node="value") for f in frames}
-                self.values[(graph_node.name, port)] = _Multi(keys)
+                self.values[(graph_node.name, port)] = FramesValue(keys)
                 self.used.update(keys.values())
             else:
                 key = self.store.put(value, node="value")
-                self.values[(graph_node.name, port)] = _Single(key)
+                self.values[(graph_node.name, port)] = SingleValue(key)
                 self.used.add(key)
         summary.cached, summary.why = 1, "given in memory"
 
@@ -595,12 +321,12 @@ class _Runner:
             self.sinks[graph_node.name] = manifest.get("files", {})
         for port, entry in manifest["ports"].items():
             if entry["kind"] == "frames":
-                self.values[(graph_node.name, port)] = _Multi(
+                self.values[(graph_node.name, port)] = FramesValue(
                     {int(f): k for f, k in entry["keys"].items()}
                 )
                 self.used.update(entry["keys"].values())
             else:
-                self.values[(graph_node.name, port)] = _Single(entry["key"])
+                self.values[(graph_node.name, port)] = SingleValue(entry["key"])
                 self.used.add(entry["key"])
         self.used.add(key)
         self._record(graph_node.name, ingredients)
@@ -621,7 +347,7 @@ class _Runner:
             try:
                 result = spec.run_whole(inputs, params)
             except Exception as error:
-                outcome = _failure(0, 0.0, error)
+                outcome = failure(0, 0.0, error)
                 raise NodeError(
                     self._failure_message(graph_node, None, outcome),
                     node=graph_node.name,
@@ -682,7 +408,7 @@ class _Runner:
                     try:
                         item = value[frame]  # a lazy Frames loads here
                     except Exception as error:
-                        outcome = _failure(int(frame), 0.0, error)
+                        outcome = failure(int(frame), 0.0, error)
                         raise NodeError(
                             self._failure_message(graph_node, int(frame), outcome, loading=port),
                             node=graph_node.name,
@@ -704,7 +430,7 @@ class _Runner:
         mapped = {p: v for p, v in upstream.items() if spec.inputs[p].mapped}
         broadcast = {p: v for p, v in upstream.items() if not spec.inputs[p].mapped}
         for port, value in mapped.items():
-            if not isinstance(value, _Multi):
+            if not isinstance(value, FramesValue):
                 wire = graph_node.inputs[port]
                 raise NodeError(
                     f"node {name} ({spec.name}): input {port!r} is mapped over frames but "
@@ -741,7 +467,7 @@ class _Runner:
                 graph_node, broadcast, mapped, todo, result_keys, manifests, summary
             )
         for port in spec.outputs:
-            self.values[(name, port)] = _Multi(
+            self.values[(name, port)] = FramesValue(
                 {f: manifests[f]["ports"][port]["key"] for f in frames}
             )
         self.used.update(result_keys.values())
@@ -750,19 +476,19 @@ class _Runner:
 
     def _ref(self, key: str) -> Any:
         if isinstance(self.store, Cache):
-            return _StoredRef(str(self.store.folder), key)
-        return _InlineRef(key, self.store.load(key))
+            return StoredRef(str(self.store.folder), key)
+        return InlineRef(key, self.store.load(key))
 
-    def _refs(self, value: _Value) -> Any:
-        if isinstance(value, _Multi):
+    def _refs(self, value: Value) -> Any:
+        if isinstance(value, FramesValue):
             return {f: self._ref(k) for f, k in value.keys.items()}
         return self._ref(value.key)
 
     def _compute_frames(
         self,
         graph_node: GraphNode,
-        broadcast: Mapping[str, _Value],
-        mapped: Mapping[str, _Value],
+        broadcast: Mapping[str, Value],
+        mapped: Mapping[str, Value],
         todo: list[int],
         result_keys: Mapping[int, str],
         manifests: dict[int, dict[str, Any]],
@@ -789,10 +515,10 @@ class _Runner:
             }
         )
 
-        def batches_of(frames: list[int], workers: int) -> list[_Batch]:
+        def batches_of(frames: list[int], workers: int) -> list[Batch]:
             size = max(1, math.ceil(len(frames) / (workers * 4)))
             return [
-                _Batch(
+                Batch(
                     node=graph_node.name,
                     variant=spec.name,
                     spec=spec,
@@ -809,7 +535,7 @@ class _Runner:
                 for start in range(0, len(frames), size)
             ]
 
-        bar = _progress_bar(graph_node.name, len(todo), self.progress)
+        bar = progress_bar(graph_node.name, len(todo), self.progress)
         with warnings.catch_warnings(), contextlib.ExitStack() as stack:
             # joblib warns that it cancelled the other batches after a failure: intended
             warnings.filterwarnings("ignore", message=".*tasks which were still being processed")
@@ -831,13 +557,13 @@ class _Runner:
     def _collect(
         self,
         graph_node: GraphNode,
-        batches: list[_Batch],
+        batches: list[Batch],
         in_process: bool,
         result_keys: Mapping[int, str],
         manifests: dict[int, dict[str, Any]],
         summary: NodeSummary,
         bar: Any,
-    ) -> _Outcome | None:
+    ) -> Outcome | None:
         spec = graph_node.spec
         last = None
         for outcomes in self._execute(batches, in_process):
@@ -852,7 +578,7 @@ class _Runner:
                 manifest = outcome.manifest
                 if manifest is None:  # --no-cache: the values came back
                     assert outcome.values is not None
-                    manifest = _manifest(self.store, outcome.values, spec.name)
+                    manifest = manifest_of(self.store, outcome.values, spec.name)
                     self.store.store(result_keys[outcome.frame], manifest, node=spec.name)
                 manifests[outcome.frame] = manifest
                 summary.computed += 1
@@ -860,17 +586,17 @@ class _Runner:
                 last = outcome
         return last
 
-    def _execute(self, batches: list[_Batch], in_process: bool) -> Iterator[list[_Outcome]]:
+    def _execute(self, batches: list[Batch], in_process: bool) -> Iterator[list[Outcome]]:
         if in_process:
             for batch in batches:
-                yield _run_batch(batch)
+                yield run_batch(batch)
             return
         if self.backend == "dask":
             self._start_dask()
         n_jobs = -1 if self.backend == "dask" else self.jobs
         backend = None if self.backend == "dask" else self.backend
         parallel = joblib.Parallel(n_jobs=n_jobs, backend=backend, return_as="generator_unordered")
-        generator = parallel(joblib.delayed(_run_batch)(b) for b in batches)
+        generator = parallel(joblib.delayed(run_batch)(b) for b in batches)
         try:
             yield from generator
         finally:
@@ -878,7 +604,7 @@ class _Runner:
             if close is not None:
                 close()
             if self.backend == "loky":
-                _release_workers()
+                release_workers()
 
     # Explanations --------------------------------------------------------------------
 
@@ -893,7 +619,7 @@ class _Runner:
                 self.store.write_explain_record(name, ingredients)
 
     def _failure_message(
-        self, graph_node: GraphNode, frame: int | None, outcome: _Outcome, *, loading: str = ""
+        self, graph_node: GraphNode, frame: int | None, outcome: Outcome, *, loading: str = ""
     ) -> str:
         if loading:  # a whole node's lazy Frames output failed to produce a frame
             at = f" producing frame {frame} of its output {loading!r}"
@@ -925,7 +651,7 @@ def _as_frames(value: Any, what: str) -> Frames[Any]:
     )
 
 
-def _common_frames(mapped: Sequence[_Multi], selection: list[int] | None) -> list[int]:
+def _common_frames(mapped: Sequence[FramesValue], selection: list[int] | None) -> list[int]:
     if not mapped:
         return []
     common = set(mapped[0].keys)
@@ -936,103 +662,15 @@ def _common_frames(mapped: Sequence[_Multi], selection: list[int] | None) -> lis
     return sorted(common)
 
 
-class _NoBar:
-    def update(self, n: int = 1) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-def _progress_bar(name: str, total: int, enabled: bool) -> Any:
-    if not enabled:
-        return _NoBar()
-    from tqdm import tqdm
-
-    return tqdm(
-        total=total, desc=name, unit="frame", file=sys.stderr, delay=PROGRESS_DELAY, leave=False
-    )
-
-
-def explain_change(previous: Mapping[str, Any] | None, current: Mapping[str, Any]) -> str:
-    """Why a result's key changed since the recorded ingredients ("" if unknown or same)."""
-    if previous is None:
-        return ""
-    reasons: list[str] = []
-    if previous.get("format") != current.get("format"):
-        reasons.append("cache format changed")
-    if previous.get("node") != current.get("node"):
-        reasons.append(f"node changed: {previous.get('node')} -> {current.get('node')}")
-    elif previous.get("version") != current.get("version"):
-        reasons.append(f"version changed: {previous.get('version')} -> {current.get('version')}")
-    # The code: {qualified name: digest} of the functions, classes and constants used.
-    old_code, new_code = previous.get("code"), current.get("code", {})
-    if old_code is None and "sources" in previous:  # recorded by an older ebdt
-        reasons.append("keys now hash the functions a node uses, not whole modules")
-    elif old_code is not None and previous.get("node") == current.get("node"):
-
-        def names(found: list[str]) -> str:
-            more = f" (+{len(found) - 3} more)" if len(found) > 3 else ""
-            return ", ".join(found[:3]) + more
-
-        edited = sorted(n for n in old_code.keys() & new_code.keys() if old_code[n] != new_code[n])
-        if edited:
-            reasons.append(f"code of {names(edited)} changed")
-        if added := sorted(new_code.keys() - old_code.keys()):
-            reasons.append(f"now uses {names(added)}")
-        if removed := sorted(old_code.keys() - new_code.keys()):
-            reasons.append(f"no longer uses {names(removed)}")
-    old_libs, new_libs = previous.get("libraries", {}), current.get("libraries", {})
-    for library in sorted(old_libs.keys() | new_libs.keys()):
-        if old_libs.get(library) != new_libs.get(library):
-            reasons.append(f"{library} {old_libs.get(library)} -> {new_libs.get(library)}")
-    old_params, new_params = previous.get("params", {}), current.get("params", {})
-    changed = [
-        f"{p} {_short(old_params.get(p, '(unset)'))} -> {_short(new_params.get(p, '(unset)'))}"
-        for p in sorted(old_params.keys() | new_params.keys())
-        if old_params.get(p, "(unset)") != new_params.get(p, "(unset)")
-    ]
-    if changed:
-        reasons.append("params changed: " + ", ".join(changed))
-    old_files, new_files = previous.get("files", {}), current.get("files", {})
-    for param in sorted(old_files.keys() | new_files.keys()):
-        if old_files.get(param) != new_files.get(param):
-            old = {n: d for n, d in old_files.get(param, [])}
-            new = {n: d for n, d in new_files.get(param, [])}
-            names = sorted(n for n in old.keys() | new.keys() if old.get(n) != new.get(n))
-            shown = ", ".join(names[:3]) + (f" (+{len(names) - 3})" if len(names) > 3 else "")
-            reasons.append(f"files of {param} changed: {shown}")
-    old_inputs = {**previous.get("inputs", {}), **previous.get("mapped", {})}
-    new_inputs = {**current.get("inputs", {}), **current.get("mapped", {})}
-    for port in sorted(old_inputs.keys() | new_inputs.keys()):
-        if old_inputs.get(port) != new_inputs.get(port):
-            reasons.append(f"input {port} changed")
-    return "; ".join(reasons)
-
-
-def _short(value: Any) -> str:
-    text = repr(value) if isinstance(value, str) else canonical(value)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
-def format_summary(result: RunResult | Mapping[str, NodeSummary], *, explain: bool = False) -> str:
-    """The end-of-run table: node, variant, frames computed, from cache, seconds[, why]."""
-    summary = result.summary if isinstance(result, RunResult) else result
-    rows: list[tuple[str, ...]] = [
-        ("node", "variant", "computed", "cached", "seconds") + (("why",) if explain else ())
-    ]
-    for s in summary.values():
-        row = (s.name, s.variant, str(s.computed), str(s.cached), f"{s.seconds:.2f}")
-        rows.append(row + ((s.why,) if explain else ()))
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    right = {2, 3, 4}
-    lines = []
-    for cells_of_row in rows:
-        cells = [
-            c.rjust(w) if i in right else c.ljust(w)
-            for i, (c, w) in enumerate(zip(cells_of_row, widths, strict=True))
-        ]
-        lines.append("  ".join(cells).rstrip())
-    total = sum(s.seconds for s in summary.values())
-    lines.append(f"{len(summary)} nodes, {total:.2f} s")
-    return "\n".join(lines)
+__all__ = [
+    "BACKENDS",
+    "FrameError",
+    "NodeError",
+    "NodeSummary",
+    "RunError",
+    "RunResult",
+    "dask_backend",
+    "explain_change",
+    "format_summary",
+    "run",
+]

@@ -1,0 +1,133 @@
+"""What a run gives back: its errors, the per-node summary, and values by key."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any, TypeAlias
+
+from ebdt.runner import outputs as sink_files
+from ebdt.runner.cache import (
+    Cache,
+    CacheMissError,
+    MemoryStore,
+    sub_key,
+)
+from ebdt.runner.graph import Graph
+from ebdt.runner.types import Frames
+
+Store: TypeAlias = Cache | MemoryStore
+
+
+class RunError(Exception):
+    """A node failed while running (exit status 1); ``details`` holds the traceback."""
+
+    def __init__(self, message: str, *, node: str, details: str = "") -> None:
+        super().__init__(message)
+        self.node, self.details = node, details
+        self.summary: dict[str, NodeSummary] = {}  # what the run did before failing
+
+
+class NodeError(RunError):
+    """A whole node raised."""
+
+
+class FrameError(RunError):
+    """A per-frame node raised on one frame."""
+
+    def __init__(self, message: str, *, node: str, frame: int, details: str = "") -> None:
+        super().__init__(message, node=node, details=details)
+        self.frame = frame
+
+
+@dataclass
+class NodeSummary:
+    """What one graph node did in a run."""
+
+    name: str
+    variant: str
+    per_frame: bool
+    computed: int = 0
+    cached: int = 0
+    seconds: float = 0.0
+    why: str = ""
+
+
+@dataclass
+class RunResult:
+    """The outcome of ``run``: graph outputs by name, per-node summary, any node's value."""
+
+    graph: Graph
+    summary: dict[str, NodeSummary]
+    outputs: dict[str, Any]
+    store: Store
+    _values: dict[tuple[str, str], Value] = field(repr=False, default_factory=dict)
+    files: dict[str, list[str]] = field(default_factory=dict)
+    """Sink node -> the files it wrote (their destinations), once the run has written them."""
+
+    def value(self, node: str, port: str | None = None) -> Any:
+        """The output ``port`` (default: the only one) of graph node ``node``."""
+        ports = [p for (n, p) in self._values if n == node]
+        if not ports:
+            raise KeyError(f"no node {node!r} in this run")
+        if port is None:
+            if len(ports) != 1:
+                raise KeyError(f"{node} has several outputs {ports}: name one")
+            port = ports[0]
+        value = self._values[(node, port)].get(self.store)
+        graph_node = self.graph.nodes.get(node)
+        if graph_node is not None and graph_node.spec.sink:
+            return sink_files.localize(
+                value, sink_files.output_params(graph_node.spec.params, graph_node.params)
+            )
+        return value
+
+    def summary_json(self) -> dict[str, Any]:
+        """``{"nodes": {name: {"computed": int, "cached": int, "seconds": float}}}``."""
+        return {
+            "nodes": {
+                s.name: {"computed": s.computed, "cached": s.cached, "seconds": round(s.seconds, 6)}
+                for s in self.summary.values()
+            }
+        }
+
+
+# --------------------------------------------------------------------------------------
+# Values flowing between nodes (by key; loaded on demand)
+
+
+@dataclass(frozen=True)
+class SingleValue:
+    key: str
+
+    def get(self, store: Store) -> Any:
+        return _load(store, self.key)
+
+    def digest(self) -> str:
+        return self.key
+
+
+@dataclass(frozen=True)
+class FramesValue:
+    keys: Mapping[int, str]
+
+    def get(self, store: Store) -> Frames[Any]:
+        return Frames(loaders={f: partial(_load, store, k) for f, k in self.keys.items()})
+
+    def digest(self) -> str:
+        return sub_key("frames", sorted(self.keys.items()))
+
+
+Value = SingleValue | FramesValue
+
+
+def _load(store: Store, key: str) -> Any:
+    try:
+        return store.load(key)
+    except CacheMissError:
+        raise RunError(
+            f"cache entry {key} vanished or is corrupted during the run (cleared by another "
+            "process?); run again",
+            node="?",
+        ) from None
