@@ -6,3 +6,5 @@ A stage's package is named like the stage (``blend.polar_exp`` lives in
 invariants every variant must pass (``ebdt.runner.stages.check_stage``), on the small
 cases of ``cases``. ``types`` and ``geometry`` are shared by all stages.
 """
+
+from ebdt.nodes import codecs  # noqa: F401,E402  (the cache's codecs of the domain types)

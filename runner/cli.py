@@ -9,6 +9,7 @@ cached).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -22,6 +23,7 @@ from ebdt.runner.cache import Cache
 from ebdt.runner.graph import Graph, GraphError, describe, load_graph, parse_frames
 from ebdt.runner.report import draw_graph, write_report, written_files
 from ebdt.runner.scheduler import BACKENDS, RunError, RunResult, format_summary, run
+from ebdt.runner.store import MARKER
 from ebdt.runner.types import Frames
 
 DEFAULT_CACHE = ".ebdt-cache"
@@ -56,13 +58,27 @@ def main(argv: Sequence[str] | None = None) -> None:
         if os.environ.get("EBDT_DEBUG") and error.details:
             print(error.details, file=sys.stderr)
         status = 1
+    except BrokenPipeError:  # `ebdt cache info --json | head`: the reader has gone
+        _silence_stdout()
+        status = 0
     except OSError as error:  # the cache or output folder cannot be written, a file is gone
         print(f"error: {error}", file=sys.stderr)
         status = 1
     except KeyboardInterrupt:
         print("interrupted: finished results are cached; run again to resume", file=sys.stderr)
         status = 130
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _silence_stdout()
     raise SystemExit(status or 0)
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's last flush cannot fail."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    with contextlib.suppress(OSError, ValueError):
+        os.dup2(devnull, sys.stdout.fileno())
 
 
 # --------------------------------------------------------------------------------------
@@ -473,6 +489,14 @@ def format_graph(graph: Graph) -> str:
 
 def _cmd_cache(args: argparse.Namespace) -> int:
     cache = Cache(args.cache)
+    if args.older_than is not None and not args.older_than >= 0:  # NaN fails this too
+        raise UsageError(f"--older-than must be a number of days >= 0, got {args.older_than}")
+    if args.keep_runs is not None and args.keep_runs < 0:
+        raise UsageError(f"--keep-runs must be >= 0, got {args.keep_runs}")
+    if not cache.is_cache():
+        raise UsageError(
+            f"{cache.folder} is not an ebdt cache (no {MARKER} in it); nothing was touched"
+        )
     if args.action == "info":
         info = cache.info()
         if args.json:
@@ -492,8 +516,6 @@ def _cmd_cache(args: argparse.Namespace) -> int:
     keep = args.keep_runs
     if keep is None and args.older_than is None:
         keep = 10
-    if keep is not None and keep < 0:
-        raise UsageError("--keep-runs must be >= 0")
     count = cache.prune(older_than_days=args.older_than, keep_runs=keep)
     print(f"pruned {count} entries from {cache.folder}")
     return 0

@@ -50,6 +50,7 @@ from ebdt.runner.cache import (
     Cache,
     CacheMissError,
     MemoryStore,
+    NotACacheError,
     canonical,
     expand_files,
     file_digest,
@@ -130,7 +131,9 @@ def run(
     store: Store = Cache(cache) if cache is not None else MemoryStore()
     if isinstance(store, Cache):
         try:
-            store.folder.mkdir(parents=True, exist_ok=True)
+            store.create()
+        except NotACacheError as error:
+            raise RunError(str(error), node="-") from None
         except OSError as error:
             raise RunError(
                 f"cannot use the cache folder {store.folder}: {error.strerror or error}",

@@ -22,7 +22,7 @@ def test_store_and_load_round_trip(tmp_path):
     cache.store("ab" * 16, value, node="toy.x")
     loaded = cache.load("ab" * 16)
     assert loaded["name"] == "x" and np.array_equal(loaded["V"], value["V"])
-    assert cache.path("ab" * 16) == tmp_path / "ab" / f"{'ab' * 16}.joblib"
+    assert cache.path("ab" * 16) == tmp_path / "ab" / f"{'ab' * 16}.entry"
     assert [e.node for e in cache.entries()] == ["toy.x"]
     with pytest.raises(CacheMissError):
         cache.load("cd" * 16)
@@ -94,3 +94,68 @@ def test_expand_files_sorts_globs(tmp_path):
     ]
     assert expand_files([str(tmp_path / "c.dat")], True) == [str(tmp_path / "c.dat")]
     assert expand_files(None, False) == []
+
+
+def test_an_entry_under_another_keys_name_is_a_miss(tmp_path):
+    """Each entry names its key, and the checksum covers key and payload: a valid entry
+    copied or moved under another key's name is never returned for it."""
+    cache = Cache(tmp_path)
+    one, two = "11" * 16, "22" * 16
+    cache.store(one, {"frame": 1})
+    cache.store(two, {"frame": 2})
+    a, b = cache.path(one), cache.path(two)
+    data_a, data_b = a.read_bytes(), b.read_bytes()
+    a.write_bytes(data_b)
+    b.write_bytes(data_a)
+    for key in (one, two):
+        with pytest.raises(CacheMissError):
+            cache.load(key)
+    assert not cache.contains(one) and not cache.contains(two)
+
+
+def test_a_folder_becomes_a_cache_only_when_empty(tmp_path):
+    from ebdt.runner.cache import NotACacheError
+
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(NotACacheError, match="not an ebdt cache"):
+        Cache(tmp_path).create()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+    fresh = Cache(tmp_path / "new")
+    fresh.create()
+    assert fresh.is_cache()
+    fresh.create()  # again: nothing to do
+
+
+def test_management_refuses_a_folder_that_is_not_a_cache(tmp_path):
+    from ebdt.runner.cache import NotACacheError
+
+    (tmp_path / "ab").mkdir()
+    (tmp_path / "ab" / "photo.jpg").write_bytes(b"\xff\xd8")
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "notes.keys").write_text("x")
+    for action in (Cache(tmp_path).clear, Cache(tmp_path).prune, Cache(tmp_path).info):
+        with pytest.raises(NotACacheError):
+            action()
+    assert (tmp_path / "ab" / "photo.jpg").exists() and (tmp_path / "runs" / "notes.keys").exists()
+
+
+def test_clear_and_prune_remove_only_what_they_recognise(tmp_path):
+    cache = Cache(tmp_path / "c")
+    cache.create()
+    key = cache.put(np.arange(3.0))
+    cache.record_run([key])
+    foreign = [
+        cache.path(key).parent / "holiday.jpg",  # in an entry folder
+        cache.folder / "README.txt",
+        cache.folder / "runs" / "binary.keys",  # not text
+    ]
+    for path in foreign:
+        path.write_bytes(b"\x00\xff\xfe binary")
+    assert cache.prune(keep_runs=0) == 1  # the entry no recorded run kept
+    assert cache.clear() == 0
+    assert all(path.exists() for path in foreign)
+    assert not cache.entries() and cache.is_cache()
+    with pytest.raises(ValueError):
+        cache.prune(older_than_days=float("nan"))
+    with pytest.raises(ValueError):
+        cache.prune(older_than_days=-5)
