@@ -15,19 +15,34 @@ folder they are in, so:
 
 A rerun into another output folder therefore recomputes nothing: the sinks are cache
 hits, and their files are copied out again, byte for byte.
+
+**Nothing is lost.** Before any work, ``check_destinations`` refuses an output folder that
+is the folder of one of the graph's input files or contains one, and a destination that
+is not writable; no write ever follows a path that resolves onto an
+input file. The output folder keeps a manifest of what ebdt wrote there
+(``.ebdt-outputs.json``): a later run replaces or removes the files an earlier run wrote
+(so a shorter rerun leaves no stale frames), and never touches files ebdt did not write.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
-from ebdt.runner.cache import TEMP_SUFFIX, file_digest
-from ebdt.runner.types import OutputPath, path_kind
+from ebdt.runner.cache import TEMP_SUFFIX, expand_files, file_digest
+from ebdt.runner.types import InputFile, InputGlob, OutputPath, path_kind
+
+MANIFEST = ".ebdt-outputs.json"
+"""The file in an output folder that lists what ebdt wrote there (relative paths)."""
+
+
+class OutputError(OSError):
+    """Outputs that would overwrite inputs, or that cannot be written (nothing written)."""
 
 
 class FileStore(Protocol):
@@ -132,14 +147,91 @@ def planned(
     ]
 
 
-def materialize(store: FileStore, items: Sequence[tuple[Path, str]]) -> list[Path]:
+def input_files(nodes: Iterable[Any]) -> list[Path]:
+    """The files named by the ``InputFile`` / ``InputGlob`` parameters of graph nodes
+    (globs expanded), resolved (symbolic links followed)."""
+    found: list[Path] = []
+    for graph_node in nodes:
+        for name, param in graph_node.spec.params.items():
+            kind = path_kind(param.type)
+            value = graph_node.params.get(name)
+            if kind in (InputFile, InputGlob) and value:
+                found += [Path(f).resolve() for f in expand_files(value, kind is InputGlob)]
+    return sorted(set(found))
+
+
+def check_destinations(
+    folders: Iterable[Path], destinations: Iterable[Path], inputs: Sequence[Path]
+) -> None:
+    """Refuse, before any work, outputs that could clobber inputs or cannot be written.
+
+    ``folders`` are the output folders (``--out`` and those the sinks write into),
+    ``destinations`` the output paths the sinks name. Refused: an output folder that is
+    the folder of an input file or contains an input file (at any depth), a destination
+    that is an input file, and a folder that cannot be created or written. (A fresh
+    folder *beside* the inputs, such as ``out/`` next to ``t0.obj``, is allowed: nothing
+    of the inputs is in it.) Raises ``OutputError``.
+    """
+    input_set = set(inputs)
+    for folder in sorted({Path(f).resolve() for f in folders}):
+        for source in inputs:
+            if source.parent == folder or source.is_relative_to(folder):
+                relation = "is the folder of" if source.parent == folder else "contains"
+                raise OutputError(
+                    f"output folder {folder} {relation} the input file {source}: "
+                    "write the results somewhere else (--out)"
+                )
+        _check_writable(folder)
+    for path in destinations:
+        if Path(path).resolve() in input_set:
+            raise OutputError(f"output {path} is an input file of the graph")
+
+
+def output_folder(path: Path) -> Path:
+    """The folder an output path writes into: its parent for a file name with a suffix
+    (``metrics.json``), the path itself for a folder (``frames``)."""
+    return path.parent if path.suffix else path
+
+
+def _check_writable(folder: Path) -> None:
+    """``OutputError`` unless ``folder`` exists (or can be made) and takes a new file."""
+    existing = folder
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OutputError(f"cannot write into {folder}: {existing} is a file")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot write into {folder}: {existing} is not writable")
+
+
+def materialize(
+    store: FileStore,
+    items: Sequence[tuple[Path, str]],
+    *,
+    inputs: Sequence[Path] = (),
+    manifest_folder: Path | None = None,
+) -> list[Path]:
     """Copy cached files to their destinations, all or nothing; returns the destinations.
 
-    Every file is written under a temporary name in its destination's folder first; if
-    any write fails, the temporary files are removed and the error is raised, leaving
-    every destination as it was. Then all are renamed into place. Destinations that
-    already hold the same bytes are not rewritten (their times stay as they were).
+    Every destination is checked first (none may be a folder or resolve onto an input
+    file), then every file is written under a temporary name in its destination's folder;
+    if any of this fails, the temporary files are removed and the error is raised,
+    leaving every destination as it was. Then all are renamed into place. Destinations
+    that already hold the same bytes are not rewritten (their times stay as they were).
+    With ``manifest_folder``, the files an earlier run wrote there and this one does not
+    are removed (if unchanged since), and the folder's manifest lists this run's files.
     """
+    input_set = set(inputs)
+    for path, _ in items:
+        if path.resolve() in input_set:
+            raise OutputError(f"output {path} resolves onto an input file: nothing written")
+        if path.exists() and not path.is_file():
+            raise OutputError(f"cannot write {path}: something that is not a file is in the way")
+        for parent in path.parents:
+            if parent.exists():
+                if not parent.is_dir():
+                    raise OutputError(f"cannot write {path}: {parent} is a file")
+                break
     pending: list[tuple[str, Path]] = []
     try:
         for path, key in items:
@@ -159,4 +251,49 @@ def materialize(store: FileStore, items: Sequence[tuple[Path, str]]) -> list[Pat
         raise
     for temporary, path in pending:
         os.replace(temporary, path)
+    if manifest_folder is not None:
+        _update_manifest(manifest_folder, items)
     return [path for path, _ in items]
+
+
+def _update_manifest(folder: Path, items: Sequence[tuple[Path, str]]) -> None:
+    """Remove what an earlier run wrote into ``folder`` and this one did not (when it is
+    unchanged since), then record this run's files."""
+    folder = folder.resolve()
+    written = {
+        path.resolve().relative_to(folder).as_posix(): key
+        for path, key in items
+        if path.resolve().is_relative_to(folder)
+    }
+    for relative_path, key in read_manifest(folder).items():
+        old = folder / relative_path
+        if relative_path in written or not old.is_file() or old.is_symlink():
+            continue
+        if file_digest(old) == key:  # as ebdt wrote it: superseded
+            old.unlink()
+    if not written and not (folder / MANIFEST).exists():
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    text = json.dumps({"format": "ebdt-outputs", "files": dict(sorted(written.items()))}, indent=1)
+    descriptor, temporary = tempfile.mkstemp(
+        dir=folder, prefix=".ebdt-outputs-", suffix=TEMP_SUFFIX
+    )
+    with os.fdopen(descriptor, "w") as handle:
+        handle.write(text + "\n")
+    os.replace(temporary, folder / MANIFEST)
+
+
+def read_manifest(folder: Path) -> dict[str, str]:
+    """``{relative path: content key}`` of the files ebdt last wrote into ``folder``."""
+    try:
+        data = json.loads((folder / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return {}
+    files = data.get("files") if isinstance(data, dict) else None
+    if not isinstance(files, dict):
+        return {}
+    return {
+        str(k): str(v)
+        for k, v in files.items()
+        if isinstance(k, str) and ".." not in Path(k).parts and not Path(k).is_absolute()
+    }

@@ -60,7 +60,7 @@ from ebdt.runner.cache import (
 )
 from ebdt.runner.codehash import code_digests
 from ebdt.runner.explain import explain_change
-from ebdt.runner.graph import Graph, GraphNode
+from ebdt.runner.graph import Graph, GraphError, GraphNode
 from ebdt.runner.results import (
     FrameError,
     FramesValue,
@@ -123,11 +123,16 @@ def run(
 
         graph = load_graph(graph, overrides, out=out)
     if graph.missing:
-        from ebdt.runner.graph import GraphError
-
         raise GraphError.collect(graph.missing)
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r} (choose from {', '.join(BACKENDS)})")
+    if scheduler and backend != "dask":
+        raise GraphError(
+            "--scheduler", None, f"a scheduler address needs the dask backend, not {backend!r}"
+        )
+    if scheduler:
+        _check_scheduler(scheduler)
+    inputs = _check_outputs(graph) if write else []
     store: Store = Cache(cache) if cache is not None else MemoryStore()
     if isinstance(store, Cache):
         try:
@@ -150,7 +155,45 @@ def run(
         adaptive=adaptive,
         write=write,
     )
+    runner.inputs = inputs
     return runner.run()
+
+
+def _check_scheduler(address: str) -> None:
+    """``GraphError`` (before any work) unless a dask scheduler answers at ``address``."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise GraphError(
+            "--scheduler", None, "the dask backend needs dask.distributed: pip install 'ebdt[dask]'"
+        ) from None
+    try:
+        with Client(address, timeout="5s"):
+            pass
+    except (OSError, TimeoutError, ValueError, TypeError) as error:
+        raise GraphError(
+            "--scheduler", None, f"no dask scheduler answers at {address!r}: {error}"
+        ) from None
+
+
+def _check_outputs(graph: Graph) -> list[Path]:
+    """The graph's input files, once its outputs are known not to clobber them and to be
+    writable (``GraphError`` before any work otherwise)."""
+    destinations = [
+        Path(path)
+        for graph_node in graph.nodes.values()
+        if graph_node.spec.sink
+        for path in sink_files.output_params(graph_node.spec.params, graph_node.params).values()
+    ]
+    if not destinations:
+        return []
+    inputs = sink_files.input_files(graph.nodes.values())
+    folders = [graph.out, *(sink_files.output_folder(path) for path in destinations)]
+    try:
+        sink_files.check_destinations(folders, destinations, inputs)
+    except sink_files.OutputError as error:
+        raise GraphError("--out", None, str(error)) from None
+    return inputs
 
 
 class _Runner:
@@ -175,6 +218,7 @@ class _Runner:
         self.used: set[str] = set()
         self.sinks: dict[str, dict[str, list[list[Any]]]] = {}  # node -> manifest files
         self.write = write
+        self.inputs: list[Path] = []  # the graph's input files: never written over
         self._dask_started = False
         self._stack: contextlib.ExitStack[Any] | None = None
 
@@ -218,12 +262,17 @@ class _Runner:
             outputs = sink_files.output_params(graph_node.spec.params, graph_node.params)
             plan[name] = sink_files.planned(files, outputs)
         start = time.perf_counter()
+        items = [item for items in plan.values() for item in items]
         try:
-            sink_files.materialize(self.store, [item for items in plan.values() for item in items])
+            sink_files.materialize(
+                self.store, items, inputs=self.inputs, manifest_folder=self.graph.out
+            )
         except CacheMissError as error:
             raise RunError(
                 f"a cached output file vanished or is corrupted ({error}); run again", node="-"
             ) from None
+        except OSError as error:
+            raise RunError(f"nothing was written: {error}", node="-") from None
         seconds = (time.perf_counter() - start) / max(1, len(plan))
         for name in plan:
             self.summary[name].seconds += seconds

@@ -125,7 +125,7 @@ def test_transfer_dt_ebdt_pyun_with_source_frame_numbers(data):
         cwd=folder,
     )
     assert status == 0, err
-    expected = [f"frame_{n:03d}.obj" for n in sorted(truth)]
+    expected = [".ebdt-outputs.json"] + [f"frame_{n:03d}.obj" for n in sorted(truth)]
     for method in ("dt", "ebdt", "pyun"):
         written = sorted(p.name for p in (folder / f"out-{method}").iterdir())
         assert written == expected, method

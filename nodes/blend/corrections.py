@@ -17,7 +17,7 @@ examples.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated, Literal
+from typing import Annotated, Literal, TypeGuard
 
 import numpy as np
 import scipy.sparse as sp
@@ -30,7 +30,7 @@ from ebdt.runner.types import Frames
 Side = Literal["right", "left"]
 SIDES = ("right", "left")
 
-SideParam = Annotated[str, "correction frame: right (rest frame) or left (the paper, world)"]
+SideParam = Annotated[Side, "correction frame: right (rest frame) or left (the paper, world)"]
 """The ``side`` parameter of the gradient blends."""
 
 SMALL_ANGLE = 1e-6
@@ -252,15 +252,21 @@ def key_models(
     return keys, np.stack(T), np.stack(E)
 
 
-def check_inputs(target: Mesh, segmentation: Segmentation, side: str) -> None:
-    """``BlendError`` unless ``side`` is known and the labels cover the target's faces."""
-    if side not in SIDES:
+def is_side(side: str) -> TypeGuard[Side]:
+    """Whether ``side`` is one of ``SIDES``."""
+    return side in SIDES
+
+
+def check_inputs(target: Mesh, segmentation: Segmentation, side: str) -> Side:
+    """``side``, checked: ``BlendError`` unless it is known and the labels cover the faces."""
+    if not is_side(side):
         raise BlendError(f"side must be one of {SIDES}, got {side!r}")
     if len(segmentation.labels) != len(target.faces):
         raise BlendError(
             f"segmentation has {len(segmentation.labels)} labels but "
             f"{target.name or 'the target'} has {len(target.faces)} faces"
         )
+    return side
 
 
 def key_corrections(
@@ -271,15 +277,10 @@ def key_corrections(
     side: str,
 ) -> tuple[KeyCorrections, np.ndarray]:
     """The state shared by the gradient blends and the corrections M (K, F, 3, 3)."""
-    check_inputs(target, segmentation, side)
+    checked = check_inputs(target, segmentation, side)
     keys, T, E = key_models(target, transferred, examples)
-    M = corrections(target.vertices, T, E, target.faces, side)  # type: ignore[arg-type]
+    M = corrections(target.vertices, T, E, target.faces, checked)
     state = KeyCorrections(
-        keys,
-        target.vertices,
-        target.faces,
-        segmentation.labels,
-        side,
-        transferred,  # type: ignore[arg-type]
+        keys, target.vertices, target.faces, segmentation.labels, checked, transferred
     )
     return state, M

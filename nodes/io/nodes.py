@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 
@@ -37,11 +37,11 @@ def load_frames(
     (explicit frame numbers, e.g. ``{12: "pose.obj"}``; the files' bytes enter the cache
     key like the pattern's).
     """
-    if (pattern is None) == (files is None):
-        raise ValueError("io.load_frames: give either pattern or files (frame -> path)")
-    if files is not None:
+    if files is not None and pattern is None:
         return read_numbered_frames(files, lazy=True)
-    return read_frames(pattern, lazy=True)
+    if pattern is not None and files is None:
+        return read_frames(pattern, lazy=True)
+    raise ValueError("io.load_frames: give either pattern or files (frame -> path)")
 
 
 @node("io.write_frames", version=1, sink=True, outputs={"files": list[str]})
@@ -50,7 +50,10 @@ def write_frames_node(
     mesh: Mesh,
     *,
     folder: Annotated[OutputPath, "output folder"],
-    format: Annotated[str, "obj | ply (one file per frame), npz, pc2, glb (morph targets)"] = "obj",
+    format: Annotated[
+        Literal["obj", "ply", "npz", "pc2", "glb"],
+        "obj | ply (one file per frame), npz, pc2, glb (morph targets)",
+    ] = "obj",
     fps: Annotated[float, "frames per second of the glb animation"] = 24.0,
 ) -> dict[str, list[str]]:
     """Write an animation with the connectivity of ``mesh`` (GLB base: ``mesh``'s vertices)."""

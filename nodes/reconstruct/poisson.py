@@ -80,7 +80,7 @@ def _poisson_setup(
     weighting: Annotated[
         Literal["area", "pairs"], "face weights: 'area' (surface integral) or 'pairs' (unit)"
     ] = "area",
-    solver: Annotated[str, "sparse factorization: 'auto', 'cholespy' or 'splu'"] = "auto",
+    solver: Annotated[Literal["auto", "cholespy", "splu"], "sparse factorization"] = "auto",
 ) -> GradientSolver:
     return GradientSolver(target, weighting=weighting, solver=solver)
 

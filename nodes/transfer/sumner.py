@@ -196,7 +196,7 @@ def _sumner_setup(
     weighting: Annotated[
         Literal["area", "pairs"], "target face weights: 'area' (surface integral) or 'pairs'"
     ] = "area",
-    solver: Annotated[str, "sparse factorization: 'auto', 'cholespy' or 'splu'"] = "auto",
+    solver: Annotated[Literal["auto", "cholespy", "splu"], "sparse factorization"] = "auto",
 ) -> DeformationTransfer:
     return DeformationTransfer(
         source_ref, target, correspondence.pairs, anchor, weighting=weighting, solver=solver
