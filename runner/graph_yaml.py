@@ -29,7 +29,13 @@ def read_yaml(path: Path) -> Doc:
         text = path.read_text(encoding="utf-8")
     except OSError as error:
         raise GraphError(path, None, f"cannot read graph: {error.strerror or error}") from None
-    loader = yaml.SafeLoader(text)
+    except UnicodeDecodeError as error:
+        line = path.read_bytes()[: error.start].count(b"\n") + 1
+        raise GraphError(path, line, "not a text file (UTF-8): a YAML graph expected") from None
+    try:
+        loader = yaml.SafeLoader(text)
+    except yaml.YAMLError as error:  # a character YAML does not allow
+        raise GraphError(path, None, f"YAML syntax error: {_short(error)}") from None
     try:
         root = loader.get_single_node()
         where: dict[PathKey, Where] = {}
@@ -40,7 +46,9 @@ def read_yaml(path: Path) -> Doc:
         problem = error.problem or error.context or "syntax error"
         raise GraphError(path, line, f"YAML syntax error: {problem}") from None
     except yaml.YAMLError as error:
-        raise GraphError(path, None, f"YAML syntax error: {error}") from None
+        raise GraphError(path, None, f"YAML syntax error: {_short(error)}") from None
+    except RecursionError:
+        raise GraphError(path, None, "YAML nested too deeply") from None
     finally:
         loader.dispose()
     if not isinstance(data, dict):
@@ -106,3 +114,9 @@ def _is_reference(key: PathKey) -> bool:
     if len(key) == 3 and key[0] == "nodes" and key[2] == "node":
         return True
     return len(key) == 4 and key[0] == "nodes" and key[2] == "inputs"
+
+
+def _short(error: Exception) -> str:
+    """An error's message on one line, at most 200 characters."""
+    text = " ".join(str(error).split())
+    return text if len(text) <= 200 else text[:197] + "..."

@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import struct
 import zipfile
+import zlib
 from collections.abc import Mapping, Sequence
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -91,7 +93,8 @@ def write_npz(
     """
     numbers, get = frame_access(frames)
     stack = stack_frames(numbers, get)
-    arrays: dict[str, np.ndarray] = {"vertices": stack, "frames": np.asarray(numbers, np.int64)}
+    # Any: savez's keyword arrays share its namespace with ``allow_pickle: bool``
+    arrays: dict[str, Any] = {"vertices": stack, "frames": np.asarray(numbers, np.int64)}
     if faces is not None:
         arrays["faces"] = check_mesh_arrays(stack[0], faces, str(path))[1]
     with atomic_write(path) as handle:
@@ -151,6 +154,18 @@ def read_pc2(path: PathLike, lazy: bool = True) -> Frames[np.ndarray]:
     return as_frames({n: partial(store.load, k) for k, n in enumerate(numbers)}, lazy)
 
 
+_UNREADABLE = (
+    OSError,
+    ValueError,
+    EOFError,
+    KeyError,
+    zipfile.BadZipFile,
+    zlib.error,
+    struct.error,
+)
+"""What reading a damaged NPZ file raises (numpy, zipfile, zlib)."""
+
+
 def read_npz(path: PathLike, lazy: bool = True) -> Frames[np.ndarray]:
     """Read an NPZ animation: ``vertices`` (N, V, 3), optional ``frames`` (N,) numbers.
 
@@ -171,16 +186,17 @@ def read_npz(path: PathLike, lazy: bool = True) -> Frames[np.ndarray]:
     """
     path = Path(path)
     try:
-        archive = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, zipfile.BadZipFile) as error:
-        raise MeshError(f"cannot read {path}: {error}") from error
-    with archive:
-        if "vertices" not in archive.files:
-            raise MeshError(f"{path} has no 'vertices' array (has {archive.files})")
-        member = archive.zip.getinfo("vertices.npy")
-        header_shape, stored = _npy_layout(path, member)
-        numbers = archive["frames"] if "frames" in archive.files else None
-        vertices = None if stored is not None else archive["vertices"]
+        with np.load(path, allow_pickle=False) as archive:
+            if "vertices" not in archive.files:
+                raise MeshError(f"{path} has no 'vertices' array (has {archive.files})")
+            member = archive.zip.getinfo("vertices.npy")
+            header_shape, stored = _npy_layout(path, member)
+            numbers = archive["frames"] if "frames" in archive.files else None
+            vertices = None if stored is not None else archive["vertices"]
+    except MeshError:
+        raise
+    except _UNREADABLE as error:  # not an NPZ, or a damaged one
+        raise MeshError(f"cannot read {path}: {type(error).__name__}: {error}") from None
     shape = header_shape if vertices is None else vertices.shape
     if len(shape) != 3 or shape[2] != 3:
         raise MeshError(f"{path}: 'vertices' must be [N,V,3], got {list(shape)}")
@@ -190,6 +206,7 @@ def read_npz(path: PathLike, lazy: bool = True) -> Frames[np.ndarray]:
     if vertices is not None:
         items = {int(n): vertices[k].astype(np.float64) for k, n in enumerate(numbers)}
         return Frames(dict(sorted(items.items())))
+    assert stored is not None  # read whole (vertices) or in place (stored), one of the two
     offset, dtype = stored
     store = _BinaryFrames(path, offset, dtype, shape[1])
     return as_frames({int(n): partial(store.load, k) for k, n in enumerate(numbers)}, lazy)
