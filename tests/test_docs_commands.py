@@ -105,3 +105,35 @@ def test_command_runs(where, command, workspace, request):
     assert result.returncode == 0 or (
         arguments[0] == "validate" and result.returncode == 2 and "not set" in result.stderr
     ), f"{where}: {command}\n{result.stderr[-3000:]}"
+
+
+def test_the_readme_plugin_adds_a_blend_variant(tmp_path):
+    """The README's plugin module registers a blend that swaps in with one --set."""
+    text = README.read_text()
+    start = text.index("# myblend.py\n")
+    (tmp_path / "myblend.py").write_text(text[start : text.index("```", start)])
+    environment = dict(os.environ, PYTHONPATH=str(tmp_path), EBDT_PLUGINS="myblend")
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ebdt.runner.cli",
+            "run",
+            "demo",
+            "--set",
+            "blend.node=blend.half",
+            "--set",
+            "creature.params.frames=6",
+            "--no-cache",
+            "-q",
+            "--out",
+            "o",
+        ],
+        cwd=tmp_path,
+        env=environment,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "o" / "metrics-ebdt.json").is_file()
