@@ -9,6 +9,7 @@ nodes:
     node: io.load_mesh
   load_source:
     node: io.load_frames
+    inputs: {reference: load_source_ref}  # frame files must have its faces
   load_target:
     node: io.load_mesh
   correspondence:

@@ -14,6 +14,7 @@ nodes:
   load_reference_result:
     node: io.load_frames
     params: {pattern: "${EBDT_DATA}/sumner/lion-poses/lion-0*.obj"}
+    inputs: {reference: load_target}
   evaluate:
     node: evaluate.truth
     inputs: {result: transfer, truth: load_reference_result, reference: load_target}

@@ -1,15 +1,20 @@
 # The example machinery shared by the example-based methods (Chu & Lin 2009 §5.1):
 # target examples at key frames, near-rigid patches, quaternion pose features, and
-# Gaussian RBF weights of the key frames per patch.
+# Gaussian RBF weights of the key frames per patch. The features are joint-like
+# (parameterize.relative_rotations: each neighbour's rotation relative to the patch, plus
+# 0.3 x the patch's own), which generalize better than the paper's absolute rotations
+# (bench/truth.py's held-out seeds); --set features.node=parameterize.patch_rotations
+# gives the paper's.
 include: base.yaml
 nodes:
   load_examples:
     node: io.load_frames               # files named by the frame they match: frame_012.obj
+    inputs: {reference: load_target}   # and with the target's faces
   segmentation:
     node: segmentation.deformation_distance
     inputs: {target: load_target, transferred: transfer}
   features:
-    node: parameterize.patch_rotations
+    node: parameterize.relative_rotations
     inputs: {target: load_target, segmentation: segmentation, transferred: transfer}
   weights:
     node: weights.rbf

@@ -104,9 +104,18 @@ def bbox_diagonal(V: np.ndarray) -> float:
 def degenerate_faces(
     V: np.ndarray, F: np.ndarray, tolerance: float = DEGENERATE_AREA
 ) -> np.ndarray:
-    """Indices (D,) int64 of triangles whose area is below ``tolerance`` · bbox diagonal²."""
-    scale = bbox_diagonal(V) ** 2 or 1.0
-    return np.flatnonzero(face_areas(V, F) <= tolerance * scale)
+    """Indices (D,) int64 of triangles whose area is below ``tolerance`` · bbox diagonal².
+
+    The areas are measured on the mesh scaled to a unit diagonal, so the same faces count
+    as degenerate at every scale (1e-20 or 1e20 units alike, no under- or overflow).
+    """
+    return np.flatnonzero(relative_areas(V, F) <= tolerance)
+
+
+def relative_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Triangle areas of the mesh scaled to a unit bounding-box diagonal, (F,) float64."""
+    diagonal = bbox_diagonal(V)
+    return face_areas(V / diagonal if diagonal > 0 and np.isfinite(diagonal) else V, F)
 
 
 def require_nondegenerate(

@@ -1,28 +1,62 @@
 """Domain types that flow between ebdt's nodes.
 
-Array-valued types are plain numpy arrays at run time (``port_type``), so every
-algorithm can be called with arrays alone; the names exist for port checking and docs.
+Array-valued types are plain numpy arrays at run time (``Annotated`` with a ``PortName``),
+so every algorithm can be called with arrays alone; the names exist for port checking and
+docs, and a type checker sees the array (or dict) itself.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any, TypeAlias
 
 import networkx as nx
 import numpy as np
 
-from ebdt.runner.types import port_type
+from ebdt.runner.types import PortName
 
-Vertices = port_type("Vertices", np.ndarray, "vertex positions, [V,3] float64")
-Gradients = port_type("Gradients", np.ndarray, "per-face 3x3 matrices, [F,3,3] float64")
-Features = port_type("Features", np.ndarray, "per-patch pose features, [P,D] float64")
-Weights = port_type("Weights", np.ndarray, "per-patch weights of the key frames, [P,K]")
-Metrics = port_type("Metrics", dict, "named figures: {name: number | list | dict}")
+Vertices: TypeAlias = Annotated[np.ndarray, PortName("Vertices", "vertex positions, [V,3] float64")]
+Gradients: TypeAlias = Annotated[
+    np.ndarray, PortName("Gradients", "per-face 3x3 matrices, [F,3,3] float64")
+]
+Features: TypeAlias = Annotated[
+    np.ndarray, PortName("Features", "per-patch pose features, [P,D] float64")
+]
+Weights: TypeAlias = Annotated[
+    np.ndarray, PortName("Weights", "per-patch weights of the key frames, [P,K]")
+]
+Metrics: TypeAlias = Annotated[
+    dict[str, Any], PortName("Metrics", "named figures: {name: number | list | dict}")
+]
+
+
+EXCERPT = 24
+"""Characters of a bad line that an error message quotes at most."""
+
+
+def excerpt(text: str | bytes, limit: int = EXCERPT) -> str:
+    """A short, escaped quotation of a bad input line for an error message: at most
+    ``limit`` characters of it, control characters escaped (``repr``), "..." if cut."""
+    if isinstance(text, bytes):
+        text = text.decode("utf-8", errors="replace")
+    short = text[:limit]
+    return repr(short) + ("..." if len(text) > limit else "")
 
 
 class MeshError(ValueError):
     """A mesh (or vertex array) is malformed: shapes, indices or values."""
+
+
+def require_finite(V: np.ndarray, where: str = "") -> None:
+    """``MeshError`` naming the first vertex of ``V`` (V, 3) that is NaN or infinite, and
+    ``where`` it came from (a file name)."""
+    finite = np.isfinite(V)
+    if finite.all():
+        return
+    bad = int(np.flatnonzero(~finite.all(axis=1))[0])
+    what = "NaN" if np.isnan(V[bad]).any() else "infinite"
+    at = f"{where}: " if where else ""
+    raise MeshError(f"{at}vertex {bad} is {what} ({V[bad].tolist()})")
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,9 +82,7 @@ class Mesh:
             raise MeshError(f"vertices must be [V,3]{where}, got {V.shape}")
         if F.ndim != 2 or F.shape[1] != 3:
             raise MeshError(f"faces must be [F,3] triangles{where}, got {F.shape}")
-        if not np.isfinite(V).all():
-            bad = int(np.flatnonzero(~np.isfinite(V).all(axis=1))[0])
-            raise MeshError(f"vertex {bad} is not finite{where}")
+        require_finite(V, self.name)
         if F.size and (F.min() < 0 or F.max() >= len(V)):
             bad = int(np.flatnonzero((F < 0).any(axis=1) | (F >= len(V)).any(axis=1))[0])
             raise MeshError(f"face {bad} indexes a vertex outside 0..{len(V) - 1}{where}")

@@ -87,12 +87,24 @@ def register(
 def check_encodable(annotation: Any) -> str | None:
     """Why values of a port type cannot be stored (None when they can, or may: ``Any``)."""
     runtime = _runtime_type(annotation)
+    if runtime is Any or runtime is object:  # says nothing: checked when stored
+        return None
+    if runtime in (Frames, list, tuple, dict):  # containers: what they hold must be storable
+        inner = [a for a in get_args(_strip(annotation)) if a is not Ellipsis]
+        return next((r for r in map(check_encodable, inner) if r is not None), None)
     if runtime is None or isinstance(runtime, type) and issubclass(runtime, PLAIN_TYPES):
         return None
     if isinstance(runtime, type) and any(issubclass(runtime, t) for t in _BY_TYPE):
         return None
     name = getattr(runtime, "__qualname__", repr(runtime))
     return f"values of type {name} have no data-only codec (ebdt.runner.codec.register)"
+
+
+def _strip(annotation: Any) -> Any:
+    """An annotation without its ``Annotated`` metadata."""
+    while get_origin(annotation) is Annotated:
+        annotation = get_args(annotation)[0]
+    return annotation
 
 
 def _runtime_type(annotation: Any) -> Any:

@@ -49,7 +49,8 @@ from collections.abc import Callable, Iterator, Mapping, MutableMapping
 from dataclasses import dataclass, field
 from typing import Annotated, Any, get_args, get_origin
 
-from .types import Frame, Frames, type_name
+from . import codec
+from .types import frames_of, per_frame_element, type_name
 
 REQUIRED = inspect.Parameter.empty
 """Default of a parameter that the graph must set."""
@@ -321,10 +322,11 @@ def _build_spec(
     if outputs is None:
         returned = typing.get_type_hints(function, include_extras=True).get("return", Any)
         outputs = {"out": returned}
-    out_ports = {
-        n: Port(n, Frames[t] if per_frame else t)
-        for n, t in outputs.items()  # type: ignore[valid-type]
-    }
+    out_ports = {n: Port(n, frames_of(t) if per_frame else t) for n, t in outputs.items()}
+    for port in out_ports.values():  # the cache stores data only: refuse what it cannot hold
+        reason = codec.check_encodable(port.type)
+        if reason is not None:
+            raise NodeDefinitionError(f"{name}: output {port.name!r} cannot be cached: {reason}")
     doc = inspect.getdoc(function) or ""
     modules = tuple(dict.fromkeys(f.__module__ for f in (function, setup) if f is not None))
     return NodeSpec(
@@ -368,8 +370,9 @@ def _signature(
         if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD):
             if p.default is None:  # an optional port `x: T | None = None` carries a T
                 annotation = _without_none(annotation)
-            mapped = get_origin(annotation) is Frame
-            port_type = Frames[get_args(annotation)[0]] if mapped else annotation  # type: ignore[misc]
+            element = per_frame_element(annotation)
+            mapped = element is not None
+            port_type = frames_of(element) if mapped else annotation
             optional = p.default is not p.empty
             inputs[p.name] = Port(p.name, port_type, mapped=mapped, optional=optional)
         elif p.kind is p.KEYWORD_ONLY:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ebdt.nodes.types import Mesh
+from ebdt.nodes.types import Mesh, excerpt
 
 MIN_MARKERS = 3
 """Fewest marker pairs accepted: fewer cannot fix a rotation of the source."""
@@ -84,7 +84,7 @@ def _parse_text(text: str, path: Path) -> list[tuple[int, int, int]]:
         if len(fields) != 2 or not all(_INTEGER.fullmatch(f) for f in fields):
             raise MarkerError(
                 f"{path}:{number}: expected 'source_vertex target_vertex' (two integers), "
-                f"got {content!r}"
+                f"got {excerpt(content)}"
             )
         rows.append((int(fields[0]), int(fields[1]), number))
     return rows
@@ -126,9 +126,12 @@ def _parse_structured(text: str, path: Path) -> list[tuple[int, int, int]]:
                 f"{path}:{line}: expected [source, target] or {{source: s, target: t}}"
             )
         values = [v.value if isinstance(v, yaml.ScalarNode) else None for v in pair]
-        if not all(isinstance(v, str) and _INTEGER.fullmatch(v.strip()) for v in values):
-            raise MarkerError(f"{path}:{line}: marker vertices must be integers, got {values}")
-        rows.append((int(values[0]), int(values[1]), line))
+        integers = [v for v in values if isinstance(v, str) and _INTEGER.fullmatch(v.strip())]
+        if len(integers) != len(values):
+            raise MarkerError(
+                f"{path}:{line}: marker vertices must be integers, got {excerpt(str(values))}"
+            )
+        rows.append((int(integers[0]), int(integers[1]), line))
     return rows
 
 

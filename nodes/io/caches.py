@@ -25,7 +25,7 @@ from ebdt.nodes.io.files import (
     frame_vertices,
     stack_frames,
 )
-from ebdt.nodes.types import MeshError
+from ebdt.nodes.types import MeshError, require_finite
 from ebdt.runner.types import Frames
 
 PC2_MAGIC = b"POINTCACHE2\0"
@@ -113,7 +113,9 @@ class _BinaryFrames:
         values = np.fromfile(self.path, self.dtype, count=self.count * 3, offset=start)
         if len(values) != self.count * 3:
             raise MeshError(f"{self.path} is truncated (frame index {index})")
-        return values.reshape(self.count, 3).astype(np.float64)
+        V = values.reshape(self.count, 3).astype(np.float64)
+        require_finite(V, f"{self.path} (frame index {index})")
+        return V
 
 
 def read_pc2(path: PathLike, lazy: bool = True) -> Frames[np.ndarray]:
@@ -205,6 +207,8 @@ def read_npz(path: PathLike, lazy: bool = True) -> Frames[np.ndarray]:
         raise MeshError(f"{path}: 'frames' must be {shape[0]} distinct numbers")
     if vertices is not None:
         items = {int(n): vertices[k].astype(np.float64) for k, n in enumerate(numbers)}
+        for n, V in items.items():
+            require_finite(V, f"{path} (frame {n})")
         return Frames(dict(sorted(items.items())))
     assert stored is not None  # read whole (vertices) or in place (stored), one of the two
     offset, dtype = stored

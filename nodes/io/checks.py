@@ -37,13 +37,12 @@ def _write_obj(path: Path, V: np.ndarray, F: np.ndarray | None) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def _read_back(path: Path) -> object:
-    """A written file's content: JSON as a dict, anything else as (V, 3) vertex arrays."""
-    if path.suffix == ".json":
-        return json.loads(path.read_text())
+def _read_vertices(path: Path) -> np.ndarray:
+    """The (V, 3) vertices of a written mesh file, in the file's order."""
     import trimesh
 
     loaded = trimesh.load(path, process=False, maintain_order=True, force="mesh")
+    assert isinstance(loaded, trimesh.Trimesh), f"{path.name} holds no mesh"
     return np.asarray(loaded.vertices)
 
 
@@ -98,11 +97,11 @@ def writes_files_that_read_back(spec: NodeSpec) -> None:
         for path in files:
             assert path.resolve().is_relative_to(Path(folder).resolve()), f"{path} is elsewhere"
             assert path.stat().st_size > 0, f"{path.name} is empty"
-            content = _read_back(path)
             if expected is not None:
+                content = json.loads(path.read_text())
                 assert content == expected, f"{path.name} holds {content}, not the metrics"
             else:
-                arrays.append(content)
+                arrays.append(_read_vertices(path))
     if expected is None:
         given = (
             [frames[n] for n in frames.numbers] if "frames" in inputs else [case.target.vertices]

@@ -17,7 +17,7 @@ from ebdt.nodes.io.files import (
     atomic_write,
     check_mesh_arrays,
 )
-from ebdt.nodes.types import Mesh, MeshError
+from ebdt.nodes.types import Mesh, MeshError, excerpt, require_finite
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".glb", ".gltf", ".stl")
 """File suffixes ``read_mesh`` accepts."""
@@ -105,7 +105,13 @@ def write_mesh(path: PathLike, mesh: Mesh) -> Path:
         raise ValueError(f"cannot write {path}: unknown mesh suffix (one of {MESH_SUFFIXES})")
     import trimesh  # imported on use, like pygltflib: a fast CLI start
 
-    data = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(file_type=suffix[1:])
+    shape = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    if suffix == ".gltf":  # one file: the buffers embedded as data URIs
+        data = shape.export(file_type="gltf", embed_buffers=True)
+    else:
+        data = shape.export(file_type=suffix[1:])
+    if isinstance(data, dict):  # a .gltf comes as named files
+        data = data["model.gltf"]
     with atomic_write(path) as handle:
         handle.write(data if isinstance(data, bytes) else data.encode())
     return Path(path)
@@ -149,11 +155,13 @@ def read_mesh(path: PathLike) -> Mesh:
         raise MeshError(f"{path} has no triangles ({what})")
     if path.suffix.lower() == ".obj":
         raw = read_obj_vertices(path)
+        require_finite(raw, str(path))  # NaN never equals itself: name it as such
         if raw.shape != vertices.shape or not np.array_equal(raw, vertices):
             raise MeshError(
                 f"{path}: trimesh changed the vertex order or count ({len(raw)} 'v' lines, "
                 f"{len(vertices)} vertices read); frame files would not line up"
             )
+    require_finite(vertices, str(path))
     return Mesh(vertices, faces, str(path))
 
 
@@ -207,8 +215,59 @@ def read_obj_vertices(path: PathLike) -> np.ndarray:
                 [float(x) for x in data[start:end].split()[1:4]]
             except ValueError:
                 text = data[start:end].decode(errors="replace")
-                raise MeshError(f"{path} line {line_number}: bad vertex {text!r}") from None
+                raise MeshError(f"{path} line {line_number}: bad vertex {excerpt(text)}") from None
         raise
+
+
+def read_obj_faces(path: PathLike) -> np.ndarray:
+    """The ``f`` lines of an OBJ file as triangles, polygons fan-triangulated.
+
+    Returns
+    -------
+    (F, 3) int64, 0-based vertex indices (``v/vt/vn`` forms and negative indices read);
+    empty when the file has no faces. ``MeshError`` names the line of a bad face.
+    """
+    path = Path(path)
+    triangles: list[tuple[int, int, int]] = []
+    vertices = 0
+    with open(path, "rb") as handle:
+        for line_number, line in enumerate(handle, 1):
+            words = line.split()
+            if not words:
+                continue
+            if words[0] == b"v":
+                vertices += 1
+            elif words[0] == b"f":
+                try:
+                    corners = [int(w.split(b"/")[0]) for w in words[1:]]
+                except ValueError:
+                    raise MeshError(f"{path} line {line_number}: bad face") from None
+                if len(corners) < 3:
+                    raise MeshError(f"{path} line {line_number}: a face needs 3 vertices")
+                corners = [c - 1 if c > 0 else vertices + c for c in corners]
+                triangles += [
+                    (corners[0], corners[k], corners[k + 1]) for k in range(1, len(corners) - 1)
+                ]
+    return np.array(triangles, dtype=np.int64).reshape(-1, 3)
+
+
+def check_faces(path: PathLike, faces: np.ndarray, reference: np.ndarray, what: str) -> None:
+    """``MeshError`` naming ``path`` and the first face that differs from ``reference``'s
+    (a file with no faces carries no connectivity to check)."""
+    if len(faces) == 0:
+        return
+    if faces.shape != reference.shape:
+        raise MeshError(
+            f"{path} has {len(faces)} triangles, but {what} has {len(reference)}: "
+            "frames must have the reference's faces"
+        )
+    differ = np.flatnonzero((faces != reference).any(axis=1))
+    if differ.size:
+        k = int(differ[0])
+        raise MeshError(
+            f"{path}: face {k} is {faces[k].tolist()}, but {what}'s face {k} is "
+            f"{reference[k].tolist()}: frames must have the reference's faces"
+        )
 
 
 def read_vertices(path: PathLike) -> np.ndarray:

@@ -20,8 +20,9 @@ def load_mesh(*, path: Annotated[InputFile, "mesh file: OBJ, PLY, OFF, GLB, STL"
     return read_mesh(path)
 
 
-@node("io.load_frames", version=1)
+@node("io.load_frames", version=2)
 def load_frames(
+    reference: Mesh | None = None,
     *,
     pattern: Annotated[
         InputGlob | None,
@@ -35,12 +36,14 @@ def load_frames(
 
     Give exactly one of ``pattern`` (files numbered by their names) and ``files``
     (explicit frame numbers, e.g. ``{12: "pose.obj"}``; the files' bytes enter the cache
-    key like the pattern's).
+    key like the pattern's). With ``reference`` wired, frame files that carry faces must
+    have the reference's faces: the error names the file and the first face that differs.
     """
+    faces = reference.faces if reference is not None else None
     if files is not None and pattern is None:
-        return read_numbered_frames(files, lazy=True)
+        return read_numbered_frames(files, lazy=True, faces=faces)
     if pattern is not None and files is None:
-        return read_frames(pattern, lazy=True)
+        return read_frames(pattern, lazy=True, faces=faces)
     raise ValueError("io.load_frames: give either pattern or files (frame -> path)")
 
 

@@ -25,8 +25,15 @@ from ebdt.nodes.io.files import (
     frame_vertices,
 )
 from ebdt.nodes.io.glb import read_glb_frames, write_glb
-from ebdt.nodes.io.meshes import read_vertices, write_obj, write_ply
-from ebdt.nodes.types import MeshError
+from ebdt.nodes.io.meshes import (
+    check_faces,
+    read_mesh,
+    read_obj_faces,
+    read_vertices,
+    write_obj,
+    write_ply,
+)
+from ebdt.nodes.types import MeshError, require_finite
 from ebdt.runner.types import Frames
 
 FRAME_SUFFIXES = (".obj", ".ply", ".off")
@@ -165,8 +172,9 @@ class FileSequence:
     process on first use. Picklable, so lazy ``Frames`` built on it cross processes.
     """
 
-    def __init__(self, files: Mapping[int, Path]) -> None:
+    def __init__(self, files: Mapping[int, Path], faces: np.ndarray | None = None) -> None:
         self.files = dict(sorted(files.items()))
+        self.faces = faces  # the reference's faces, when frame files must match them
         self._count: int | None = None
 
     @property
@@ -180,6 +188,11 @@ class FileSequence:
         """(V, 3) float64 positions of frame ``number``; MeshError names file and frame."""
         path = self.files[number]
         V = read_vertices(path)
+        require_finite(V, str(path))
+        if self.faces is not None:
+            obj = path.suffix.lower() == ".obj"
+            file_faces = read_obj_faces(path) if obj else read_mesh(path).faces
+            check_faces(path, file_faces, self.faces, "the reference")
         if len(V) != self.vertex_count:
             first_number, first = next(iter(self.files.items()))
             raise MeshError(
@@ -190,7 +203,9 @@ class FileSequence:
         return V
 
 
-def read_frames(source: PathLike | Sequence[PathLike], lazy: bool = True) -> Frames[np.ndarray]:
+def read_frames(
+    source: PathLike | Sequence[PathLike], lazy: bool = True, faces: np.ndarray | None = None
+) -> Frames[np.ndarray]:
     """Read an animation: frame files (glob or list), one PC2 file or one NPZ file.
 
     Parameters
@@ -199,6 +214,8 @@ def read_frames(source: PathLike | Sequence[PathLike], lazy: bool = True) -> Fra
         frame, numbered by ``frame_number``), or the path of one ``.pc2`` / ``.npz``
         (/ ``.glb`` written by ``write_glb``) file
     lazy : if true, frames are read when accessed (and not kept)
+    faces : (F, 3) int64, optional: the reference's faces, which frame files that carry
+        faces must have (``MeshError`` names the file and the first face that differs)
 
     Returns
     -------
@@ -221,18 +238,21 @@ def read_frames(source: PathLike | Sequence[PathLike], lazy: bool = True) -> Fra
     unknown = [p for p in paths if p.suffix.lower() not in FRAME_SUFFIXES]
     if unknown:
         raise MeshError(f"cannot read frames from {unknown[0]}: not one of {FRAME_SUFFIXES}")
-    sequence = FileSequence(frame_numbers(paths))
+    sequence = FileSequence(frame_numbers(paths), faces)
     loaders = {n: partial(sequence.load, n) for n in sequence.files}
     return as_frames(loaders, lazy)
 
 
-def read_numbered_frames(files: Mapping[int, PathLike], lazy: bool = True) -> Frames[np.ndarray]:
+def read_numbered_frames(
+    files: Mapping[int, PathLike], lazy: bool = True, faces: np.ndarray | None = None
+) -> Frames[np.ndarray]:
     """Read frames from explicitly numbered OBJ/PLY/OFF files, whatever their names.
 
     Parameters
     ----------
     files : frame number -> file (``int`` keys, or strings of integers)
     lazy : if true, frames are read when accessed (and not kept)
+    faces : (F, 3) int64, optional: the faces frame files must have (see ``read_frames``)
 
     Returns
     -------
@@ -263,6 +283,6 @@ def read_numbered_frames(files: Mapping[int, PathLike], lazy: bool = True) -> Fr
             raise FileNotFoundError(f"frame file not found: {path} (frame {number})")
         if path.suffix.lower() not in FRAME_SUFFIXES:
             raise MeshError(f"cannot read frame {number} from {path}: not one of {FRAME_SUFFIXES}")
-    sequence = FileSequence(numbered)
+    sequence = FileSequence(numbered, faces)
     loaders = {n: partial(sequence.load, n) for n in sequence.files}
     return as_frames(loaders, lazy)

@@ -17,9 +17,11 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ebdt.nodes.geometry import (
+    DegenerateFaceError,
     components,
-    face_areas,
+    degenerate_faces,
     inverse_frames,
+    relative_areas,
 )
 from ebdt.nodes.types import Mesh, MeshError
 
@@ -249,13 +251,23 @@ def face_weights(mesh: Mesh, weighting: str, counts: np.ndarray | None = None) -
     Returns
     -------
     (F,) float64 ≥ 0
+
+    Raises
+    ------
+    DegenerateFaceError
+        A paired face has zero area: at most ``DEGENERATE_AREA`` (1e-14) of the squared
+        bounding-box diagonal, at any scale.
     """
     if weighting not in WEIGHTINGS:
         raise ValueError(f"unknown weighting {weighting!r}; choose one of {WEIGHTINGS}")
     counts = np.ones(len(mesh.faces)) if counts is None else np.asarray(counts, np.float64)
+    degenerate = degenerate_faces(mesh.vertices, mesh.faces)
+    paired = degenerate[counts[degenerate] > 0]
+    if paired.size:  # the same rule at every scale, whatever the weighting
+        raise DegenerateFaceError(paired, mesh.name or "the target")
     if weighting == "pairs":
         return counts
-    areas = face_areas(mesh.vertices, mesh.faces)
+    areas = relative_areas(mesh.vertices, mesh.faces)
     return np.where(counts > 0, areas / areas.mean(), 0.0)
 
 

@@ -110,3 +110,23 @@ def test_foreign_bytes_are_refused_not_run():
     forged = codec.dumps({"x": 1}).replace(b'"dict"', b'"type"', 1)
     with pytest.raises(codec.CodecError):
         codec.loads(forged)
+
+
+class Opaque:
+    """A type with no codec."""
+
+
+def test_a_node_whose_output_cannot_be_stored_is_refused_at_registration():
+    from ebdt.runner.node import NodeDefinitionError, node, scoped_registry
+
+    with scoped_registry(), pytest.raises(NodeDefinitionError, match="cannot be cached"):
+
+        @node("toy.opaque")
+        def opaque() -> Opaque:
+            return Opaque()
+
+    with scoped_registry(), pytest.raises(NodeDefinitionError, match="cannot be cached"):
+
+        @node("toy.opaques")
+        def opaques() -> list[Opaque]:
+            return [Opaque()]
