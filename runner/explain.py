@@ -55,8 +55,9 @@ def explain_change(previous: Mapping[str, Any] | None, current: Mapping[str, Any
         if old_files.get(param) != new_files.get(param):
             old = {n: d for n, d in old_files.get(param, [])}
             new = {n: d for n, d in new_files.get(param, [])}
-            names = sorted(n for n in old.keys() | new.keys() if old.get(n) != new.get(n))
-            shown = ", ".join(names[:3]) + (f" (+{len(names) - 3})" if len(names) > 3 else "")
+            changed_files = sorted(n for n in old.keys() | new.keys() if old.get(n) != new.get(n))
+            more = len(changed_files) - 3
+            shown = ", ".join(changed_files[:3]) + (f" (+{more})" if more > 0 else "")
             reasons.append(f"files of {param} changed: {shown}")
     old_inputs = {**previous.get("inputs", {}), **previous.get("mapped", {})}
     new_inputs = {**current.get("inputs", {}), **current.get("mapped", {})}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -42,7 +43,12 @@ class GraphError(Exception):
     """
 
     def __init__(
-        self, file: str | Path, line: int | None, message: str, *, more: Sequence[Any] = ()
+        self,
+        file: str | os.PathLike[str],
+        line: int | None,
+        message: str,
+        *,
+        more: Sequence[Any] = (),
     ) -> None:
         self.file, self.line, self.message = str(file), line, message
         self.problems: list[tuple[Where, str]] = [(Where(str(file), line), message), *more]

@@ -30,8 +30,8 @@ def read_yaml(path: Path) -> Doc:
     except OSError as error:
         raise GraphError(path, None, f"cannot read graph: {error.strerror or error}") from None
     except UnicodeDecodeError as error:
-        line = path.read_bytes()[: error.start].count(b"\n") + 1
-        raise GraphError(path, line, "not a text file (UTF-8): a YAML graph expected") from None
+        bad_line = path.read_bytes()[: error.start].count(b"\n") + 1
+        raise GraphError(path, bad_line, "not a text file (UTF-8): a YAML graph expected") from None
     try:
         loader = yaml.SafeLoader(text)
     except yaml.YAMLError as error:  # a character YAML does not allow

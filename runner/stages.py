@@ -60,11 +60,11 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any, Literal, get_args, get_origin
+from typing import Any, Literal, get_args
 
 from ebdt.runner import node as node_api
 from ebdt.runner.node import NodeDefinitionError, NodeSpec, Port
-from ebdt.runner.types import Frame, Frames, type_name
+from ebdt.runner.types import Frames, frames_of, per_frame_element, type_name
 
 Kind = Literal["per-frame", "whole"]
 KINDS: tuple[str, ...] = ("per-frame", "whole")
@@ -157,7 +157,7 @@ def role(
             f"none (kind {kind!r})"
         )
     per_frame = kind == "per-frame"
-    graph_outputs = {n: Frames[t] if per_frame else t for n, t in outputs.items()}  # type: ignore[valid-type]
+    graph_outputs = {n: frames_of(t) if per_frame else t for n, t in outputs.items()}
     return Role(name, ports, graph_outputs, kind, sink, open, doc)
 
 
@@ -451,8 +451,9 @@ def call(
 
 
 def _input_port(name: str, annotation: Any, optional: bool) -> Port:
-    mapped = get_origin(annotation) is Frame
-    port_type = Frames[get_args(annotation)[0]] if mapped else annotation  # type: ignore[misc]
+    element = per_frame_element(annotation)
+    mapped = element is not None
+    port_type = frames_of(element) if mapped else annotation
     return Port(name, port_type, mapped=mapped, optional=optional)
 
 

@@ -8,6 +8,9 @@ The runner knows no meshes. Domain types (``Mesh``, ``Vertices``, ...) live in
   so a whole node that reads every frame of a long animation stays within bounded memory.
 - ``Frame[T]``: used only in the annotation of a per-frame node's parameter; it means
   "this port is a ``Frames[T]`` in the graph, and the function receives one ``T``".
+  It is ``Annotated[T, PER_FRAME]``, so a static type checker sees a plain ``T``.
+- ``PortName``: the marker of a named port type,
+  ``Vertices: TypeAlias = Annotated[np.ndarray, PortName("Vertices", "[V,3] float64")]``.
 - ``InputFile`` / ``InputGlob``: parameter types of paths whose *bytes* enter the cache
   key, so editing a data file invalidates what reads it.
 - ``OutputPath``: a parameter naming where a sink node writes.
@@ -16,7 +19,7 @@ The runner knows no meshes. Domain types (``Mesh``, ``Vertices``, ...) live in
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping
-from typing import Annotated, Any, Generic, TypeVar, get_args, get_origin
+from typing import Annotated, Any, Generic, TypeAlias, TypeVar, get_args, get_origin
 
 T = TypeVar("T")
 
@@ -80,15 +83,41 @@ class Frames(Mapping[int, T], Generic[T]):
         return f"Frames({_span(self.numbers)}{lazy})"
 
 
-class Frame(Generic[T]):
-    """Annotation marker: one frame of a ``Frames[T]`` port (per-frame nodes only)."""
+def frames_of(element: Any) -> Any:
+    """The port type ``Frames[element]`` for an element type known only at run time."""
+    return Frames[element]
+
+
+class _PerFrame:
+    """The marker that makes ``Annotated[T, PER_FRAME]`` (``Frame[T]``) a per-frame input."""
+
+    def __repr__(self) -> str:
+        return "PER_FRAME"
+
+    def __reduce__(self) -> str:
+        return "PER_FRAME"  # unpickles as this module's singleton
+
+
+PER_FRAME = _PerFrame()
+
+Frame: TypeAlias = Annotated[T, PER_FRAME]
+"""One frame of a ``Frames[T]`` port (per-frame nodes only); a checker sees a ``T``."""
 
 
 def per_frame_element(annotation: Any) -> Any | None:
-    """``T`` when ``annotation`` is ``Frame[T]`` (a per-frame input), else None."""
-    if get_origin(annotation) is Frame:
-        return get_args(annotation)[0]
-    return None
+    """``T`` when ``annotation`` is ``Frame[T]`` (a per-frame input), else None.
+
+    ``Frame[Vertices]`` flattens to ``Annotated[np.ndarray, PortName, PER_FRAME]``: the
+    element is that annotation without the marker (``Vertices`` again).
+    """
+    if get_origin(annotation) is not Annotated:
+        return None
+    metadata = annotation.__metadata__
+    if not any(isinstance(meta, _PerFrame) for meta in metadata):
+        return None
+    rest = tuple(meta for meta in metadata if not isinstance(meta, _PerFrame))
+    element = get_args(annotation)[0]
+    return Annotated[(element, *rest)] if rest else element
 
 
 class InputFile(str):
@@ -106,7 +135,7 @@ class OutputPath(str):
 def path_kind(annotation: Any) -> type | None:
     """InputFile / InputGlob / OutputPath if the annotation (or its Optional/list) is one."""
     if annotation in (InputFile, InputGlob, OutputPath):
-        return annotation  # type: ignore[no-any-return]
+        return annotation
     for arg in get_args(annotation):
         kind = path_kind(arg)
         if kind is not None:
@@ -114,21 +143,18 @@ def path_kind(annotation: Any) -> type | None:
     return None
 
 
-def port_type(name: str, runtime: type = object, doc: str = "") -> Any:
-    """A named port type whose values are plain ``runtime`` objects (e.g. ndarrays).
+class PortName:
+    """The ``Annotated`` marker naming a port type: two ports match when their names match.
 
-    ``Vertices = port_type("Vertices", np.ndarray, "[V,3] float64")`` lets a node say
-    ``-> Vertices`` while returning a bare array; two ports match when their names match.
+    ``Vertices: TypeAlias = Annotated[np.ndarray, PortName("Vertices", "[V,3] float64")]``
+    lets a node say ``-> Vertices`` while returning a bare array.
     """
-    return Annotated[runtime, _PortName(name, doc)]
 
-
-class _PortName:
-    def __init__(self, name: str, doc: str) -> None:
+    def __init__(self, name: str, doc: str = "") -> None:
         self.name, self.doc = name, doc
 
     def __eq__(self, other: object) -> bool:
-        return isinstance(other, _PortName) and other.name == self.name
+        return isinstance(other, PortName) and other.name == self.name
 
     def __hash__(self) -> int:
         return hash(self.name)
@@ -137,18 +163,30 @@ class _PortName:
         return self.name
 
 
+def port_type(name: str, runtime: type = object, doc: str = "") -> Any:
+    """``Annotated[runtime, PortName(name, doc)]``, built at run time (plugins, tests).
+
+    A static checker cannot use the result as a type; write the ``TypeAlias`` with
+    ``PortName`` where the type is used in annotations that are checked.
+    """
+    return Annotated[runtime, PortName(name, doc)]
+
+
 def type_name(annotation: Any) -> str:
     """Human-readable name of a port type: ``Frames[Vertices]``, ``Mesh``, ``Any``."""
     if annotation is Any:
         return "Any"
+    element = per_frame_element(annotation)
+    if element is not None:
+        return f"Frame[{type_name(element)}]"
     origin = get_origin(annotation)
     if origin is Annotated:
         for meta in get_args(annotation)[1:]:
-            if isinstance(meta, _PortName):
+            if isinstance(meta, PortName):
                 return meta.name
         return type_name(get_args(annotation)[0])
-    if origin in (Frames, Frame):
-        return f"{origin.__name__}[{type_name(get_args(annotation)[0])}]"
+    if origin is Frames:
+        return f"Frames[{type_name(get_args(annotation)[0])}]"
     if origin is not None:
         args = ", ".join(type_name(a) for a in get_args(annotation))
         return f"{getattr(origin, '__name__', str(origin))}[{args}]"
