@@ -11,8 +11,30 @@ In-process use (tests, benchmarks)::
     result.summary            # per node: computed, cached, seconds, why
 """
 
-from ebdt.runner.graph import Graph, GraphError, load_graph
-from ebdt.runner.scheduler import FrameError, NodeError, RunError, RunResult, run
+from typing import TYPE_CHECKING, Any
+
+from ebdt.runner.errors import FrameError, GraphError, NodeError, RunError
+
+if TYPE_CHECKING:
+    from ebdt.runner.graph import Graph, load_graph
+    from ebdt.runner.results import RunResult
+    from ebdt.runner.scheduler import run
+
+_LAZY = {
+    "Graph": "ebdt.runner.graph",
+    "load_graph": "ebdt.runner.graph",
+    "RunResult": "ebdt.runner.results",
+    "run": "ebdt.runner.scheduler",
+}
+
+
+def __getattr__(name: str) -> Any:
+    """The heavier names load on first use, so ``ebdt --help`` starts quickly."""
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'ebdt.runner' has no attribute {name!r}")
 
 __all__ = [
     "FrameError",

@@ -18,7 +18,8 @@ from ebdt.runner import resources
 from ebdt.runner.cache import (
     Cache,
 )
-from ebdt.runner.results import RunError, Store
+from ebdt.runner.errors import RunError
+from ebdt.runner.results import Store
 from ebdt.runner.types import Frames
 
 

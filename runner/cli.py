@@ -15,16 +15,17 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ebdt.runner import extensions, plugins
-from ebdt.runner import node as node_api
-from ebdt.runner.cache import Cache
-from ebdt.runner.graph import Graph, GraphError, describe, load_graph, parse_frames
-from ebdt.runner.report import draw_graph, write_report, written_files
-from ebdt.runner.scheduler import BACKENDS, RunError, RunResult, format_summary, run
-from ebdt.runner.store import MARKER
+from ebdt.runner import extensions
+from ebdt.runner.backends import BACKENDS
+from ebdt.runner.errors import GraphError, RunError
 from ebdt.runner.types import Frames
+
+if TYPE_CHECKING:  # the rest is imported where it is used: `ebdt --help` stays quick
+    from ebdt.runner import node as node_api
+    from ebdt.runner.graph import Graph
+    from ebdt.runner.results import RunResult
 
 DEFAULT_CACHE = ".ebdt-cache"
 
@@ -35,6 +36,8 @@ class UsageError(Exception):
 
 def main(argv: Sequence[str] | None = None) -> None:
     """Entry point of the ``ebdt`` console script."""
+    from ebdt.runner.summary import format_summary
+
     parser = _parser()
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
@@ -283,6 +286,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from ebdt.runner.graph import load_graph
+
     graph = load_graph(args.graph, args.set, out=args.out)
     result = execute(graph, args)
     files = written(result)
@@ -296,6 +301,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def report(result: RunResult, folder: str | None, *, quiet: bool, title: str = "") -> None:
     """Write the run's HTML report into ``folder`` (nothing when it is None)."""
+    from ebdt.runner.report import write_report
+
     if folder is None:
         return
     index = write_report(result, folder, title=title or None)
@@ -319,6 +326,8 @@ def file_listing(files: Sequence[str]) -> list[str]:
 
 def frame_selection(args: argparse.Namespace) -> list[int] | None:
     """The ``--frames`` selection, or None."""
+    from ebdt.runner.graph import parse_frames
+
     if not getattr(args, "frames", None):
         return None
     try:
@@ -329,6 +338,9 @@ def frame_selection(args: argparse.Namespace) -> list[int] | None:
 
 
 def execute(graph: Graph, args: argparse.Namespace) -> RunResult:
+    from ebdt.runner.scheduler import run
+    from ebdt.runner.summary import format_summary
+
     frames = frame_selection(args)
     result = run(
         graph,
@@ -361,6 +373,8 @@ def _scalar(text: str) -> Any:
 
 
 def written(result: RunResult) -> list[str]:
+    from ebdt.runner.report import written_files
+
     return sorted({f for files in written_files(result).values() for f in files})
 
 
@@ -386,6 +400,8 @@ def _json_fallback(value: Any) -> Any:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    from ebdt.runner.graph import load_graph
+
     graph = load_graph(args.graph, args.set, missing_ok=True)
     per_frame = sum(n.spec.per_frame for n in graph.nodes.values())
     if graph.missing:
@@ -402,6 +418,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_nodes(args: argparse.Namespace) -> int:
+    from ebdt.runner import plugins
+
     specs = plugins.registry()
     for module, error in plugins.broken().items():
         print(f"warning: could not import {module}: {error}", file=sys.stderr)
@@ -422,6 +440,8 @@ def _cmd_nodes(args: argparse.Namespace) -> int:
 
 def describe_node(spec: node_api.NodeSpec) -> str:
     """A node's documentation: kind, doc line, ports with types, parameters with defaults."""
+    from ebdt.runner.graph import describe
+
     kind = "per-frame" if spec.per_frame else "whole"
     if spec.sink:
         kind += ", sink"
@@ -453,6 +473,9 @@ def describe_node(spec: node_api.NodeSpec) -> str:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
+    from ebdt.runner.graph import load_graph
+    from ebdt.runner.report import draw_graph
+
     graph = load_graph(args.graph, args.set, missing_ok=True)
     print(format_graph(graph))
     if args.png:
@@ -488,6 +511,9 @@ def format_graph(graph: Graph) -> str:
 
 
 def _cmd_cache(args: argparse.Namespace) -> int:
+    from ebdt.runner.cache import Cache
+    from ebdt.runner.store import MARKER
+
     cache = Cache(args.cache)
     if args.older_than is not None and not args.older_than >= 0:  # NaN fails this too
         raise UsageError(f"--older-than must be a number of days >= 0, got {args.older_than}")

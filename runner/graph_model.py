@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 import re
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,61 +10,14 @@ from typing import Any
 import networkx as nx
 
 from ebdt.runner import node as node_api
+from ebdt.runner.errors import GraphError as GraphError  # re-exported
+from ebdt.runner.errors import Where as Where
 
 TOP_KEYS = ("include", "description", "frames", "nodes", "outputs")
 NODE_KEYS = ("node", "params", "inputs")
 NODE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")
 
 PathKey = tuple[Any, ...]
-
-
-@dataclass(frozen=True)
-class Where:
-    """Where a value came from: a file and line, or a ``--set`` argument (no line)."""
-
-    file: str
-    line: int | None = None
-    folder: Path | None = None  # base folder for relative paths set there
-    text: str | None = None  # a parameter value as written, if YAML read it as non-text
-
-    def __str__(self) -> str:
-        return f"{self.file}:{self.line}" if self.line is not None else self.file
-
-
-class GraphError(Exception):
-    """A graph cannot be loaded or is invalid; printed as ``FILE:LINE: message``.
-
-    Attributes
-    ----------
-    file, line, message : the first problem (``line`` is None for ``--set`` errors)
-    problems : list of ``(Where, message)``, every problem found
-    """
-
-    def __init__(
-        self,
-        file: str | os.PathLike[str],
-        line: int | None,
-        message: str,
-        *,
-        more: Sequence[Any] = (),
-    ) -> None:
-        self.file, self.line, self.message = str(file), line, message
-        self.problems: list[tuple[Where, str]] = [(Where(str(file), line), message), *more]
-        super().__init__(str(self))
-
-    @classmethod
-    def at(cls, where: Where, message: str) -> GraphError:
-        """The error of one problem at ``where``."""
-        return cls(where.file, where.line, message)
-
-    @classmethod
-    def collect(cls, problems: list[tuple[Where, str]]) -> GraphError:
-        """One error reporting several problems (the first one gives file, line, message)."""
-        (first, message), rest = problems[0], problems[1:]
-        return cls(first.file, first.line, message, more=rest)
-
-    def __str__(self) -> str:
-        return "\n".join(f"{where}: {message}" for where, message in self.problems)
 
 
 @dataclass(frozen=True)

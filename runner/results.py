@@ -14,31 +14,11 @@ from ebdt.runner.cache import (
     MemoryStore,
     sub_key,
 )
+from ebdt.runner.errors import RunError
 from ebdt.runner.graph import Graph
 from ebdt.runner.types import Frames
 
 Store: TypeAlias = Cache | MemoryStore
-
-
-class RunError(Exception):
-    """A node failed while running (exit status 1); ``details`` holds the traceback."""
-
-    def __init__(self, message: str, *, node: str, details: str = "") -> None:
-        super().__init__(message)
-        self.node, self.details = node, details
-        self.summary: dict[str, NodeSummary] = {}  # what the run did before failing
-
-
-class NodeError(RunError):
-    """A whole node raised."""
-
-
-class FrameError(RunError):
-    """A per-frame node raised on one frame."""
-
-    def __init__(self, message: str, *, node: str, frame: int, details: str = "") -> None:
-        super().__init__(message, node=node, details=details)
-        self.frame = frame
 
 
 @dataclass

@@ -59,14 +59,13 @@ from ebdt.runner.cache import (
     sub_key,
 )
 from ebdt.runner.codehash import code_digests
+from ebdt.runner.backends import BACKENDS, STARTUP_SECONDS
+from ebdt.runner.errors import FrameError, NodeError, RunError
 from ebdt.runner.explain import explain_change
 from ebdt.runner.graph import Graph, GraphError, GraphNode
 from ebdt.runner.results import (
-    FrameError,
     FramesValue,
-    NodeError,
     NodeSummary,
-    RunError,
     RunResult,
     SingleValue,
     Store,
@@ -75,10 +74,6 @@ from ebdt.runner.results import (
 from ebdt.runner.summary import format_summary, progress_bar
 from ebdt.runner.types import Frames, InputFile, InputGlob, path_kind
 
-BACKENDS = ("loky", "threading", "sequential", "dask")
-STARTUP_SECONDS = {"loky": 1.0, "dask": 2.0}
-"""Rough start-up cost of the process backends: with ``adaptive`` runs, frames go to
-worker processes only when the time saved (estimated from a first frame) exceeds it."""
 
 
 # --------------------------------------------------------------------------------------

@@ -107,6 +107,11 @@ class Cache:
         if self.is_cache():
             return
         if self.folder.exists() and (not self.folder.is_dir() or any(self.folder.iterdir())):
+            if any(self.folder.glob("[0-9a-f][0-9a-f]/*.joblib")):
+                raise NotACacheError(
+                    f"{self.folder} is a cache of an older ebdt (pickled entries, which are no "
+                    f"longer read): delete it (rm -r {self.folder}) or choose another --cache"
+                )
             raise NotACacheError(
                 f"{self.folder} is not an ebdt cache (no {MARKER}) and is not empty: "
                 "choose another --cache folder"
