@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, get_args, get_origin
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ebdt.nodes.types import Mesh, Segmentation
 from ebdt.runner.types import Frames, InputFile, InputGlob, OutputPath, type_name
@@ -112,12 +113,12 @@ def translation_free_error(A: np.ndarray, B: np.ndarray, diagonal: float) -> flo
     return float(np.linalg.norm(difference, axis=1).max() / diagonal)
 
 
-def rotation(axis: np.ndarray, degrees: float) -> np.ndarray:
-    """(3, 3) rotation about ``axis`` by ``degrees`` (Rodrigues)."""
+def rotation(axis: ArrayLike, degrees: float) -> np.ndarray:
+    """(3, 3) rotation about ``axis`` (3,) by ``degrees`` (Rodrigues)."""
     from scipy.spatial.transform import Rotation
 
-    axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    return Rotation.from_rotvec(np.radians(degrees) * axis).as_matrix()
+    unit = np.asarray(axis, float) / np.linalg.norm(axis)
+    return Rotation.from_rotvec(np.radians(degrees) * unit).as_matrix()
 
 
 # --------------------------------------------------------------------------- open families

@@ -196,6 +196,17 @@ def test_write_mesh_round_trip(tmp_path):
         assert np.array_equal(back.faces, F)
 
 
+def test_write_mesh_gltf_is_one_file(tmp_path):
+    frames, F = _animation(1)
+    mesh = Mesh(frames[7], F, "octahedron")
+    for suffix in (".gltf", ".glb"):  # float32 positions; .gltf embeds its buffers
+        io.write_mesh(tmp_path / f"m{suffix}", mesh)
+        back = io.read_mesh(tmp_path / f"m{suffix}")
+        assert np.allclose(back.vertices, mesh.vertices, rtol=1e-6, atol=1e-6)
+        assert np.array_equal(back.faces, F)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.glb", "m.gltf"]
+
+
 def test_obj_vertex_parser_accepts_w_colours_crlf_and_comments(tmp_path):
     path = tmp_path / "odd.obj"
     path.write_bytes(b"# c\r\nv 1 2 3 1.0\r\nvt 0 0\r\nv\t4 5 6 0.1 0.2 0.3\r\n\r\nv -7e-3 8 9")

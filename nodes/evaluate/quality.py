@@ -127,7 +127,7 @@ def frame_quality(reference: QualityReference, V: np.ndarray) -> dict[str, float
     }
 
 
-def quality_over_frames(result: Frames[Vertices], reference: Mesh) -> dict[str, object]:
+def quality_over_frames(result: Frames[Vertices], reference: Mesh) -> Metrics:
     prepared = QualityReference.of(reference)
     count = len(reference.vertices)
     numbers = list(result)
@@ -136,12 +136,12 @@ def quality_over_frames(result: Frames[Vertices], reference: Mesh) -> dict[str, 
         for n in numbers  # one frame at a time: Frames may be lazy
     ]
     names = ("flipped", "edge_distortion", "angle_distortion", "smoothness")
-    metrics: dict[str, object] = {"frames": numbers}
+    metrics: Metrics = {"frames": numbers}
     for name in names:
         values = [row[name] for row in rows]
         metrics[name] = values
         metrics[f"overall_{name}"] = float(np.mean(values)) if values else 0.0
-    metrics["overall_flipped_max"] = int(max(metrics["flipped"], default=0))  # type: ignore[arg-type]
+    metrics["overall_flipped_max"] = int(max(metrics["flipped"], default=0))
     return metrics
 
 
@@ -149,7 +149,7 @@ def quality_over_frames(result: Frames[Vertices], reference: Mesh) -> dict[str, 
 def evaluate_quality(
     result: Frames[Vertices],
     reference: Mesh,
-    examples: Frames[Vertices] = None,  # type: ignore[assignment]  # optional port
+    examples: Frames[Vertices] | None = None,  # optional port
 ) -> Metrics:
     """Mesh quality per frame without ground truth: flips, distortion, smoothness, fidelity.
 

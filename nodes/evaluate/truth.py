@@ -7,6 +7,8 @@ across meshes. Frames are read one at a time (they may be lazy).
 
 from __future__ import annotations
 
+from typing import TypedDict
+
 import numpy as np
 
 from ebdt.nodes.geometry import (
@@ -51,9 +53,17 @@ def truth_error(
     return float(error.mean()), float(error.max())
 
 
+class FrameErrors(TypedDict):
+    """``errors_over_frames``: the compared frames and, per frame, the mean and max error."""
+
+    frames: list[int]
+    mean: list[float]
+    max: list[float]
+
+
 def errors_over_frames(
     result: Frames[Vertices], truth: Frames[Vertices], reference: Mesh, what: str
-) -> dict[str, object]:
+) -> FrameErrors:
     numbers = [n for n in result if n in truth]
     if not numbers:
         raise ValueError(
@@ -61,7 +71,8 @@ def errors_over_frames(
             f"{what} frames {list(truth)}"
         )
     count = len(reference.vertices)
-    means, maxima = [], []
+    means: list[float] = []
+    maxima: list[float] = []
     for n in numbers:  # one frame at a time: Frames may be lazy
         r = require_vertices(result[n], count, f"result frame {n}")
         t = require_vertices(truth[n], count, f"{what} frame {n}")

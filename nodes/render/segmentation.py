@@ -20,9 +20,9 @@ from ebdt.nodes.render.raster import DEFAULT_VIEW, Up, View
 def patch_colors(count: int) -> np.ndarray:
     """(count, 3) distinct RGB colours: tab20 (dark shades, then light), then golden-ratio hues."""
     import matplotlib as mpl
-    from matplotlib.colors import to_rgb
 
-    tab = np.array([to_rgb(c) for c in mpl.colormaps["tab20"].colors])
+    tab20 = mpl.colormaps["tab20"]
+    tab = tab20(np.arange(tab20.N))[:, :3]  # its 20 colours, RGB
     palette = np.vstack([tab[0::2], tab[1::2]])
     if count <= len(palette):
         return palette[:count]
