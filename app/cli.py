@@ -13,6 +13,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from ebdt.app import suggest
 from ebdt.runner import cli
 from ebdt.runner.graph import load_graph
 from ebdt.runner.types import Frames
@@ -76,6 +77,7 @@ def register(commands: Any) -> list[tuple[str, str]]:
     cli.graph_options(p)
     cli.run_options(p, out_required=True)
     p.set_defaults(handler=_cmd_transfer)
+    suggest.add_command(commands)  # ebdt suggest-examples (app/suggest.py)
     return [
         ("ebdt demo", "the built-in synthetic creature, with a report"),
         ("ebdt run demo --set blend.node=blend.linear --explain", "swap a variant, say why"),

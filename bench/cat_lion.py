@@ -13,6 +13,7 @@ Usage::
 
     python bench/cat_lion.py                       # defaults of correspondence.markers
     python bench/cat_lion.py --w-identity 0.001    # the paper's w_I
+    python bench/cat_lion.py --w-smooth-released 1 --threshold 1.5   # before issue 11
     python bench/cat_lion.py --release 0 --schedule 0 1 20 300 5000   # markers pinned
     python bench/cat_lion.py --png cat_lion.png    # cat / our lion / Sumner's lion
     python bench/cat_lion.py --weighting pairs     # Sumner's literal sum over pairs
@@ -30,11 +31,12 @@ from pathlib import Path
 import numpy as np
 
 from ebdt.nodes.correspondence import (
+    MARKERS_THRESHOLD,
     RELEASE,
-    THRESHOLD,
     W_CLOSEST,
     W_IDENTITY,
     W_SMOOTH,
+    W_SMOOTH_RELEASED,
     fit_source_to_target,
     fit_with_trimesh,
     read_markers,
@@ -99,9 +101,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--w-smooth", type=float, default=W_SMOOTH)
     parser.add_argument("--w-identity", type=float, default=W_IDENTITY)
+    parser.add_argument(
+        "--w-smooth-released",
+        type=float,
+        default=W_SMOOTH_RELEASED,
+        help="w_S once the markers are released (the final fit's smoothness prior)",
+    )
     parser.add_argument("--schedule", type=float, nargs="+", default=list(W_CLOSEST))
     parser.add_argument("--release", type=int, default=RELEASE, help="steps, markers released")
-    parser.add_argument("--threshold", type=float, default=THRESHOLD, help="mean edge lengths")
+    parser.add_argument(
+        "--threshold", type=float, default=MARKERS_THRESHOLD, help="mean edge lengths"
+    )
     parser.add_argument("--align", default="rigid", choices=["rigid", "similarity", "none"])
     parser.add_argument("--repeats", type=int, default=5, help="timing repeats per frame")
     parser.add_argument("--no-trimesh", action="store_true", help="skip the trimesh variant")
@@ -124,6 +134,7 @@ def main() -> None:
         f"cat {len(cat.vertices)} v / {len(cat.faces)} f, lion {len(lion.vertices)} v / "
         f"{len(lion.faces)} f, {len(markers)} markers; w_S={args.w_smooth} "
         f"w_I={args.w_identity} w_C={args.schedule} release={args.release} "
+        f"w_S,released={args.w_smooth_released} "
         f"threshold={args.threshold} edges "
         f"align={args.align}"
     )
@@ -139,6 +150,7 @@ def main() -> None:
         w_closest=args.schedule,
         align=args.align,
         release=args.release,
+        w_smooth_released=args.w_smooth_released,
     )
     fit_s = time.perf_counter() - start
     pairs = triangle_correspondence(Mesh(fitted, cat.faces), lion, args.threshold)

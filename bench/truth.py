@@ -24,9 +24,30 @@ its 90th percentile, are printed). Then the requirements, checked, and last the
 line ``ebdt/dt=R``: the default method's error over dt's, worst over the seeds of the
 first case (``same`` unless only ``opposite`` is run).
 
-    python bench/truth.py                         # seeds 0 1 2, both cases (~30 s)
+Then the **broad benchmark** (``measure_broad``): the creature with ``variety: true``, so
+that every seed draws its own proportions of source and target, its own characteristic
+deformation per limb and character (bulge, crease or twist, random sign, placement and
+amount), its own animation ranges and phases, 24-36 frames, and its 3 example frames by
+the generator's own logic (the strongest poses, ``synthetic.motion.key_frames``), never
+by ours. Per seed it prints ebdt/dt for the graph's default pose features and for the
+other built-in variant (``parameterize.patch_rotations``, the paper's, or
+``parameterize.relative_rotations``), and for the default with the examples taken as the
+truth at the frames ``examples.suggest`` (``ebdt suggest-examples``) names, then the worst
+and the mean. Two seed sets:
+
+- ``TUNING_SEEDS`` (0-7): the seeds every choice of ours was tuned on (feature variant,
+  ``absolute``, RBF width);
+- ``HELD_OUT_SEEDS`` (100-103): never looked at while tuning, reported separately; a
+  variant earns the default by its worst case here (issue 11's bar: worst <= 0.60, mean
+  <= 0.52; with the suggested examples worst <= 0.65).
+
+The last line stays ``ebdt/dt=R`` (the classic cases), preceded by
+``held-out worst=... mean=... suggested worst=...``.
+
+    python bench/truth.py                         # classic 0-2 x 2, broad 0-7 + 100-103 (~1 min)
     python bench/truth.py --seeds 0 3 --twist opposite --frames 16
-    python bench/truth.py --markdown              # also the README table
+    python bench/truth.py --markdown              # also the README tables
+    python bench/truth.py --no-classic --broad-seeds 0 1   # the broad benchmark only
 
 Nothing is tuned per seed: every parameter is the graph's default.
 """
@@ -377,6 +398,179 @@ def notes(results: list[Measured]) -> list[str]:
     return out
 
 
+# --------------------------------------------------------------------------- broad
+
+
+TUNING_SEEDS: tuple[int, ...] = tuple(range(8))
+"""Broad-benchmark seeds our choices were tuned on."""
+HELD_OUT_SEEDS: tuple[int, ...] = (100, 101, 102, 103)
+"""Broad-benchmark seeds never looked at while tuning (issue 11's bar is checked on them)."""
+FEATURE_VARIANTS: tuple[str, ...] = (
+    "parameterize.patch_rotations",
+    "parameterize.relative_rotations",
+)
+"""The pose features compared (the graph's own ``features`` node is one of them)."""
+SUGGESTED = "suggested"
+"""Label of the default pipeline with the examples at ``examples.suggest``'s frames."""
+HELD_OUT_BOUNDS = {"worst": 0.60, "mean": 0.52, SUGGESTED: 0.65}
+"""Issue 11's bar on the held-out seeds."""
+
+
+@dataclass
+class Broad:
+    """One broad-benchmark seed: errors (fractions of the bbox diagonal) per method.
+
+    Attributes
+    ----------
+    error : method -> mean error over the non-example frames ("dt", each feature variant,
+        ``SUGGESTED``: over the frames that are not its own examples)
+    keys : the generator's example frames
+    suggested : the frames ``examples.suggest`` chose
+    default : the graph's own feature variant
+    """
+
+    seed: int
+    frames: int
+    keys: list[int]
+    suggested: list[int]
+    default: str
+    error: dict[str, float] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def ratio(self, method: str) -> float:
+        """Non-example error of ``method`` over dt's."""
+        return self.error[method] / self.error["dt"]
+
+
+def _clone(graph: Graph, names: list[str], suffix: str, rewire: dict[str, str]) -> list[str]:
+    """``--set`` strings copying graph nodes ``names`` as ``<name>_<suffix>``.
+
+    Inputs wired to a copied node follow the copy; ``rewire`` maps a wire (``node.port``)
+    to what the copies read instead.
+    """
+    sets = []
+    for name in names:
+        node_ = graph.nodes[name]
+        copy = f"{name}_{suffix}"
+        sets.append(f"{copy}.node={node_.variant}")
+        for key, value in node_.params.items():
+            sets.append(f"{copy}.params.{key}={value}")
+        for port, wire in node_.inputs.items():
+            target = str(wire)
+            if wire.node in names:
+                target = target.replace(wire.node, f"{wire.node}_{suffix}", 1)
+            elif target in rewire:
+                target = rewire[target]
+            sets.append(f"{copy}.inputs.{port}={target}")
+    return sets
+
+
+def measure_broad(seed: int, *, backend: str = "loky", jobs: int | None = None) -> Broad:
+    """The broad benchmark on one seed (see the module text).
+
+    One graph run: graphs/demo.yaml with the creature's ``variety`` on, plus a copy of
+    the pose pipeline (features, weights, blend, reconstruct, evaluate) per other
+    feature variant, and one whose examples are the truth at ``examples.suggest``'s
+    frames (``examples.select`` of ``creature.truth``).
+    """
+    from ebdt.nodes.synthetic.variety import variety
+
+    start = time.perf_counter()
+    frames = variety(seed).frames
+    case = [
+        f"creature.params.seed={seed}",
+        "creature.params.variety=true",
+        f"creature.params.frames={frames}",
+    ]
+    plain = load_graph(GRAPH, case)
+    default = plain.nodes["features"].variant
+    pipeline = ["features", "weights", "blend", "reconstruct", "evaluate_ebdt"]
+    sets = list(case)
+    evaluators = {"dt": "evaluate_dt", default: "evaluate_ebdt"}
+    for k, variant in enumerate(v for v in FEATURE_VARIANTS if v != default):
+        copies = _clone(plain, pipeline, f"v{k}", {})
+        copies[0] = f"features_v{k}.node={variant}"
+        sets += [c for c in copies if not c.startswith(f"features_v{k}.params.")]
+        evaluators[variant] = f"evaluate_ebdt_v{k}"
+    sets += [
+        "suggest.node=examples.suggest",
+        "suggest.inputs.features=features",
+        "suggest.params.count=3",
+        "suggested_examples.node=examples.select",
+        "suggested_examples.inputs.frames=creature.truth",
+        "suggested_examples.inputs.keys=suggest",
+    ]
+    sets += _clone(
+        plain,
+        pipeline[1:],
+        "s",
+        {str(plain.nodes["weights"].inputs["examples"]): "suggested_examples"},
+    )
+    evaluators[SUGGESTED] = "evaluate_ebdt_s"
+    graph = _only(load_graph(GRAPH, sets), list(evaluators.values()))
+    result = run(graph, cache=None, backend=backend, jobs=jobs, progress=False)
+    keys = list(result.value("creature", "examples").numbers)
+    suggested = [int(k) for k in np.asarray(result.value("suggest"))]
+    b = Broad(seed, frames, keys, suggested, default)
+    for name, evaluate in evaluators.items():
+        own = suggested if name == SUGGESTED else keys
+        metrics = result.value(evaluate)
+        pairs = zip(metrics["frames"], metrics["mean"], strict=True)
+        b.error[name] = float(np.mean([e for n, e in pairs if n not in own]))
+    b.seconds = time.perf_counter() - start
+    return b
+
+
+def _short(variant: str) -> str:
+    return variant.removeprefix("parameterize.")
+
+
+def broad_methods(results: list[Broad]) -> list[str]:
+    """Methods in table order: the default features first, the others, then suggested."""
+    default = results[0].default
+    return [default, *(v for v in FEATURE_VARIANTS if v != default), SUGGESTED]
+
+
+def broad_table(title: str, results: list[Broad]) -> str:
+    """Per-seed ebdt/dt of every method, then the worst and the mean."""
+    methods = broad_methods(results)
+    names = [_short(m) + (" *" if m == results[0].default else "") for m in methods]
+    lines = [
+        title,
+        f"  {'seed':>4s} {'frames':>6s} {'keys':>12s} {'dt %':>7s} "
+        + " ".join(f"{n:>20s}" for n in names)
+        + f" {'suggested keys':>16s}",
+    ]
+    for b in results:
+        lines.append(
+            f"  {b.seed:4d} {b.frames:6d} {' '.join(map(str, b.keys)):>12s} "
+            f"{100 * b.error['dt']:7.3f} "
+            + " ".join(f"{b.ratio(m):20.3f}" for m in methods)
+            + f" {' '.join(map(str, sorted(b.suggested))):>16s}"
+        )
+    for label, reduce in (("worst", max), ("mean", lambda r: float(np.mean(r)))):
+        cells = " ".join(f"{reduce([b.ratio(m) for b in results]):20.3f}" for m in methods)
+        lines.append(f"  {label:>4s} {'':6s} {'':>12s} {'':7s} {cells}")
+    return "\n".join(lines)
+
+
+def broad_markdown(title: str, results: list[Broad]) -> str:
+    """The broad table as markdown (ebdt/dt per seed, worst, mean)."""
+    methods = broad_methods(results)
+    head = ["seed", "frames", "dt %", *[f"`{_short(m)}`" for m in methods]]
+    head[3] += " (default)"
+    rows = [f"**{title}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for b in results:
+        cells = [str(b.seed), str(b.frames), f"{100 * b.error['dt']:.3f}"]
+        rows.append("| " + " | ".join(cells + [f"{b.ratio(m):.2f}" for m in methods]) + " |")
+    for label, reduce in (("worst", max), ("mean", lambda r: float(np.mean(r)))):
+        cells = [f"**{label}**", "", ""] + [
+            f"{reduce([b.ratio(m) for b in results]):.2f}" for m in methods
+        ]
+        rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: see the module text."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -393,10 +587,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--backend", default="loky")
     parser.add_argument("--jobs", type=int)
     parser.add_argument("--markdown", action="store_true", help="also print the README table")
+    parser.add_argument("--no-classic", action="store_true", help="the broad benchmark only")
+    parser.add_argument(
+        "--broad-seeds", type=int, nargs="*", default=list(TUNING_SEEDS), help="tuning seeds"
+    )
+    parser.add_argument(
+        "--held-out-seeds", type=int, nargs="*", default=list(HELD_OUT_SEEDS), help="held out"
+    )
     args = parser.parse_args(argv)
 
     results: list[Measured] = []
-    for twist in args.twist:
+    for twist in [] if args.no_classic else args.twist:
         for seed in args.seeds:
             m = measure(
                 seed,
@@ -409,7 +610,7 @@ def main(argv: list[str] | None = None) -> int:
             results.append(m)
             print(table(m), flush=True)
             print()
-    if args.markdown:
+    if args.markdown and results:
         print(markdown(results))
         print()
     checks = requirements(results)
@@ -417,9 +618,40 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'ok  ' if holds else 'FAIL'} {text}")
     for text in notes(results):
         print(f"note {text}")
+    broad: dict[str, list[Broad]] = {}
+    for label, seeds in (("tuning", args.broad_seeds), ("held-out", args.held_out_seeds)):
+        for seed in seeds:
+            b = measure_broad(seed, backend=args.backend, jobs=args.jobs)
+            broad.setdefault(label, []).append(b)
+            print(f"broad {label} seed {seed}: {b.seconds:.1f} s", file=sys.stderr, flush=True)
+        if broad.get(label):
+            title = f"broad benchmark, {label} seeds (ebdt/dt; * = the graph's default)"
+            print(broad_table(title, broad[label]))
+            print()
+            if args.markdown:
+                print(broad_markdown(f"{label} seeds", broad[label]))
+                print()
+    held = broad.get("held-out", [])
+    if held:
+        default = held[0].default
+        worst = max(b.ratio(default) for b in held)
+        mean = float(np.mean([b.ratio(default) for b in held]))
+        suggested = max(b.ratio(SUGGESTED) for b in held)
+        bounds = HELD_OUT_BOUNDS
+        for holds, text in (
+            (worst <= bounds["worst"], f"held-out worst {worst:.3f} <= {bounds['worst']}"),
+            (mean <= bounds["mean"], f"held-out mean {mean:.3f} <= {bounds['mean']}"),
+            (
+                suggested <= bounds[SUGGESTED],
+                f"held-out worst with suggested examples {suggested:.3f} <= {bounds[SUGGESTED]}",
+            ),
+        ):
+            print(f"{'ok  ' if holds else 'FAIL'} {text}")
+        print(f"held-out worst={worst:.3f} mean={mean:.3f} suggested worst={suggested:.3f}")
     first = [m for m in results if m.twist == args.twist[0]]
-    worst = max(m.ratio(DEFAULT) for m in first)
-    print(f"ebdt/dt={worst:.3f}")
+    if first:
+        worst = max(m.ratio(DEFAULT) for m in first)
+        print(f"ebdt/dt={worst:.3f}")
     return 0
 
 

@@ -14,8 +14,9 @@ def test_cat_lion_graph_reproduces_sumner_and_caches_the_correspondence(
     )
     first = run("cat-lion", **options)
     metrics = first.value("evaluate")
-    assert metrics["overall_mean"] <= 0.0075  # of the lion's bounding-box diagonal
-    assert metrics["overall_max"] <= 0.045
+    # of the lion's bounding-box diagonal; measured 0.00540 / 0.0396 (bench/cat_lion.py)
+    assert metrics["overall_mean"] <= 0.0056
+    assert metrics["overall_max"] <= 0.0400
     assert (tmp_path / "out" / "frame_009.obj").is_file()  # source frame numbers kept
 
     # Anything downstream changes: the correspondence is reused, never refitted.

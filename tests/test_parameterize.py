@@ -84,3 +84,68 @@ def test_label_count_mismatch_is_an_error():
     mesh, labels = two_boxes()
     with pytest.raises(ValueError, match="labels"):
         par.prepare_patch_rotations(mesh, Segmentation(labels[:-1], nx.Graph()))
+
+
+# --------------------------------------------------------------------------- relative rotations
+
+
+def _posed_boxes(G: Rotation, R0: Rotation, R1: Rotation) -> tuple[Mesh, Segmentation, np.ndarray]:
+    """The two boxes, box 0 turned by G·R0 and box 1 by G·R1 (plus translations)."""
+    mesh, labels = two_boxes()
+    segmentation = Segmentation(labels, nx.Graph([(0, 1, {"length": 1.0})]))
+    V = mesh.vertices.copy()
+    V[:8] = V[:8] @ (G * R0).as_matrix().T + [0.3, 1.0, -2.0]
+    V[8:] = V[8:] @ (G * R1).as_matrix().T + [-1.0, 0.5, 4.0]
+    return mesh, segmentation, V
+
+
+def test_relative_features_give_the_known_joint_quaternions() -> None:
+    G = Rotation.from_rotvec([0.7, -1.9, 0.4])  # the whole frame's orientation
+    R0 = Rotation.from_rotvec([0.2, 0.5, -0.1])
+    joint = Rotation.from_rotvec([0.0, 2.2, 0.3])  # box 1 relative to box 0: R0ᵀ R1 = joint
+    mesh, segmentation, V = _posed_boxes(G, R0, R0 * joint)
+    state = par.prepare_patch_rotations(mesh, segmentation)
+    F = par.relative_rotations(state, V, frame=0, absolute=0.0)
+    assert F.shape == (2, 15)
+    q = canonical(joint.as_quat())[1:]  # vec q(R0ᵀ R1), independent of G
+    q_inverse = canonical(joint.inv().as_quat())[1:]  # box 1 sees box 0 turned back
+    np.testing.assert_allclose(F[0], np.r_[0, 0, 0, q, np.zeros(9)], atol=1e-10)
+    np.testing.assert_allclose(F[1], np.r_[0, 0, 0, q_inverse, np.zeros(9)], atol=1e-10)
+    weighted = par.relative_rotations(state, V, frame=0, absolute=0.5)
+    own = 0.5 * canonical(np.stack([(G * R0).as_quat(), (G * R0 * joint).as_quat()]))[:, 1:]
+    np.testing.assert_allclose(weighted[:, :3], own, atol=1e-10)
+    np.testing.assert_allclose(weighted[:, 3:], F[:, 3:], atol=1e-12)
+
+
+@pytest.mark.parametrize("rotvec", [[0.0, 0.0, 1.5], [2.9, 0.3, -0.2], [-0.4, 1.1, 0.8]])
+def test_a_globally_turned_frame_has_the_rest_pose_s_relative_features(rotvec) -> None:
+    """One rotation for every patch: the joint features of the rest pose (all zero)."""
+    from ebdt.nodes.cases import creature_case
+
+    case = creature_case()
+    state = par.prepare_patch_rotations(case.target, case.segmentation)
+    G = Rotation.from_rotvec(rotvec).as_matrix()
+    rest = case.target.vertices
+    turned = rest @ G.T + [1.0, -2.0, 0.5]
+    at_rest = par.relative_rotations(state, rest, frame=0, absolute=0.0)
+    np.testing.assert_allclose(at_rest, 0.0, atol=1e-12)
+    np.testing.assert_allclose(
+        par.relative_rotations(state, turned, frame=1, absolute=0.0), at_rest, atol=1e-9
+    )
+    # a posed frame turned as a whole: the same joint features as the posed frame
+    pose = case.transferred[case.keys[-1]]
+    posed = par.relative_rotations(state, pose, frame=2)
+    moved = par.relative_rotations(state, pose @ G.T, frame=3)
+    np.testing.assert_allclose(moved[:, 3:], posed[:, 3:], atol=1e-9)
+    assert np.abs(posed[:, 3:]).max() > 0.1  # the pose does bend joints
+    # the paper's absolute features do change
+    assert not np.allclose(
+        par.patch_rotations(state, pose @ G.T, frame=4), par.patch_rotations(state, pose, frame=5)
+    )
+
+
+def test_relative_features_refuse_a_negative_weight() -> None:
+    mesh, labels = two_boxes()
+    state = par.prepare_patch_rotations(mesh, Segmentation(labels, nx.Graph([(0, 1, {})])))
+    with pytest.raises(ValueError, match="absolute must be >= 0"):
+        par.relative_rotations(state, mesh.vertices, frame=0, absolute=-1.0)

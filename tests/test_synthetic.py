@@ -449,3 +449,52 @@ def test_plain_transfer_error_is_the_characteristic_deformation():
     full, skeleton = errors[True][:, 0].mean(), errors[False][:, 0].mean()
     assert skeleton < 0.001  # < 0.1 % of the bounding-box diagonal
     assert full > 2 * skeleton
+
+
+# --- variety: the broad benchmark's creature family --------------------------------------
+
+VARIETY_SEEDS = (0, 5, 100)
+
+
+@pytest.fixture(scope="module", params=VARIETY_SEEDS)
+def varied(request: pytest.FixtureRequest) -> synthetic.Creature:
+    from ebdt.nodes.synthetic.variety import variety
+
+    return synthetic.creature(
+        seed=request.param, variety=True, frames=variety(request.param).frames
+    )
+
+
+def test_variety_off_is_the_default_creature(creature):
+    off = synthetic.creature(variety=False)
+    assert np.array_equal(off.target.vertices, creature.target.vertices)
+    assert all(np.array_equal(off.truth[i], creature.truth[i]) for i in creature.truth)
+    assert off.key_frames == creature.key_frames
+
+
+def test_variety_draws_per_seed_and_is_deterministic():
+    from ebdt.nodes.synthetic.variety import FRAMES, KINDS, variety
+
+    families = [variety(seed) for seed in range(12)]
+    assert variety(3) == families[3]  # same seed, same family
+    assert all(FRAMES[0] <= v.frames <= FRAMES[1] for v in families)
+    assert len({v.frames for v in families}) > 3
+    kinds = {s.kind for v in families for who in v.styles.values() for s in who.values()}
+    signs = {s.sign for v in families for who in v.styles.values() for s in who.values()}
+    assert kinds == set(KINDS) and signs == {-1.0, 1.0}
+    assert len({v.target.arm for v in families}) == len(families)  # proportions differ
+    assert any(v.styles["source"] != v.styles["target"] for v in families)
+
+
+def test_varied_creature_is_well_formed_and_differs_from_the_default(creature, varied):
+    F = varied.source_ref.faces
+    assert np.array_equal(F, varied.target.faces)  # source and target share connectivity
+    assert len(F) == len(creature.source_ref.faces)  # the same cage (diagonals may differ)
+    for frames in (varied.source, varied.truth):
+        worst = min(angles_deg(frames[i], F).min() for i in frames)
+        assert worst > 2.0
+    assert not np.allclose(varied.target.vertices, creature.target.vertices)
+    assert len(varied.key_frames) == 3
+    # the truth differs from the skeleton-only pose: the own deformation is there
+    for i in varied.key_frames:
+        assert np.abs(varied.truth[i] - varied.source[i]).max() > 0.1

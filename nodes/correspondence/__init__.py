@@ -28,6 +28,7 @@ from ebdt.nodes.correspondence.fit import (
     W_CLOSEST,
     W_IDENTITY,
     W_SMOOTH,
+    W_SMOOTH_RELEASED,
     align_to_markers,
     fit_source_to_target,
     fit_weights,
@@ -40,7 +41,12 @@ from ebdt.nodes.correspondence.marker_files import (
     require_markers,
 )
 from ebdt.nodes.correspondence.markers import correspondence_markers
-from ebdt.nodes.correspondence.pairing import THRESHOLD, fit_report, triangle_correspondence
+from ebdt.nodes.correspondence.pairing import (
+    MARKERS_THRESHOLD,
+    THRESHOLD,
+    fit_report,
+    triangle_correspondence,
+)
 from ebdt.nodes.correspondence.pairs import CorrespondenceError, check_pairs, identity_pairs
 from ebdt.nodes.correspondence.surface import (
     CANDIDATES,
@@ -70,10 +76,12 @@ __all__ = [
     "MIN_MARKERS",
     "RELEASE",
     "STAGE",
+    "MARKERS_THRESHOLD",
     "THRESHOLD",
     "W_CLOSEST",
     "W_IDENTITY",
     "W_SMOOTH",
+    "W_SMOOTH_RELEASED",
     "CorrespondenceError",
     "MarkerError",
     "TargetSurface",

@@ -63,6 +63,19 @@ have guided the fit lets the closest-point steps settle: cat → lion with the p
 without the extra step), 0.0063 / 0.055 releasing them for the last of those five steps,
 0.0058 / 0.051 for the last two of six (the default)."""
 
+W_SMOOTH_RELEASED = 100.0
+"""Default w_S of the steps with the markers released (``RELEASE``): a smoothness prior
+for the final fit. The pinned steps leave the fit distorted around markers that are not
+exactly consistent between the meshes; once released, a stiffer E_S lets the closest-point
+steps relax that distortion instead of freezing it at the surface. On Sumner's cat → lion
+(bench/cat_lion.py, issue 11), the worst vertex (frame 4, lion groin, next to the marker
+"right back leg to belly"), mean / max with the pairing at 1.5 edges: w_S 1 (as in
+the pinned steps) 0.00567 / 0.0438, 30: 0.00542 / 0.0428, 100: 0.00539 / 0.0406, 300:
+0.00550 / 0.0416, 1000: 0.00602 / 0.0493; at 1.75 edges (``pairing.MARKERS_THRESHOLD``): w_S 1
+0.00565 / 0.0436, 100: 0.00540 / 0.0396, 300: 0.00562 / 0.0405. Raising E_S only on
+face pairs within 9 vertex rings of a marker does as well as everywhere (0.00537 /
+0.0403 at 1.5 edges; 6 rings 0.00539 / 0.0411, 4 rings 0.00539 / 0.0443), so the
+simpler global prior is kept."""
 ALIGNMENTS = ("rigid", "similarity", "none")
 ALIGN = "rigid"
 """Default pre-alignment of the source to the markers: a rotation and a translation (E_I
@@ -119,6 +132,7 @@ def fit_source_to_target(
     candidates: int = CANDIDATES,
     release: int = RELEASE,
     records: list[dict[str, Any]] | None = None,
+    w_smooth_released: float | None = W_SMOOTH_RELEASED,
 ) -> np.ndarray:
     """Deform the source reference onto the target (Sumner & Popović 2004, §5).
 
@@ -156,6 +170,9 @@ def fit_source_to_target(
     release : int
         How many of the last steps are solved without the marker constraints (0: markers
         pinned throughout, as published). Must leave at least one pinned step.
+    w_smooth_released : float or None
+        w_S of the released steps (``W_SMOOTH_RELEASED``: a smoothness prior for the
+        final fit); None: ``w_smooth``.
     records : list, optional
         If given, one dict per step is appended: ``w_closest``, ``seconds``,
         ``distance`` (mean distance to the target / L) and ``vertices`` ((V, 3) fit).
@@ -193,8 +210,14 @@ def fit_source_to_target(
         start = time.perf_counter()
         released = step >= len(w_closest) - release
         if released and systems[1] is None:  # markers become unknowns under E_C
-            systems[1] = _FitSystem(K, rhs, pinned[:0], x_pinned[:0])
+            K_r, rhs_r = K, rhs
+            if w_smooth_released is not None and w_smooth_released != w_smooth:
+                K_r, rhs_r = _smooth_identity(
+                    V0 / scale, F, w_smooth_released, w_identity, source.name
+                )
+            systems[1] = _FitSystem(K_r, rhs_r, pinned[:0], x_pinned[:0])
         system = systems[1] if released else systems[0]
+        assert system is not None  # the released system is built on the first released step
         closest = weight = None
         if w_c > 0:
             # Closest compatible target points c_i for the current fit (E_C, Eq. 13).
@@ -299,7 +322,10 @@ class _FitSystem:
 def fit_weights(weights: dict[str, float] | None) -> tuple[float, float]:
     """(w_smooth, w_identity) from a node's ``weights`` parameter {smooth, identity}."""
     weights = dict(weights or {})
-    unknown = set(weights) - {"smooth", "identity"}
+    unknown = set(weights) - {"smooth", "identity", "smooth_released"}
     if unknown:
-        raise ValueError(f"unknown weights {sorted(unknown)}: expected 'smooth' and 'identity'")
+        raise ValueError(
+            f"unknown weights {sorted(unknown)}: expected 'smooth', 'identity' "
+            "and 'smooth_released'"
+        )
     return float(weights.get("smooth", W_SMOOTH)), float(weights.get("identity", W_IDENTITY))

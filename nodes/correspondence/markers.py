@@ -11,16 +11,26 @@ from __future__ import annotations
 import time
 from typing import Annotated, Any
 
-from ebdt.nodes.correspondence.fit import ALIGN, W_CLOSEST, fit_source_to_target, fit_weights
+from ebdt.nodes.correspondence.fit import (
+    ALIGN,
+    W_CLOSEST,
+    W_SMOOTH_RELEASED,
+    fit_source_to_target,
+    fit_weights,
+)
 from ebdt.nodes.correspondence.marker_files import read_markers
-from ebdt.nodes.correspondence.pairing import THRESHOLD, fit_report, triangle_correspondence
+from ebdt.nodes.correspondence.pairing import (
+    MARKERS_THRESHOLD,
+    fit_report,
+    triangle_correspondence,
+)
 from ebdt.nodes.types import Correspondence, Mesh
 from ebdt.runner.node import node
 from ebdt.runner.types import InputFile
 
 
 @node(
-    "correspondence.markers", version=2, outputs={"correspondence": Correspondence, "fitted": Mesh}
+    "correspondence.markers", version=3, outputs={"correspondence": Correspondence, "fitted": Mesh}
 )
 def correspondence_markers(
     source: Mesh,
@@ -29,12 +39,16 @@ def correspondence_markers(
     markers: Annotated[InputFile, "marker file: 'source target' vertex pairs per line"],
     index_base: Annotated[int, "0 if the marker file's indices are 0-based, 1 if 1-based"] = 0,
     weights: Annotated[
-        dict[str, float] | None, "{smooth: w_S, identity: w_I}; default {smooth: 1, identity: 3}"
+        dict[str, float] | None,
+        "{smooth: w_S, identity: w_I, smooth_released: w_S once the markers are released}; "
+        "default {smooth: 1, identity: 3, smooth_released: 100}",
     ] = None,
     schedule: Annotated[
         list[float] | None, "w_C per fitting step; default [0, 1, 20, 300, 5000, 5000]"
     ] = None,
-    threshold: Annotated[float, "triangle pairing radius, in mean target edge lengths"] = THRESHOLD,
+    threshold: Annotated[
+        float, "triangle pairing radius, in mean target edge lengths"
+    ] = MARKERS_THRESHOLD,
     align: Annotated[
         str, "pre-align the source to the markers: 'rigid', 'similarity' or 'none'"
     ] = ALIGN,
@@ -57,6 +71,7 @@ def correspondence_markers(
         w_identity=w_identity,
         w_closest=W_CLOSEST if schedule is None else tuple(schedule),
         align=align,
+        w_smooth_released=float((weights or {}).get("smooth_released", W_SMOOTH_RELEASED)),
     )
     fitted = Mesh(fitted_V, source.faces, f"{source.name} fitted to {target.name}")
     pairs = triangle_correspondence(fitted, target, threshold)

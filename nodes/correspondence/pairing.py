@@ -32,6 +32,17 @@ weighting each target face by its area instead of its pair count (proposed for
 0.0057 / 0.044."""
 
 
+MARKERS_THRESHOLD = 1.75
+"""Pairing radius of ``correspondence.markers`` (mean target edge lengths), chosen with its
+fit's smoothness prior once the markers are released (``fit.W_SMOOTH_RELEASED``, issue
+11): cat → lion mean / max 0.00548 / 0.0420 at 1.25, 0.00539 / 0.0406 at 1.5, 0.00540 /
+0.0396 at 1.75 and 0.00560 / 0.0407 at 2 (bench/cat_lion.py --threshold). Overlapping-
+area pairing (each triangle paired with the triangles its sample points project to, both
+ways, plus the closest compatible pairs) gave 0.0069 / 0.053 alone and 0.0059 / 0.044
+with the 1.5-edge pairs; keeping only pairs with normals within 45°, 0.0058 / 0.048:
+averaging over a wider neighbourhood is what lowers the max."""
+
+
 def triangle_correspondence(fitted: Mesh, target: Mesh, threshold: float = THRESHOLD) -> np.ndarray:
     """Pair triangles of a fitted source and a target (Sumner & Popović 2004, §5).
 

@@ -9,8 +9,10 @@ Frame i's output is one feature row per patch, [P,D]: where the pose sits in eac
 pose space (``weights.rbf`` interpolates between the key frames' features).
 
 Variant: ``parameterize.patch_rotations`` (``patch_rotations``): quaternions of the
-patches' best rotations (seed Eq. 3) and of up to four neighbours'. The invariants are in
-``checks``.
+patches' best rotations (seed Eq. 3) and of up to four neighbours'.
+``parameterize.relative_rotations`` (``relative_rotations``): joint-like features, each
+neighbour's rotation relative to the patch (R_Pᵀ R_n), unchanged by a global turn. The
+invariants are in ``checks``.
 """
 
 from ebdt.nodes.parameterize.patch_rotations import (
@@ -23,6 +25,11 @@ from ebdt.nodes.parameterize.patch_rotations import (
     patch_rotations_of,
     prepare_patch_rotations,
     quaternions,
+)
+from ebdt.nodes.parameterize.relative_rotations import (
+    relative_features_of,
+    relative_quaternions,
+    relative_rotations,
 )
 from ebdt.nodes.types import Features, Mesh, Segmentation, Vertices
 from ebdt.runner.stages import stage
@@ -48,4 +55,7 @@ __all__ = [
     "patch_rotations_of",
     "prepare_patch_rotations",
     "quaternions",
+    "relative_features_of",
+    "relative_quaternions",
+    "relative_rotations",
 ]

@@ -8,6 +8,7 @@ along the whole forearm (``twist_sign`` -1: the other way).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from ebdt.nodes.synthetic.shape import (
     LIMBS,
     Cage,
 )
+from ebdt.nodes.synthetic.variety import LimbStyle
 
 
 @dataclass(frozen=True)
@@ -38,6 +40,8 @@ class LimbCoordinates:
         on the upper segment (source), -CREASE x ring at the joint (target)
     twist_profile : (n,) float, the share of the forearm twist (0 at the elbow, 1 at
         the wrist and beyond); zeros on the legs
+    bend_twist : (n,) float or None, radians of own twist about the axis per unit of bend
+        (``variety``'s twist style; None: none)
     """
 
     limb: str
@@ -48,10 +52,50 @@ class LimbCoordinates:
     across: np.ndarray
     radius_profile: np.ndarray
     twist_profile: np.ndarray
+    bend_twist: np.ndarray | None = None
+
+
+def _styled_profiles(
+    style: LimbStyle, s: np.ndarray, ax: dict[str, Any], kind: str, limb: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(radius_profile, twist_profile, bend_twist) of a ``variety`` limb style.
+
+    ``s`` is each vertex's position along the rest axis; ``ax`` the limb's axes entry.
+    """
+    L_u, L_l = float(ax["upper"]), float(ax["lower"])
+    u = s / L_u if style.segment == "upper" else (s - L_u) / L_l  # along the segment
+    radius = np.zeros(len(s))
+    bend_twist = None
+    if style.kind == "bulge":
+        lo = style.place - 0.3
+        inside = (u > lo) & (u < lo + 0.6)
+        radius = (
+            style.sign * style.amount * np.where(inside, np.sin(np.pi * (u - lo) / 0.6) ** 2, 0)
+        )
+    elif style.kind == "crease":
+        width = 0.75 * float(ax["joint_radius"])
+        centre = L_u + style.place * float(ax["joint_radius"])
+        radius = style.sign * style.amount * np.exp(-(((s - centre) / width) ** 2))
+    else:  # twist: ramps up over the segment (and back down before the elbow / knee)
+        share = smoothstep(style.place, 0.8 if style.segment == "upper" else 1.0, u)
+        if style.segment == "upper":
+            share = share * (1 - smoothstep(0.8, 1.0, u))
+        bend_twist = style.sign * style.amount * share
+    twist = np.zeros(len(s))
+    if limb.startswith("arm"):
+        u_l = (s - L_u) / L_l
+        twist = smoothstep(0.35, 1.0, u_l) if kind == "source" else smoothstep(0, 1, u_l)
+        twist = style.forearm_sign * twist
+    return radius, twist, bend_twist
 
 
 def limb_coordinates(
-    rest: np.ndarray, region: np.ndarray, cage_: Cage, *, kind: str
+    rest: np.ndarray,
+    region: np.ndarray,
+    cage_: Cage,
+    *,
+    kind: str,
+    styles: dict[str, LimbStyle] | None = None,
 ) -> list[LimbCoordinates]:
     """Measure every limb's vertices in its rest frame, with the character's profiles.
 
@@ -62,6 +106,8 @@ def limb_coordinates(
     cage_ : the character's cage (limb axes)
     kind : "source" (muscle bulge on upper segments, forearm twist near the wrist) or
         "target" (inward crease ring at elbows / knees, forearm twist along the forearm)
+    styles : limb -> ``variety.LimbStyle``: that own deformation instead of the kind's
+        (the forearm twist keeps the kind's distribution, with the style's sign)
 
     Returns
     -------
@@ -77,7 +123,10 @@ def limb_coordinates(
         rel = rest[index] - ax["origin"]
         s = rel @ d
         radial = rel - s[:, None] * d
-        if kind == "source":  # a muscle on the upper segment, biggest on the front
+        bend_twist = None
+        if styles is not None:
+            profile, twist, bend_twist = _styled_profiles(styles[limb], s, ax, kind, limb)
+        elif kind == "source":  # a muscle on the upper segment, biggest on the front
             u = s / L_u
             bump = np.where((u > 0.2) & (u < 0.85), np.sin(np.pi * (u - 0.2) / 0.65) ** 2, 0.0)
             rho = np.linalg.norm(radial, axis=1)
@@ -86,10 +135,11 @@ def limb_coordinates(
         else:  # a ring folding in at the joint
             width = 0.75 * ax["joint_radius"]
             profile = -CREASE * np.exp(-(((s - L_u) / width) ** 2))
-        twist = np.zeros(len(index))
-        if limb.startswith("arm"):
-            u_l = (s - L_u) / L_l
-            twist = smoothstep(0.35, 1.0, u_l) if kind == "source" else smoothstep(0, 1, u_l)
+        if styles is None:
+            twist = np.zeros(len(index))
+            if limb.startswith("arm"):
+                u_l = (s - L_u) / L_l
+                twist = smoothstep(0.35, 1.0, u_l) if kind == "source" else smoothstep(0, 1, u_l)
         out.append(
             LimbCoordinates(
                 limb=limb,
@@ -100,6 +150,7 @@ def limb_coordinates(
                 across=np.cross(d, radial),
                 radius_profile=profile,
                 twist_profile=twist,
+                bend_twist=bend_twist,
             )
         )
     return out
@@ -137,6 +188,8 @@ def own_deformation(
         scale = 1 + bend * L.radius_profile
         twist = angles.get(f"{L.limb}.twist")
         angle = twist_sign * np.radians(twist[i]) * L.twist_profile if twist is not None else 0
+        if L.bend_twist is not None:  # variety's own twist, driven by the bend
+            angle = angle + bend * L.bend_twist
         c, sn = np.cos(angle), np.sin(angle)
         # Rodrigues about the axis d; radial is normal to d
         turned = L.radial * (scale * c)[:, None] + L.across * (scale * sn)[:, None]

@@ -22,8 +22,17 @@ from ebdt.nodes.synthetic.motion import (
     key_frames,
     skin_weights,
 )
-from ebdt.nodes.synthetic.shape import PARTS, SOURCE_PROPORTIONS, TARGET_PROPORTIONS, Labels, cage
+from ebdt.nodes.synthetic.shape import (
+    PARTS,
+    SOURCE_PROPORTIONS,
+    TARGET_PROPORTIONS,
+    Labels,
+    Proportions,
+    cage,
+)
 from ebdt.nodes.synthetic.subdivision import catmull_clark, midpoint, quad_centers, triangulate
+from ebdt.nodes.synthetic.variety import Variety
+from ebdt.nodes.synthetic.variety import variety as variety_of
 from ebdt.nodes.types import Mesh, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frames
@@ -75,9 +84,14 @@ def _check_int(name: str, value: object, low: int, high: int | None) -> None:
         )
 
 
-def _template(resolution: int, subdivide: int, split: str = "diagonal") -> dict[str, Any]:
-    """Both characters' cages refined to the final shared triangle mesh."""
-    cages = {"source": cage(SOURCE_PROPORTIONS), "target": cage(TARGET_PROPORTIONS)}
+def _template(
+    resolution: int,
+    subdivide: int,
+    split: str = "diagonal",
+    proportions: tuple[Proportions, Proportions] = (SOURCE_PROPORTIONS, TARGET_PROPORTIONS),
+) -> dict[str, Any]:
+    """Both characters' cages (source, target ``proportions``) refined to the shared mesh."""
+    cages = {"source": cage(proportions[0]), "target": cage(proportions[1])}
     quads = cages["source"].quads
     if not np.array_equal(quads, cages["target"].quads):  # pragma: no cover - a bug
         raise RuntimeError("source and target cages differ in topology")
@@ -156,6 +170,7 @@ def creature(
     characteristic: bool = True,
     split: str = "diagonal",
     lazy: bool = False,
+    variety: bool = False,
 ) -> Creature:
     """Build the synthetic creature (see the module text).
 
@@ -177,27 +192,40 @@ def creature(
     lazy : True: ``source``, ``truth`` and ``examples`` pose a frame each time it is
         read (``Poser``), so that a long animation of a big mesh is never all in memory;
         the values are identical to the eager ones
+    variety : True: the seed also draws the proportions, each limb's own deformation per
+        character, and the animation ranges (``ebdt.nodes.synthetic.variety``); ``twist``
+        then has no effect (each arm's forearm twist sign is drawn)
 
     Returns
     -------
     Creature
     """
     _check_parameters(frames, resolution, subdivide, seed, twist, split)
-    angles = animation(frames, seed)
+    family: Variety | None = variety_of(seed) if variety else None
+    angles = animation(frames, seed, None if family is None else family.ranges)
     keys = key_frames(angles) if examples is None else _example_frames(examples, frames)
 
-    t = _template(resolution, subdivide, split)
+    shapes = (SOURCE_PROPORTIONS, TARGET_PROPORTIONS)
+    if family is not None:
+        shapes = (family.source, family.target)
+    t = _template(resolution, subdivide, split, shapes)
     cages, faces, rest, region = t["cages"], t["faces"], t["rest"], t["region"]
-    weights = skin_weights(region, rest["source"], cages["source"], SOURCE_PROPORTIONS.torso[3])
+    weights = skin_weights(region, rest["source"], cages["source"], shapes[0].torso[3])
     labels = np.argmax(weights[faces].mean(axis=1), axis=1).astype(np.int64)
-    sign = {"source": 1.0, "target": 1.0 if twist == "same" else -1.0}
+    sign = {"source": 1.0, "target": 1.0 if twist == "same" or variety else -1.0}
     posers = {
         who: Poser(
             rest=rest[who],
             weights=weights,
             joints=cages[who].joints,
             angles=angles,
-            limbs=limb_coordinates(rest[who], region, cages[who], kind=who)
+            limbs=limb_coordinates(
+                rest[who],
+                region,
+                cages[who],
+                kind=who,
+                styles=None if family is None else family.styles[who],
+            )
             if characteristic
             else None,
             twist_sign=sign[who],
@@ -255,7 +283,7 @@ def _example_frames(examples: list[int], frames: int) -> list[int]:
 
 @node(
     "synthetic.creature",
-    version=1,
+    version=1,  # variety=False (the default) gives version 1's creature, bit for bit
     outputs={
         "source_ref": Mesh,
         "source": Frames[Vertices],
@@ -281,6 +309,9 @@ def synthetic_creature(
     split: Annotated[str, "'diagonal' (2 triangles per quad) or 'center' (4, scale tests)"] = (
         "diagonal"
     ),
+    variety: Annotated[
+        bool, "true: the seed also draws proportions, own deformations, ranges (benchmarks)"
+    ] = False,
 ) -> dict[str, Any]:
     """The built-in synthetic creature: source animation, target, ground truth, examples.
 
@@ -300,6 +331,7 @@ def synthetic_creature(
         characteristic=characteristic,
         split=split,
         lazy=True,
+        variety=variety,
     )
     return {
         "source_ref": c.source_ref,

@@ -67,13 +67,18 @@ def skin_weights(region: np.ndarray, rest: np.ndarray, cage_: Cage, height: floa
     return W / W.sum(axis=1, keepdims=True)
 
 
-def animation(frames: int, seed: int) -> dict[str, np.ndarray]:
+def animation(
+    frames: int, seed: int, ranges: dict[str, float] | None = None
+) -> dict[str, np.ndarray]:
     """Joint angles of every frame (degrees), the same for both characters.
 
     Parameters
     ----------
     frames : number of frames; the motion is one loop over them
     seed : seeds small changes of the phases and amplitudes of each joint's cycle
+    ranges : channel name -> amplitude scale, and per limb L ``L.phase`` (radians added to
+        its cycle's phase) and ``L.cycles`` (cycles per loop) (``variety``); None: the
+        default ranges, the walk's phases, one cycle
 
     Returns
     -------
@@ -101,12 +106,17 @@ def animation(frames: int, seed: int) -> dict[str, np.ndarray]:
     phases = {"arm_L": 0.0, "arm_R": np.pi, "leg_L": np.pi + 0.5, "leg_R": 0.5}
     for k, limb in enumerate(LIMBS):
         p = phi + phases[limb] + jitter[8 + k]
+        if ranges is not None:  # variety: the limb's own phase and number of cycles
+            shift, cycles = ranges.get(f"{limb}.phase", 0.0), ranges.get(f"{limb}.cycles", 1.0)
+            p = cycles * phi + phases[limb] + jitter[8 + k] + shift
         kind = limb.split("_")[0]
         angles[f"{limb}.bend"] = _BEND_MAX_DEG[kind] * bend_amp[k] * 0.5 * (1 - np.cos(p))
         angles[f"{limb}.swing"] = 40 * np.sin(p + 0.6)
         angles[f"{limb}.raise"] = 15 * np.sin(2 * p)
         if kind == "arm":
             angles[f"{limb}.twist"] = TWIST_MAX_DEG * np.cos(p + 0.25 * jitter[12 + k])
+    if ranges is not None:
+        angles = {name: ranges.get(name, 1.0) * value for name, value in angles.items()}
     return angles
 
 
