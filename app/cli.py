@@ -88,7 +88,8 @@ def register(commands: Any) -> list[tuple[str, str]]:
         ("ebdt show ebdt", "the paper's graph: nodes, variants, wiring, missing inputs"),
         ("ebdt nodes blend", "what the blend variants take"),
         (
-            "ebdt transfer --source-ref s0.obj --source 'anim/*.obj' --target t0.obj --out out",
+            "ebdt transfer --source-ref source/rest.obj --source 'source/frame_*.obj' "
+            "--target target/rest.obj --out out",
             "plain deformation transfer of your own meshes",
         ),
     ]

@@ -418,6 +418,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_nodes(args: argparse.Namespace) -> int:
+    from ebdt.runner import node as node_api
     from ebdt.runner import plugins
 
     specs = plugins.registry()

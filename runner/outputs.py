@@ -17,8 +17,8 @@ A rerun into another output folder therefore recomputes nothing: the sinks are c
 hits, and their files are copied out again, byte for byte.
 
 **Nothing is lost.** Before any work, ``check_destinations`` refuses an output folder that
-is the folder of one of the graph's input files or contains one, and a destination that
-is not writable; no write ever follows a path that resolves onto an
+is, contains or lies inside the folder of one of the graph's input files, and a
+destination that is not writable; no write ever follows a path that resolves onto an
 input file. The output folder keeps a manifest of what ebdt wrote there
 (``.ebdt-outputs.json``): a later run replaces or removes the files an earlier run wrote
 (so a shorter rerun leaves no stale frames), and never touches files ebdt did not write.
@@ -166,25 +166,34 @@ def check_destinations(
     """Refuse, before any work, outputs that could clobber inputs or cannot be written.
 
     ``folders`` are the output folders (``--out`` and those the sinks write into),
-    ``destinations`` the output paths the sinks name. Refused: an output folder that is
-    the folder of an input file or contains an input file (at any depth), a destination
-    that is an input file, and a folder that cannot be created or written. (A fresh
-    folder *beside* the inputs, such as ``out/`` next to ``t0.obj``, is allowed: nothing
-    of the inputs is in it.) Raises ``OutputError``.
+    ``destinations`` the output paths the sinks name. Refused: an output folder that is,
+    contains or lies inside the folder of an input file; a destination that is an input
+    file; and a folder that cannot be created or written. Raises ``OutputError``.
     """
     input_set = set(inputs)
     for folder in sorted({Path(f).resolve() for f in folders}):
         for source in inputs:
-            if source.parent == folder or source.is_relative_to(folder):
-                relation = "is the folder of" if source.parent == folder else "contains"
+            relation = _relation(folder, source.parent)
+            if relation:
                 raise OutputError(
-                    f"output folder {folder} {relation} the input file {source}: "
+                    f"output folder {folder} {relation} the folder of the input file {source}: "
                     "write the results somewhere else (--out)"
                 )
         _check_writable(folder)
     for path in destinations:
         if Path(path).resolve() in input_set:
             raise OutputError(f"output {path} is an input file of the graph")
+
+
+def _relation(folder: Path, inputs: Path) -> str:
+    """How an output folder stands to an input folder: "is", "contains", "lies inside"."""
+    if folder == inputs:
+        return "is"
+    if inputs.is_relative_to(folder):
+        return "contains"
+    if folder.is_relative_to(inputs):
+        return "lies inside"
+    return ""
 
 
 def output_folder(path: Path) -> Path:

@@ -29,6 +29,7 @@ EBDT_GRAPH = Path(__file__).resolve().parents[1] / "graphs" / "ebdt.yaml"
 def data(tmp_path_factory):
     """The creature as files: source reference, source frames, target, examples, truth."""
     folder = tmp_path_factory.mktemp("creature")
+    results = tmp_path_factory.mktemp("results")  # outputs never go beside the inputs
     creature = synthetic.creature(frames=FRAMES, resolution=1)
     io.write_mesh(folder / "source_ref.obj", creature.source_ref)
     io.write_mesh(folder / "target.obj", creature.target)
@@ -54,7 +55,8 @@ def data(tmp_path_factory):
     truth = {OFFSET + n: creature.truth[n] for n in creature.truth}
     return {
         "folder": folder,
-        "cache": folder / "cache",
+        "results": results,
+        "cache": results / "cache",
         "examples": examples,
         "numbered": numbered,
         "small": small,
@@ -81,7 +83,7 @@ def base(data, out: str) -> list[str]:
         "--source-ref", "source_ref.obj",
         "--source", "source/walk_*.obj",
         "--target", "target.obj",
-        "--out", out,
+        "--out", str(data["results"] / out),
         "--cache", str(data["cache"]),
         "--backend", "sequential",
         "-q",
@@ -127,16 +129,16 @@ def test_transfer_dt_ebdt_pyun_with_source_frame_numbers(data):
     assert status == 0, err
     expected = [".ebdt-outputs.json"] + [f"frame_{n:03d}.obj" for n in sorted(truth)]
     for method in ("dt", "ebdt", "pyun"):
-        written = sorted(p.name for p in (folder / f"out-{method}").iterdir())
+        written = sorted(p.name for p in (data["results"] / f"out-{method}").iterdir())
         assert written == expected, method
     target_V = data["target"].vertices
-    dt = truth_error(folder / "out-dt", truth, target_V)
-    ebdt = truth_error(folder / "out-ebdt", truth, target_V)
+    dt = truth_error(data["results"] / "out-dt", truth, target_V)
+    ebdt = truth_error(data["results"] / "out-ebdt", truth, target_V)
     assert ebdt < dt, (ebdt, dt)
     # At a key frame the example-based results are the example itself (up to placement).
     for method in ("ebdt", "pyun"):
         for number, path in data["examples"].items():
-            V = io.read_obj_vertices(folder / f"out-{method}" / f"frame_{number:03d}.obj")
+            V = io.read_obj_vertices(data["results"] / f"out-{method}" / f"frame_{number:03d}.obj")
             offset = V - io.read_obj_vertices(path)
             assert np.abs(offset - offset.mean(axis=0)).max() < 1e-6, (method, number)
 
@@ -147,7 +149,7 @@ def test_transfer_format_npz(data):
     args += ["--examples", str(data["numbered"] / "key_*.obj")]  # a glob
     status, _, err = cli("transfer", *args, cwd=folder)
     assert status == 0, err
-    frames = io.read_frames(folder / "out-npz" / "frames.npz", lazy=False)
+    frames = io.read_frames(data["results"] / "out-npz" / "frames.npz", lazy=False)
     assert frames.numbers == sorted(data["truth"])
 
 
@@ -160,7 +162,7 @@ def check_refused(data, *args: str, names: tuple[str, ...]) -> str:
     assert len(err.strip().splitlines()) == 1, err
     for name in names:
         assert name in err, (name, err)
-    assert not (data["folder"] / "refused").exists()  # nothing ran
+    assert not (data["results"] / "refused").exists()  # nothing ran
     return err
 
 
@@ -287,7 +289,7 @@ def test_swapping_blend_recomputes_blend_and_descendants_only(data, tmp_path):
         "--set", f"load_source.params.pattern={folder / 'source' / 'walk_*.obj'}",
         "--set", f"load_target.params.path={folder / 'target.obj'}",
         "--set", f"load_examples.params.files={{{files}}}",
-        "--out", str(tmp_path / "out"),
+        "--out", str(data["results"] / "swap-out"),
         "--cache", str(tmp_path / "cache"),
         "--backend", "sequential",
         "-q",
@@ -323,12 +325,12 @@ def test_transfer_format_glb_plays_the_written_frames(data):
         args = ["--method", "dt", *base(data, name), "--format", fmt, "--fps", "12"]
         status, _, err = cli("transfer", *args, cwd=folder)
         assert status == 0, err
-    glb = folder / "out-glb" / "animation.glb"
+    glb = data["results"] / "out-glb" / "animation.glb"
     numbers = sorted(data["truth"])
     _, targets = io.read_glb_animation(glb)
     assert len(targets) == len(numbers)  # one morph target per frame
     for number, morphed in zip(numbers, targets, strict=True):
-        written = io.read_obj_vertices(folder / "out-obj" / f"frame_{number:03d}.obj")
+        written = io.read_obj_vertices(data["results"] / "out-obj" / f"frame_{number:03d}.obj")
         scale = np.abs(written).max()
         assert np.abs(morphed - written).max() <= 4 * np.finfo(np.float32).eps * scale
     gltf = pygltflib.GLTF2.load_binary(str(glb))

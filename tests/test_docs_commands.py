@@ -3,7 +3,7 @@
 The commands are read from the README's ```bash blocks and from the help's examples, then
 run in a fresh process in a folder holding the demo data under the file names they use
 (the synthetic creature written as `source/rest.obj`, `source/frame_*.obj`,
-`target/rest.obj`, `examples/`, `markers.txt`, and the help's `s0.obj`, `anim/`, `t0.obj`).
+`target/rest.obj`, `examples/`, `source/markers.txt`).
 A command naming a Dask scheduler address is pointed at a real LocalCluster.
 """
 
@@ -64,7 +64,7 @@ def workspace(tmp_path_factory):
         io.write_obj(folder / "examples" / f"frame_{n:03d}.obj", creature.examples[n], faces)
     step = max(1, len(creature.target.vertices) // 12)
     markers = [f"{v} {v}" for v in range(0, len(creature.target.vertices), step)]
-    (folder / "markers.txt").write_text("\n".join(markers) + "\n")
+    (folder / "source" / "markers.txt").write_text("\n".join(markers) + "\n")
     return folder
 
 

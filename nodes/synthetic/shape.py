@@ -231,11 +231,11 @@ def _box(shape: Proportions) -> tuple[np.ndarray, np.ndarray, dict[tuple[int, ..
     for a in range(3):
         b, c = (a + 1) % 3, (a + 2) % 3
         for side in (0, 1):
-            ii, jj = np.meshgrid(np.arange(n[b] - 1), np.arange(n[c] - 1), indexing="ij")
-            ii, jj = ii.ravel(), jj.ravel()
+            grid_i, grid_j = np.meshgrid(np.arange(n[b] - 1), np.arange(n[c] - 1), indexing="ij")
+            ii, jj = grid_i.ravel(), grid_j.ravel()
             corners = []
             for di, dj in ((0, 0), (1, 0), (1, 1), (0, 1)):
-                idx = [None, None, None]
+                idx: list[Any] = [None, None, None]
                 idx[a] = np.full_like(ii, side * (n[a] - 1))
                 idx[b], idx[c] = ii + di, jj + dj
                 corners.append(index[idx[0], idx[1], idx[2]])

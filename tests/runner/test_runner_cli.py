@@ -228,4 +228,5 @@ def test_demo_end_to_end(tmp_path):
     second = run(
         "demo", cache=tmp_path / ".ebdt-cache", out=tmp_path / "results", backend="sequential"
     )
-    assert all(s.computed == 0 for s in second.summary.values())
+    recomputed = {n: s.why for n, s in second.summary.items() if s.computed}
+    assert not recomputed, recomputed
