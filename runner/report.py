@@ -116,11 +116,15 @@ def draw_graph(
     import networkx as nx
 
     dag = graph.dag.copy()
-    layers = list(nx.topological_generations(dag))
-    for layer, names in enumerate(layers):
-        for name in names:
-            dag.nodes[name]["layer"] = layer
-    positions = nx.multipartite_layout(dag, subset_key="layer", scale=1.0)
+    order = {name: k for k, name in enumerate(graph.nodes)}
+    layers = [sorted(names, key=order.__getitem__) for names in nx.topological_generations(dag)]
+    # One column per layer, nodes in graph order: the same picture in every process
+    # (networkx's multipartite layout depends on the hash seed).
+    positions = {
+        name: (float(layer), (len(names) - 1) / 2 - row)
+        for layer, names in enumerate(layers)
+        for row, name in enumerate(names)
+    }
     tallest = max((len(names) for names in layers), default=1)
     lines = 3 if summary is not None else 2
     figure, axes = plt.subplots(
@@ -200,7 +204,7 @@ def write_report(
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     graph = result.graph
-    draw_graph(graph, folder / "graph.png", result.summary)
+    draw_graph(graph, folder / "graph.png")  # the same picture for every run of the graph
     pictures = _copy_pictures(written_files(result), folder / "images")
     title = title or f"ebdt run: {graph.path.name}"
     parts = [
@@ -209,14 +213,10 @@ def write_report(
         _about(result),
         "<h2>Graph</h2>",
         '<p class="legend">boxes: <span class="k pf">per-frame</span> '
-        '<span class="k wh">whole</span> <span class="k sk">sink</span>; edges: '
-        + " ".join(
-            f'<span class="st" style="border-color:{c}">{s}</span>'
-            for s, c in STATE_COLOURS.items()
-        )
-        + "</p>",
-        '<a href="graph.png"><img class="graph" src="graph.png" alt="the graph: nodes, variants, '
-        'what ran"></a>',
+        '<span class="k wh">whole</span> <span class="k sk">sink</span>; what each node did '
+        "in this run is in the summary below</p>",
+        '<a href="graph.png"><img class="graph" src="graph.png" alt="the graph: nodes and '
+        'variants"></a>',
         "<h2>Summary</h2>",
         _summary_table(result.summary),
     ]
