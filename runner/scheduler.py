@@ -34,6 +34,7 @@ from typing import Any, get_origin
 import joblib
 
 from ebdt.runner import outputs as sink_files
+from ebdt.runner.backends import BACKENDS, STARTUP_SECONDS
 from ebdt.runner.batches import (
     Batch,
     InlineRef,
@@ -59,7 +60,6 @@ from ebdt.runner.cache import (
     sub_key,
 )
 from ebdt.runner.codehash import code_digests
-from ebdt.runner.backends import BACKENDS, STARTUP_SECONDS
 from ebdt.runner.errors import FrameError, NodeError, RunError
 from ebdt.runner.explain import explain_change
 from ebdt.runner.graph import Graph, GraphError, GraphNode
@@ -73,8 +73,6 @@ from ebdt.runner.results import (
 )
 from ebdt.runner.summary import format_summary, progress_bar
 from ebdt.runner.types import Frames, InputFile, InputGlob, path_kind
-
-
 
 # --------------------------------------------------------------------------------------
 # The run
