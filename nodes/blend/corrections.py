@@ -16,14 +16,15 @@ examples.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Annotated, Literal, TypeGuard
 
 import numpy as np
 import scipy.sparse as sp
 
-from ebdt.nodes.geometry import gradients, require_vertices
+from ebdt.nodes.geometry import gradients, inverse_frames, require_vertices
 from ebdt.nodes.parameterize import quaternions
+from ebdt.nodes.transfer.system import stacked_frames
 from ebdt.nodes.types import Mesh, Segmentation, Vertices
 from ebdt.runner.types import Frames
 
@@ -82,16 +83,31 @@ def rotation_exp(omega: np.ndarray) -> np.ndarray:
     (..., 3, 3) float64, proper rotations.
     """
     omega = np.asarray(omega, dtype=np.float64)
-    theta = np.linalg.norm(omega, axis=-1)
+    x, y, z = omega[..., 0], omega[..., 1], omega[..., 2]
+    xx, yy, zz = x * x, y * y, z * z
+    theta2 = xx + yy + zz
+    theta = np.sqrt(theta2)
     small = theta < SMALL_ANGLE
     t = np.where(small, 1.0, theta)
-    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(t) / t)
-    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(t)) / t**2)
-    x, y, z = omega[..., 0], omega[..., 1], omega[..., 2]
-    zero = np.zeros_like(x)
-    K = np.stack([zero, -z, y, z, zero, -x, -y, x, zero], axis=-1).reshape(omega.shape + (3,))
-    eye = np.broadcast_to(np.eye(3), K.shape)
-    return eye + a[..., None, None] * K + b[..., None, None] * (K @ K)
+    a = np.sin(t) / t
+    b = (1.0 - np.cos(t)) / (t * t)
+    if small.any():  # Taylor series of a and b near 0
+        a = np.where(small, 1.0 - theta2 / 6.0, a)
+        b = np.where(small, 0.5 - theta2 / 24.0, b)
+    # R = I + a K + b K², K = [ω]×, K² = ω ωᵀ − θ² I: written out entry by entry
+    ax, ay, az = a * x, a * y, a * z
+    bxy, bxz, byz = b * x * y, b * x * z, b * y * z
+    R = np.empty(omega.shape + (3,))
+    R[..., 0, 0] = 1.0 - b * (yy + zz)
+    R[..., 0, 1] = bxy - az
+    R[..., 0, 2] = bxz + ay
+    R[..., 1, 0] = bxy + az
+    R[..., 1, 1] = 1.0 - b * (xx + zz)
+    R[..., 1, 2] = byz - ax
+    R[..., 2, 0] = bxz - ay
+    R[..., 2, 1] = byz + ax
+    R[..., 2, 2] = 1.0 - b * (xx + yy)
+    return R
 
 
 # -- corrections and their blends ------------------------------------------------------
@@ -132,7 +148,7 @@ def corrections(
 
 def face_weights(weights: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """Weights of each face: those of its patch, (F, K)."""
-    return weights[labels]
+    return np.take(weights, labels, axis=0)  # = weights[labels], several times faster
 
 
 def blend_linear(M: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -147,8 +163,7 @@ def blend_linear(M: np.ndarray, w: np.ndarray) -> np.ndarray:
     -------
     (F, 3, 3) float64
     """
-    rest = 1.0 - w.sum(axis=1)
-    return np.einsum("fk,kfab->fab", w, M) + rest[:, None, None] * np.eye(3)  # Eq. 6
+    return _plus_identity(np.einsum("fk,kfab->fab", w, M), 1.0 - _total(w))  # Eq. 6
 
 
 def blend_polar_exp(log_rotations: np.ndarray, S: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -165,8 +180,19 @@ def blend_polar_exp(log_rotations: np.ndarray, S: np.ndarray, w: np.ndarray) -> 
     (F, 3, 3) float64
     """
     rotation = rotation_exp(np.einsum("fk,kfa->fa", w, log_rotations))  # Eq. 8, exp(Σ w log R)
-    stretch = np.einsum("fk,kfab->fab", w, S) + (1.0 - w.sum(axis=1))[:, None, None] * np.eye(3)
+    stretch = _plus_identity(np.einsum("fk,kfab->fab", w, S), 1.0 - _total(w))
     return rotation @ stretch  # Eq. 8
+
+
+def _total(w: np.ndarray) -> np.ndarray:
+    """Σ_k w_fk, (F,), for w (F, K): as one product (much faster than ``sum(axis=1)``)."""
+    return w @ np.ones(w.shape[1])
+
+
+def _plus_identity(M: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """M_f + rest_f I in place, for M (F, 3, 3) contiguous and rest (F,); returns M."""
+    M.reshape(len(M), 9)[:, ::4] += rest[:, None]  # the diagonal entries 0, 4, 8
+    return M
 
 
 def apply(D: np.ndarray, Q: np.ndarray, side: Side) -> np.ndarray:
@@ -193,6 +219,7 @@ class KeyCorrections:
     log_rotations, S : polar factors of the corrections (polar_exp only)
     displacement : (K, V, 3) E_j − T_j (displacement only)
     vertex_patch : (V, P) sparse, row-normalized face-patch incidence (displacement only)
+    reference_inverse : (F, 3, 3) V_f(T_ref)^−1, computed once (not a constructor argument)
     """
 
     keys: list[int]
@@ -206,6 +233,12 @@ class KeyCorrections:
     S: np.ndarray | None = None
     displacement: np.ndarray | None = None
     vertex_patch: sp.csr_matrix | None = None
+    reference_inverse: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        # V_f(ref)^-1 once, so that a frame's gradients are one product (seed Eq. 1)
+        inverse = inverse_frames(self.reference, self.faces, "reference")
+        object.__setattr__(self, "reference_inverse", inverse)
 
     def frame(self, number: int) -> np.ndarray:
         """T_i, the transferred frame ``number``, (V, 3), checked."""
@@ -228,7 +261,8 @@ class KeyCorrections:
 
     def gradients(self, V: np.ndarray) -> np.ndarray:
         """Q_i = Q(T_ref → V) of a frame's vertices V (V, 3), (F, 3, 3) (seed Eq. 1)."""
-        return gradients(self.reference, V, self.faces)
+        O = stacked_frames(V, self.faces).reshape(-1, 3, 3).transpose(0, 2, 1)  # V_f(V)
+        return O @ self.reference_inverse  # Q = V_f(V) V_f(ref)^-1
 
 
 def key_models(

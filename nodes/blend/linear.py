@@ -46,6 +46,7 @@ def refine(state: KeyCorrections, V: np.ndarray, weights: np.ndarray, frame: int
     -------
     (F, 3, 3) float64, G_i = D_i Q_i (left) or Q_i C_i (right), D or C = Σ w M + (1 − Σ w) I.
     """
+    assert state.M is not None  # set by prepare_linear
     w = state.weights(weights, frame)
     return apply(blend_linear(state.M, w), state.gradients(V), state.side)  # Eq. 6
 

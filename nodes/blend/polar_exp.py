@@ -58,6 +58,7 @@ def refine(state: KeyCorrections, V: np.ndarray, weights: np.ndarray, frame: int
     (F, 3, 3) float64, G_i = D_i Q_i (left) or Q_i C_i (right), with the blended
     correction exp(Σ w log R) (Σ w S + (1 − Σ w) I) (seed Eq. 8).
     """
+    assert state.log_rotations is not None and state.S is not None  # prepare_polar_exp
     w = state.weights(weights, frame)
     correction = blend_polar_exp(state.log_rotations, state.S, w)  # Eq. 8
     return apply(correction, state.gradients(V), state.side)

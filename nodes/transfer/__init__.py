@@ -24,6 +24,7 @@ from ebdt.nodes.transfer.system import (
     factorize,
     gradient_operator,
     stack_columns,
+    stacked_frames,
 )
 from ebdt.nodes.types import Correspondence, Mesh, Vertices
 from ebdt.runner.stages import stage
@@ -55,5 +56,6 @@ __all__ = [
     "factorize",
     "gradient_operator",
     "stack_columns",
+    "stacked_frames",
     "transfer_sumner",
 ]

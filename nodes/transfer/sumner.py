@@ -20,7 +20,7 @@ from ebdt.nodes.geometry import (
     inverse_frames,
 )
 from ebdt.nodes.geometry import require_vertices as _require_vertices
-from ebdt.nodes.transfer.system import GradientSystem, face_weights
+from ebdt.nodes.transfer.system import GradientSystem, face_weights, stacked_frames
 from ebdt.nodes.types import Correspondence, Mesh, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frame
@@ -128,6 +128,21 @@ class DeformationTransfer:
             source_ref.name or "source reference",
             self.source_faces,
         )
+        # 3. per frame, the right-hand side is linear in the source frames V_s(frame):
+        # stack(Q_s) = blockdiag(V_s(ref)^-T) stack(V_s), then the mean, then the system's
+        # reduced right-hand side: one sparse matrix (Eq. 1 and the normal equations)
+        k = len(self.source_faces)
+        block = np.arange(3 * k).reshape(k, 3)
+        inverse_t = sp.csr_matrix(  # block f: V_f(ref)^-T, entry (3f + c, 3f + j) = inv[j, c]
+            (
+                self._source_inverse.transpose(0, 2, 1).ravel(),
+                (np.repeat(block, 3, axis=1).ravel(), np.tile(block, (1, 3)).ravel()),
+            ),
+            shape=(3 * k, 3 * k),
+        )
+        mean_rows = sp.kron(self._mean, sp.identity(3), format="csr")
+        self._frames_to_rhs = self.system.right_hand_side(mean_rows @ inverse_t)
+        assert self._frames_to_rhs.shape[1] == 3 * k
         self._scale = bbox_diagonal(target.vertices) / bbox_diagonal(source_ref.vertices)
         self._source_centroid = source_ref.vertices.mean(axis=0)
 
@@ -152,7 +167,10 @@ class DeformationTransfer:
         """
         source_V = _require_vertices(source_V, len(self.source_ref.vertices), where)
         displacement = source_V.mean(axis=0) - self._source_centroid
-        return self._place(self._solve_sources(self.source_gradients(source_V)), displacement)
+        rhs = self._frames_to_rhs @ stacked_frames(
+            source_V, self.source_ref.faces[self.source_faces]
+        )
+        return self._place(self.system.solve_reduced(rhs), displacement)
 
     def transfer_gradients(
         self, Q: np.ndarray, source_displacement: np.ndarray | None = None

@@ -189,21 +189,51 @@ class GradientSystem:
         pinned = np.unique(self.labels, return_index=True)[1]
         self._free = np.setdiff1d(np.arange(A.shape[1]), pinned)
         A_free = A[:, self._free].tocsc()
-        # 3. weighted normal equations, factorized once: (A^T W A) x = A^T W C
-        # (as (sqrt(W) A)^T (sqrt(W) A), symmetric by construction: exact zeros stay zeros,
-        # which keeps SuperLU's fill-reducing ordering good)
+        # 3. weighted normal equations (A^T W A) x = A^T W C (as (sqrt(W) A)^T (sqrt(W) A),
+        # symmetric by construction: exact zeros stay zeros, which keeps the fill-reducing
+        # ordering good)
         root_weights = np.repeat(np.sqrt(weights[self.faces]), 3)
         scaled = (sp.diags(root_weights) @ A_free).tocsc()
-        self._AtW = (scaled.T @ sp.diags(root_weights)).tocsr()
-        self._solve = factorize((scaled.T @ scaled).tocsr(), solver)
+        normal = (scaled.T @ scaled).tocsr()
+        AtW = (scaled.T @ sp.diags(root_weights)).tocsr()
+        # 4. eliminate the 4th vertices (the last columns: each lies in one face only, so
+        # their block D of the normal matrix is diagonal): the Schur complement
+        # N_vv - N_vq D^-1 N_qv is SPD on the free mesh vertices alone and gives the same
+        # vertices, for the reduced right-hand side b_v - N_vq D^-1 b_q
+        self._free_vertices = self._free[self._free < n]
+        m = len(self._free_vertices)
+        d = normal[m:, m:].diagonal()
+        coupling = normal[:m, m:]  # N_vq
+        root = (coupling @ sp.diags(1.0 / np.sqrt(d))).tocsr()  # N_vq D^-1/2
+        self._reduce = sp.hstack([sp.identity(m, format="csr"), -(coupling @ sp.diags(1.0 / d))])
+        self._reduce = self._reduce.tocsr()
+        """(m, N_free) sparse: b -> b_v - N_vq D^-1 b_q, a full right-hand side reduced."""
+        self._operator = (self._reduce @ AtW).tocsr()
+        """(m, 3C) sparse: B -> the reduced right-hand side of targets B (stacked columns)."""
+        self._solve = factorize((normal[:m, :m] - root @ root.T).tocsr(), solver)
         self.unknowns = A.shape[1]
+        self._counts = np.bincount(self.labels, minlength=self.component_count)
+        self._ones = np.full(n, 1.0 / n)  # the mean as one product (one component)
+        # the same reduced right-hand side as a map of the targets' own layout, T.ravel():
+        # entry (3i + r, 9f + 3r + c) = operator[i, 3f + c], so no transposed copy per frame
+        entries = self._operator.tocoo()
+        face, column = np.divmod(entries.col, 3)
+        rows = 3 * entries.row[:, None] + np.arange(3)
+        columns = 9 * face[:, None] + 3 * np.arange(3) + column[:, None]
+        self._targets_to_rhs = sp.csr_matrix(
+            (np.repeat(entries.data, 3), (rows.ravel(), columns.ravel())),
+            shape=(3 * m, 9 * len(self.faces)),
+        )
         self._reference_centroids = self.component_centroids(V_ref)
 
     def component_centroids(self, X: np.ndarray) -> np.ndarray:
         """Vertex mean of each connected component, (K, 3), for X (V, 3)."""
-        sums = np.zeros((self.component_count, 3))
-        np.add.at(sums, self.labels, X)
-        return sums / np.bincount(self.labels, minlength=self.component_count)[:, None]
+        if self.component_count == 1:
+            return (self._ones @ X)[None]
+        sums = np.column_stack(
+            [np.bincount(self.labels, X[:, c], self.component_count) for c in range(3)]
+        )
+        return sums / self._counts[:, None]
 
     def solve(self, targets: np.ndarray, placement: np.ndarray | None = None) -> np.ndarray:
         """Least-squares vertices for per-face target gradients: one back-substitution.
@@ -223,16 +253,40 @@ class GradientSystem:
         targets = np.asarray(targets, dtype=np.float64)
         if targets.shape != (len(self.faces), 3, 3):
             raise ValueError(f"expected ({len(self.faces)}, 3, 3) targets, got {targets.shape}")
-        return self.solve_normal(self._AtW @ stack_columns(targets), placement)
+        rhs = (self._targets_to_rhs @ targets.reshape(-1)).reshape(-1, 3)
+        return self._vertices(self._solve(rhs), placement)
+
+    def right_hand_side(self, M: sp.spmatrix) -> sp.csr_matrix:
+        """The reduced right-hand side as a sparse map of y, for targets stacked as M y.
+
+        ``solve_reduced(right_hand_side(M) @ y)`` equals ``solve(T)`` when
+        ``stack_columns(T) = M @ y``, M (3C, k): a caller folds its own linear steps in.
+        """
+        return (self._operator @ sp.csr_matrix(M)).tocsr()
+
+    def solve_reduced(self, rhs: np.ndarray, placement: np.ndarray | None = None) -> np.ndarray:
+        """Back-substitution for a reduced right-hand side (see ``right_hand_side``)."""
+        return self._vertices(self._solve(rhs), placement)
 
     def solve_normal(self, rhs: np.ndarray, placement: np.ndarray | None = None) -> np.ndarray:
         """Back-substitution for a right-hand side A^T W B (N_free, 3); see ``solve``."""
-        X = np.zeros((self.unknowns, 3))
-        X[self._free] = self._solve(rhs)
-        X = X[: len(self.mesh.vertices)]
+        return self._vertices(self._solve(self._reduce @ rhs), placement)
+
+    def _vertices(self, X_free: np.ndarray, placement: np.ndarray | None) -> np.ndarray:
+        """(V, 3) vertices from the free ones, each component's centroid placed."""
+        X = np.empty((len(self.mesh.vertices), 3))
+        if self.component_count == 1:  # the pinned vertex is vertex 0
+            X[0] = 0.0
+            X[1:] = X_free
+        else:
+            X[:] = 0.0
+            X[self._free_vertices] = X_free
         goal = (
             self._reference_centroids if placement is None else self.component_centroids(placement)
         )
+        if self.component_count == 1:
+            X += goal - self.component_centroids(X)
+            return X
         return X + (goal - self.component_centroids(X))[self.labels]
 
 
@@ -274,3 +328,25 @@ def face_weights(mesh: Mesh, weighting: str, counts: np.ndarray | None = None) -
 def stack_columns(M: np.ndarray) -> np.ndarray:
     """(K, 3, 3) -> (3K, 3) with row 3k + c = column c of M_k (the system's RHS layout)."""
     return M.transpose(0, 2, 1).reshape(-1, 3)  # B[3k + c, r] = M_k[r, c]
+
+
+def stacked_frames(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``geometry.frames(V, F)`` with its columns as rows, (3F, 3): row 3f + c = column c.
+
+    The layout of the system's right-hand sides (``stack_columns``), computed directly:
+    v2 − v1, v3 − v1 and n / sqrt(|n|), n = (v2 − v1) × (v3 − v1) (seed §4); a
+    degenerate face gets a zero third row. ``np.take`` gathers and component-major
+    products make it a few times faster than ``frames``.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    out = np.empty((len(F), 3, 3))
+    np.subtract(np.take(V, F[:, 1:], axis=0), np.take(V, F[:, :1], axis=0), out=out[:, :2])
+    a, b = out[:, 0].T, out[:, 1].T  # (3, F) views
+    n = np.empty((3, len(F)))
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        np.multiply(a[j], b[k], out=n[i])
+        n[i] -= a[k] * b[j]
+    length = np.sqrt(np.sqrt(np.einsum("ij,ij->j", n, n)))  # sqrt(|n|)
+    np.divide(n, length, out=n, where=length > 0)
+    out[:, 2] = n.T
+    return out.reshape(-1, 3)
