@@ -72,6 +72,12 @@ def cli(*args: str, cwd: Path) -> tuple[int, str, str]:
     return status, out.getvalue(), err.getvalue()
 
 
+def run_quietly(*args: str | Path, out: Path, cache: Path, cwd: Path) -> tuple[int, str, str]:
+    """``ebdt ARGS --out OUT --cache CACHE -q --backend sequential`` in-process."""
+    options = ["--out", out, "--cache", cache, "-q", "--backend", "sequential"]
+    return cli(*args, *options, cwd=cwd)
+
+
 def corrupt(data: bytes, draw) -> bytes:
     """One random corruption of a file's bytes."""
     kind = draw(st.sampled_from(["truncate", "flip", "insert", "number", "lines", "empty"]))
@@ -144,22 +150,11 @@ def test_corrupted_inputs(clean, tmp_path_factory, data, name):
     shutil.copytree(clean, folder, dirs_exist_ok=True)
     path = folder / name
     path.write_bytes(corrupt(path.read_bytes(), data.draw))
-    out = folder / "out"
-    out.mkdir()
+    out = tmp_path_factory.mktemp("out")  # beside the inputs' folder, never in it
     (out / "earlier.txt").write_text("a result of an earlier run")
     before = snapshot(out)
-    status, _, err = cli(
-        "transfer",
-        *transfer_args(folder, name),
-        "--out",
-        out,
-        "--cache",
-        folder / "c",
-        "-q",
-        "--backend",
-        "sequential",
-        cwd=folder,
-    )
+    args = transfer_args(folder, name)
+    status, _, err = run_quietly("transfer", *args, out=out, cache=folder / "c", cwd=folder)
     check_outcome(status, err, out, before)
 
 
@@ -179,19 +174,8 @@ def test_corrupted_graph_files(clean, tmp_path_factory, data):
     folder = tmp_path_factory.mktemp("graph")
     shutil.copytree(clean, folder, dirs_exist_ok=True)
     (folder / "g.yaml").write_bytes(corrupt(GRAPH.encode(), data.draw))
-    out = folder / "out"
-    status, _, err = cli(
-        "run",
-        "g.yaml",
-        "--out",
-        out,
-        "--cache",
-        folder / "c",
-        "-q",
-        "--backend",
-        "sequential",
-        cwd=folder,
-    )
+    out = tmp_path_factory.mktemp("out") / "results"
+    status, _, err = run_quietly("run", "g.yaml", out=out, cache=out.parent / "c", cwd=folder)
     check_outcome(status, err, out, {})
 
 
@@ -200,17 +184,8 @@ def reference_run(clean, tmp_path_factory):
     """A clean run's frames and its cache, to damage."""
     folder = tmp_path_factory.mktemp("reference")
     args = transfer_args(clean, "source.obj")
-    status, _, err = cli(
-        "transfer",
-        *args,
-        "--out",
-        folder / "out",
-        "--cache",
-        folder / "c",
-        "-q",
-        "--backend",
-        "sequential",
-        cwd=folder,
+    status, _, err = run_quietly(
+        "transfer", *args, out=folder / "out", cache=folder / "c", cwd=folder
     )
     assert status == 0, err
     frames = {p.name: p.read_bytes() for p in (folder / "out").glob("frame_*.obj")}
@@ -247,18 +222,7 @@ def test_damaged_cache_entries_are_never_trusted(reference_run, tmp_path_factory
             header, _, _ = victim.read_bytes().partition(b"\n")
             victim.write_bytes(header + b"\n" + pickle.dumps(print))
     UNPICKLED.clear()
-    status, _, err = cli(
-        "transfer",
-        *args,
-        "--out",
-        folder / "out",
-        "--cache",
-        copy,
-        "-q",
-        "--backend",
-        "sequential",
-        cwd=folder,
-    )
+    status, _, err = run_quietly("transfer", *args, out=folder / "out", cache=copy, cwd=folder)
     assert status == 0 and "Traceback" not in err, err
     assert {p.name: p.read_bytes() for p in (folder / "out").glob("frame_*.obj")} == expected
     assert UNPICKLED == []

@@ -32,7 +32,10 @@ from ebdt.nodes.segmentation.patches import (
 from ebdt.nodes.segmentation.rigid import (
     RIGID_MERGE_RATIO,
     RIGID_POSES,
+    MergeRatioParam,
+    RefineParam,
     RigidMoments,
+    RigidPosesParam,
     rigid_moments,
     rigid_tail,
 )
@@ -204,13 +207,9 @@ def deformation_distance(
     rings: Annotated[int, "widen the boundary candidates by this many face rings"] = (
         BOUNDARY_RINGS
     ),
-    refine: Annotated[bool, "move boundaries to where the patches' rigid motions fit"] = True,
-    merge_ratio: Annotated[
-        float, "merge neighbours if one rigid motion leaves <= this x their misfit; 0 = off"
-    ] = RIGID_MERGE_RATIO,
-    rigid_poses: Annotated[
-        int, "rigid fits use at most this many poses, evenly spaced; 0 = all"
-    ] = RIGID_POSES,
+    refine: RefineParam = True,
+    merge_ratio: MergeRatioParam = RIGID_MERGE_RATIO,
+    rigid_poses: RigidPosesParam = RIGID_POSES,
 ) -> Segmentation:
     """Near-rigid patches by deformation distance (seed §5.1, Lee, Wang & Chen 2006).
 

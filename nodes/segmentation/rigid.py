@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 import scipy.sparse as sp
@@ -45,6 +46,13 @@ ROUND_OFF = 1e-12
 RIGID_MERGE_RATIO = 4.0
 """``merge_rigid``: adjacent patches merge when one rigid motion leaves at most this many
 times their separate misfit (4 = the two halves of a uniformly twisting tube)."""
+
+# The parameters of the rigid tail, shared by the automatic segmentation variants.
+RefineParam = Annotated[bool, "move boundaries to where the patches' rigid motions fit"]
+MergeRatioParam = Annotated[
+    float, "merge neighbours if one rigid motion leaves <= this x their misfit; 0 = off"
+]
+RigidPosesParam = Annotated[int, "rigid fits use at most this many poses, evenly spaced; 0 = all"]
 
 SIDE_FACTOR = 3.0
 """``merge_rigid``: neither patch's misfit may grow more than SIDE_FACTOR · ratio-fold."""

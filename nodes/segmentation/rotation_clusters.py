@@ -26,7 +26,15 @@ from ebdt.nodes.segmentation.patches import (
     patch_graph,
     renumber,
 )
-from ebdt.nodes.segmentation.rigid import RIGID_MERGE_RATIO, RIGID_POSES, rigid_moments, rigid_tail
+from ebdt.nodes.segmentation.rigid import (
+    RIGID_MERGE_RATIO,
+    RIGID_POSES,
+    MergeRatioParam,
+    RefineParam,
+    RigidPosesParam,
+    rigid_moments,
+    rigid_tail,
+)
 from ebdt.nodes.types import Mesh, Segmentation, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frames
@@ -126,13 +134,9 @@ def rotation_clusters(
         ROTATION_TOLERANCE
     ),
     min_faces: Annotated[int, "smaller patches merge into a neighbour; 0 = 1% of faces"] = 0,
-    refine: Annotated[bool, "move boundaries to where the patches' rigid motions fit"] = True,
-    merge_ratio: Annotated[
-        float, "merge neighbours if one rigid motion leaves <= this x their misfit; 0 = off"
-    ] = RIGID_MERGE_RATIO,
-    rigid_poses: Annotated[
-        int, "rigid fits use at most this many poses, evenly spaced; 0 = all"
-    ] = RIGID_POSES,
+    refine: RefineParam = True,
+    merge_ratio: MergeRatioParam = RIGID_MERGE_RATIO,
+    rigid_poses: RigidPosesParam = RIGID_POSES,
 ) -> Segmentation:
     """Patches of faces that rotate alike over all poses, made connected.
 
