@@ -9,6 +9,7 @@ nodes:
     node: io.load_mesh
   load_source:
     node: io.load_frames
+    cache: recompute                   # reading the files again is cheaper than a copy
     inputs: {reference: load_source_ref}  # frame files must have its faces
   load_target:
     node: io.load_mesh
@@ -25,5 +26,6 @@ nodes:
       correspondence: correspondence.correspondence
   write:
     node: io.write_frames
+    cache: recompute                   # formatting the files again beats storing them
     params: {folder: "${OUT}", format: obj}
     inputs: {frames: transfer, mesh: load_target}

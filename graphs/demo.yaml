@@ -14,7 +14,8 @@ nodes:
   load_target: creature.target
   load_examples: creature.examples
   write:
-    params: {folder: "${OUT}/frames"}
+    cache: persist                     # the demo keeps its OBJ files: a rerun writes them
+    params: {folder: "${OUT}/frames"}  # out without formatting them again
   evaluate_dt:
     node: evaluate.truth
     inputs: {result: transfer, truth: creature.truth, reference: creature.target}

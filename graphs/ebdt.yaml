@@ -7,7 +7,8 @@ include: pose.yaml
 nodes:
   blend:
     node: blend.polar_exp
-    params: {side: right}
+    cache: recompute                   # gradients (9 numbers a face) are not kept once
+    params: {side: right}              # reconstruct's vertices are
     inputs:
       target: load_target
       transferred: transfer          # the key frames are those of the examples

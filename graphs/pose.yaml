@@ -8,7 +8,8 @@
 include: base.yaml
 nodes:
   load_examples:
-    node: io.load_frames               # files named by the frame they match: frame_012.obj
+    node: io.load_frames
+    cache: recompute               # files named by the frame they match: frame_012.obj
     inputs: {reference: load_target}   # and with the target's faces
   segmentation:
     node: segmentation.deformation_distance

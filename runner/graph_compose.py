@@ -140,6 +140,10 @@ def apply_override(doc: Doc, text: str) -> None:
         if old is not None and old != entry["node"]:
             _mark_inherited(entry, ("nodes", name), {}, doc.inherited)
         return
+    if section == "cache" and not rest:
+        entry["cache"] = raw.strip()
+        doc.where[("nodes", name, "cache")] = where
+        return
     if section not in ("params", "inputs"):
         choices = ", ".join(NODE_KEYS)
         raise GraphError.at(where, f"unknown key {section!r} (expected one of {choices})")

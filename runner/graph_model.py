@@ -14,7 +14,7 @@ from ebdt.runner.errors import GraphError as GraphError  # re-exported
 from ebdt.runner.errors import Where as Where
 
 TOP_KEYS = ("include", "description", "frames", "nodes", "outputs")
-NODE_KEYS = ("node", "params", "inputs")
+NODE_KEYS = ("node", "params", "inputs", "cache")
 NODE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")
 
 PathKey = tuple[Any, ...]
@@ -40,6 +40,7 @@ class GraphNode:
     params: dict[str, Any]  # every parameter, defaults filled in, values checked
     inputs: dict[str, Wire]  # wired input ports (optional ports may be absent)
     where: Where
+    cache: str = "persist"  # the node's cache policy: its variant's, or the graph's `cache:`
 
     @property
     def variant(self) -> str:

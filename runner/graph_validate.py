@@ -170,7 +170,12 @@ def _read_node(
         problems.add(here + ("inputs",), f"{name}: inputs: must be a mapping port: source")
         inputs = {}
     parts.inputs[name] = inputs
-    parts.nodes[name] = GraphNode(name, spec, params, {}, problems.where(*here))
+    cache = entry.get("cache", spec.cache)
+    if cache not in node_api.CACHE_POLICIES:
+        choices = ", ".join(node_api.CACHE_POLICIES)
+        problems.add(here + ("cache",), f"{name}: cache: must be one of {choices}, got {cache!r}")
+        cache = spec.cache
+    parts.nodes[name] = GraphNode(name, spec, params, {}, problems.where(*here), cache)
 
 
 def _wire(parts: _Parts, problems: _Problems) -> nx.DiGraph:

@@ -52,6 +52,10 @@ from typing import Annotated, Any, get_args, get_origin
 from . import codec
 from .types import frames_of, per_frame_element, type_name
 
+CACHE_POLICIES = ("persist", "recompute")
+"""How a node's results are kept: ``persist`` (values in the cache folder) or
+``recompute`` (only manifests: values dropped at the end of a run, recomputed on demand)."""
+
 REQUIRED = inspect.Parameter.empty
 """Default of a parameter that the graph must set."""
 
@@ -116,6 +120,7 @@ class NodeSpec:
     params: dict[str, Param]
     setup: Callable[..., Any] | None = None
     sink: bool = False
+    cache: str = "persist"  # or "recompute": results kept as manifests, values recomputed
     doc: str = ""
     setup_inputs: tuple[str, ...] = ()
     setup_params: tuple[str, ...] = ()
@@ -231,11 +236,19 @@ def node(
     outputs: Mapping[str, Any] | None = None,
     setup: Callable[..., Any] | None = None,
     sink: bool = False,
+    cache: str = "persist",
 ) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """Register ``function`` as node ``name`` (dotted: ``stage.variant``); see module doc."""
+    """Register ``function`` as node ``name`` (dotted: ``stage.variant``); see module doc.
+
+    ``cache="recompute"`` keeps only the node's manifests in the cache folder: its values
+    (or a sink's files) are dropped when the run ends and recomputed when a later run
+    needs them, for outputs cheaper to recompute than to store (``CACHE_POLICIES``).
+    """
+    if cache not in CACHE_POLICIES:
+        raise NodeDefinitionError(f"{name}: cache must be one of {CACHE_POLICIES}, not {cache!r}")
 
     def register(function: Callable[..., Any]) -> Callable[..., Any]:
-        spec = _build_spec(name, version, function, outputs, setup, sink)
+        spec = _build_spec(name, version, function, outputs, setup, sink, cache)
         previous = _REGISTRY.get(name)
         if previous is not None and previous.function.__qualname__ != function.__qualname__:
             raise NodeDefinitionError(f"node {name!r} is registered twice")
@@ -296,6 +309,7 @@ def _build_spec(
     outputs: Mapping[str, Any] | None,
     setup: Callable[..., Any] | None,
     sink: bool,
+    cache: str = "persist",
 ) -> NodeSpec:
     if "." not in name:
         raise NodeDefinitionError(f"node name {name!r} must be dotted: stage.variant")
@@ -338,6 +352,7 @@ def _build_spec(
         params=params,
         setup=setup,
         sink=sink,
+        cache=cache,
         doc=doc.split("\n\n")[0].replace("\n", " "),
         setup_inputs=setup_inputs,
         setup_params=setup_params,

@@ -43,6 +43,8 @@ class RunResult:
     outputs: dict[str, Any]
     store: Store
     _values: dict[tuple[str, str], Value] = field(repr=False, default_factory=dict)
+    dropped: set[str] = field(default_factory=set)
+    """Keys of values not kept (``cache: recompute`` nodes): ``value`` cannot read them."""
     files: dict[str, list[str]] = field(default_factory=dict)
     """Sink node -> the files it wrote (their destinations), once the run has written them."""
 
@@ -55,7 +57,13 @@ class RunResult:
             if len(ports) != 1:
                 raise KeyError(f"{node} has several outputs {ports}: name one")
             port = ports[0]
-        value = self._values[(node, port)].get(self.store)
+        held = self._values[(node, port)]
+        if self.dropped and self.dropped & _keys(held):
+            raise KeyError(
+                f"{node}'s values are not kept (cache: recompute): run with keep_all=True, "
+                "or without a cache folder, to read them"
+            )
+        value = held.get(self.store)
         graph_node = self.graph.nodes.get(node)
         if graph_node is not None and graph_node.spec.sink:
             return sink_files.localize(
@@ -111,3 +119,7 @@ def _load(store: Store, key: str) -> Any:
             "process?); run again",
             node="?",
         ) from None
+
+
+def _keys(value: Value) -> set[str]:
+    return set(value.keys.values()) if isinstance(value, FramesValue) else {value.key}

@@ -27,7 +27,8 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any, get_origin
 
@@ -91,6 +92,7 @@ def run(
     progress: bool | None = None,
     adaptive: bool = True,
     write: bool = True,
+    keep_all: bool = False,
 ) -> RunResult:
     """Run a graph; returns its outputs and per-node summary.
 
@@ -110,6 +112,8 @@ def run(
         and setup; False always uses the workers. Results are identical either way.
     write : copy the sinks' files to their destinations once the run has succeeded
         (False: they stay in the cache only; ``RunResult.files`` is then empty)
+    keep_all : keep the values of ``cache: recompute`` nodes in the cache folder too (to
+        read them from the result: ``RunResult.value``)
     """
     if not isinstance(graph, Graph):
         from ebdt.runner.graph import load_graph
@@ -147,6 +151,7 @@ def run(
         progress=sys.stderr.isatty() if progress is None else progress,
         adaptive=adaptive,
         write=write,
+        keep_all=keep_all,
     )
     runner.inputs = inputs
     return runner.run()
@@ -202,6 +207,7 @@ class _Runner:
         progress: bool,
         adaptive: bool = True,
         write: bool = True,
+        keep_all: bool = False,
     ) -> None:
         self.adaptive = adaptive
         self.graph, self.store, self.selection = graph, store, frames
@@ -212,6 +218,10 @@ class _Runner:
         self.sinks: dict[str, dict[str, list[list[Any]]]] = {}  # node -> manifest files
         self.write = write
         self.inputs: list[Path] = []  # the graph's input files: never written over
+        self.pending: dict[str, Callable[[], None]] = {}  # node -> recompute its values
+        self.dropped: set[str] = set()  # value keys of `cache: recompute` nodes
+        self.kept: set[str] = set()  # value keys of the other nodes
+        self.keep_all = keep_all
         self._dask_started = False
         self._stack: contextlib.ExitStack[Any] | None = None
 
@@ -244,11 +254,15 @@ class _Runner:
         }
         if self.write:
             result.files = self._write_files()
+        self._drop_recomputable()
+        result.dropped = set() if self.keep_all else self.dropped - self.kept
         return result
 
     def _write_files(self) -> dict[str, list[str]]:
         """Copy every sink's cached files to its destinations, all or nothing (the time
         is added to the sink's seconds)."""
+        for name in [n for n in self.pending if self.graph.nodes[n].spec.sink]:
+            self.pending.pop(name)()  # files not kept (cache: recompute): write them again
         plan: dict[str, list[tuple[Path, str]]] = {}
         for name, files in self.sinks.items():
             graph_node = self.graph.nodes[name]
@@ -354,14 +368,21 @@ class _Runner:
         ingredients = self._ingredients(graph_node, {p: v.digest() for p, v in upstream.items()})
         key = key_of(ingredients)
         previous = self._previous(graph_node.name)
-        manifest, miss_reason = self._result_hit(key)
+        recompute = graph_node.cache == "recompute"
+        manifest, miss_reason = self._result_hit(key, values=not recompute)
         if manifest is not None:
             summary.cached, summary.why = 1, "cached"
+            if recompute and not self._values_present(manifest):
+                self.pending[graph_node.name] = partial(
+                    self._restore_whole, key, graph_node, upstream, summary
+                )
         else:
             summary.why = explain_change(previous, ingredients) or miss_reason
+            self._restore_inputs(graph_node)
             inputs = {p: v.get(self.store) for p, v in upstream.items()}
             manifest = self._compute_whole(key, graph_node, inputs)
             summary.computed = 1
+        (self.dropped if recompute else self.kept).update(_value_keys(manifest))
         if spec.sink:
             self.sinks[graph_node.name] = manifest.get("files", {})
         for port, entry in manifest["ports"].items():
@@ -375,6 +396,59 @@ class _Runner:
                 self.used.add(entry["key"])
         self.used.add(key)
         self._record(graph_node.name, ingredients)
+
+    # Recomputing on demand (``cache: recompute``) -------------------------------------
+
+    def _values_present(self, manifest: Mapping[str, Any]) -> bool:
+        return all(self.store.contains(k) for k in _value_keys(manifest))
+
+    def _restore_inputs(self, graph_node: GraphNode) -> None:
+        """Recompute the dropped values of the nodes ``graph_node`` reads (before it runs)."""
+        for wire in graph_node.inputs.values():
+            restore = self.pending.pop(wire.node, None)
+            if restore is not None:
+                restore()
+
+    def _restore_whole(
+        self,
+        key: str,
+        graph_node: GraphNode,
+        upstream: Mapping[str, Value],
+        summary: NodeSummary,
+    ) -> None:
+        start = time.perf_counter()
+        self._restore_inputs(graph_node)
+        inputs = {p: v.get(self.store) for p, v in upstream.items()}
+        manifest = self._compute_whole(key, graph_node, inputs)
+        if graph_node.spec.sink:
+            self.sinks[graph_node.name] = manifest.get("files", {})
+        summary.computed += 1
+        summary.why = "recomputed: its values are not kept (cache: recompute)"
+        summary.seconds += time.perf_counter() - start
+
+    def _restore_frames(
+        self,
+        graph_node: GraphNode,
+        broadcast: Mapping[str, Value],
+        mapped: Mapping[str, Value],
+        frames: list[int],
+        result_keys: Mapping[int, str],
+        manifests: dict[int, dict[str, Any]],
+        summary: NodeSummary,
+    ) -> None:
+        start = time.perf_counter()
+        self._restore_inputs(graph_node)
+        self._compute_frames(graph_node, broadcast, mapped, frames, result_keys, manifests, summary)
+        summary.why = f"recomputed {len(frames)} frames: values not kept (cache: recompute)"
+        summary.seconds += time.perf_counter() - start
+
+    def _drop_recomputable(self) -> None:
+        """Remove the values of ``cache: recompute`` nodes (their manifests stay), except
+        those a kept node's result shares."""
+        if not isinstance(self.store, Cache) or self.keep_all:
+            return
+        for key in self.dropped - self.kept:
+            self.store.discard(key)
 
     def _compute_whole(
         self, key: str, graph_node: GraphNode, inputs: Mapping[str, Any]
@@ -413,14 +487,19 @@ class _Runner:
                     node=graph_node.name,
                 ) from None
 
-    def _result_hit(self, key: str) -> tuple[dict[str, Any] | None, str]:
-        """The manifest of a cached result, if it and every value it names are intact."""
+    def _result_hit(
+        self, key: str, *, values: bool = True
+    ) -> tuple[dict[str, Any] | None, str]:
+        """The manifest of a cached result, if it and every value it names are intact
+        (``values=False``: the manifest alone, for nodes whose values are recomputed)."""
         if not self.store.contains(key):
             return None, "no entry"
         try:
             manifest = self.store.load(key)
         except CacheMissError:
             return None, "entry corrupted"
+        if not values:
+            return manifest, ""
         for entry in manifest["ports"].values():
             keys = entry["keys"].values() if entry["kind"] == "frames" else [entry["key"]]
             if not all(self.store.contains(k) for k in keys):
@@ -493,11 +572,13 @@ class _Runner:
             per_port = {p: v.keys[frame] for p, v in mapped.items()}  # type: ignore[union-attr]
             result_keys[frame] = sub_key(base_key, "frame", frame, sorted(per_port.items()))
         manifests: dict[int, dict[str, Any]] = {}
+        recompute = graph_node.cache == "recompute"
         for frame in frames:
-            manifest, _ = self._result_hit(result_keys[frame])
+            manifest, _ = self._result_hit(result_keys[frame], values=not recompute)
             if manifest is not None:
                 manifests[frame] = manifest
         todo = [f for f in frames if f not in manifests]
+        dropped = [f for f in manifests if recompute and not self._values_present(manifests[f])]
         summary.cached = len(frames) - len(todo)
         record = dict(ingredients)
         record["mapped"] = {p: v.digest() for p, v in mapped.items()}
@@ -508,15 +589,29 @@ class _Runner:
             if summary.cached:
                 why += f" ({summary.cached} of {len(frames)} frames cached)"
             summary.why = why
+            self._restore_inputs(graph_node)
             self._compute_frames(
                 graph_node, broadcast, mapped, todo, result_keys, manifests, summary
+            )
+        if dropped:
+            self.pending[name] = partial(
+                self._restore_frames,
+                graph_node,
+                broadcast,
+                mapped,
+                dropped,
+                result_keys,
+                manifests,
+                summary,
             )
         for port in spec.outputs:
             self.values[(name, port)] = FramesValue(
                 {f: manifests[f]["ports"][port]["key"] for f in frames}
             )
         self.used.update(result_keys.values())
-        self.used.update(e["key"] for m in manifests.values() for e in m["ports"].values())
+        produced = {e["key"] for m in manifests.values() for e in m["ports"].values()}
+        self.used.update(produced)
+        (self.dropped if recompute else self.kept).update(produced)
         self._record(name, record)
 
     def _ref(self, key: str) -> Any:
@@ -679,6 +774,16 @@ class _Runner:
         if frame is not None and not loading:
             lines.append("  frames finished before it are cached: a rerun resumes from there")
         return "\n".join(lines)
+
+
+def _value_keys(manifest: Mapping[str, Any]) -> set[str]:
+    """The content keys a result's manifest names: its values and its files."""
+    keys: set[str] = set()
+    for entry in manifest["ports"].values():
+        keys.update(entry["keys"].values() if entry["kind"] == "frames" else [entry["key"]])
+    for entries in manifest.get("files", {}).values():
+        keys.update(str(entry[1]) for entry in entries)
+    return keys
 
 
 def _as_frames(value: Any, what: str) -> Frames[Any]:

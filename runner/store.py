@@ -182,6 +182,10 @@ class Cache:
             raise CacheMissError(key)
         return payload
 
+    def discard(self, key: str) -> None:
+        """Remove the entry of ``key`` (if there is one)."""
+        self._discard(self.path(key))
+
     def _discard(self, path: Path) -> None:
         with contextlib.suppress(OSError):
             path.unlink()

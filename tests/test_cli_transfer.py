@@ -304,8 +304,10 @@ def test_swapping_blend_recomputes_blend_and_descendants_only(data, tmp_path):
     first = run("first")
     assert all(s["computed"] > 0 for s in first.values())
     second = run("second", "--set", "blend.node=blend.linear")
-    # graphs/ebdt.yaml: reconstruct reads blend, write reads reconstruct; nothing else does.
-    assert {n for n, s in second.items() if s["computed"] > 0} == {"blend", "reconstruct", "write"}
+    # graphs/ebdt.yaml: reconstruct reads blend, write reads reconstruct; nothing else does,
+    # but the examples, which are not kept (cache: recompute), are read again for blend.
+    recomputed = {n for n, s in second.items() if s["computed"] > 0}
+    assert recomputed == {"blend", "reconstruct", "write", "load_examples"}
     assert set(second) == set(first)
     # Same names, other bytes: the explicit files are hashed by content.
     number = max(examples)
