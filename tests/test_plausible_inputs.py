@@ -50,6 +50,8 @@ def test_frames_must_have_the_reference_faces(tmp_path):
     quads.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
     fan = np.array([[0, 1, 2], [0, 2, 3]])
     assert np.allclose(io.read_frames(str(quads), faces=fan)[0][2], [1, 1, 0])
+    reference = io.read_mesh(quads)  # trimesh splits the quad its own way: still the same
+    assert np.allclose(io.read_frames(str(quads), faces=reference.faces)[0][2], [1, 1, 0])
     with pytest.raises(MeshError, match="has 2 triangles"):
         io.read_frames(str(quads), faces=fan[:1])[0]
 

@@ -253,7 +253,11 @@ def read_obj_faces(path: PathLike) -> np.ndarray:
 
 def check_faces(path: PathLike, faces: np.ndarray, reference: np.ndarray, what: str) -> None:
     """``MeshError`` naming ``path`` and the first face that differs from ``reference``'s
-    (a file with no faces carries no connectivity to check)."""
+    (a file with no faces carries no connectivity to check).
+
+    Triangles are compared as oriented triangles whatever vertex they start from, so a
+    polygon split as (0 1 2)(0 2 3) matches the same polygon split as (0 1 2)(2 3 0).
+    """
     if len(faces) == 0:
         return
     if faces.shape != reference.shape:
@@ -261,13 +265,21 @@ def check_faces(path: PathLike, faces: np.ndarray, reference: np.ndarray, what: 
             f"{path} has {len(faces)} triangles, but {what} has {len(reference)}: "
             "frames must have the reference's faces"
         )
-    differ = np.flatnonzero((faces != reference).any(axis=1))
+    mine, theirs = _rotated_to_smallest(faces), _rotated_to_smallest(reference)
+    differ = np.flatnonzero((mine != theirs).any(axis=1))
     if differ.size:
         k = int(differ[0])
         raise MeshError(
             f"{path}: face {k} is {faces[k].tolist()}, but {what}'s face {k} is "
             f"{reference[k].tolist()}: frames must have the reference's faces"
         )
+
+
+def _rotated_to_smallest(F: np.ndarray) -> np.ndarray:
+    """Each triangle (F, 3) cycled so that its smallest index comes first (same orientation)."""
+    shift = np.argmin(F, axis=1)
+    columns = (shift[:, None] + np.arange(3)) % 3
+    return np.take_along_axis(F, columns, axis=1)
 
 
 def read_vertices(path: PathLike) -> np.ndarray:
