@@ -487,9 +487,7 @@ class _Runner:
                     node=graph_node.name,
                 ) from None
 
-    def _result_hit(
-        self, key: str, *, values: bool = True
-    ) -> tuple[dict[str, Any] | None, str]:
+    def _result_hit(self, key: str, *, values: bool = True) -> tuple[dict[str, Any] | None, str]:
         """The manifest of a cached result, if it and every value it names are intact
         (``values=False``: the manifest alone, for nodes whose values are recomputed)."""
         if not self.store.contains(key):
