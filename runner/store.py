@@ -106,6 +106,10 @@ class Cache:
         """
         if self.is_cache():
             return
+        if self.folder.is_dir() and any(self.folder.iterdir()):
+            time.sleep(0.5)  # another run may be making this folder a cache right now
+            if self.is_cache():
+                return
         if self.folder.exists() and (not self.folder.is_dir() or any(self.folder.iterdir())):
             if any(self.folder.glob("[0-9a-f][0-9a-f]/*.joblib")):
                 raise NotACacheError(
