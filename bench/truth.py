@@ -48,6 +48,7 @@ The last line stays ``ebdt/dt=R`` (the classic cases), preceded by
     python bench/truth.py --seeds 0 3 --twist opposite --frames 16
     python bench/truth.py --markdown              # also the README tables
     python bench/truth.py --no-classic --broad-seeds 0 1   # the broad benchmark only
+    python bench/truth.py --set blend.params.smooth=0.03   # any graph override, every run
 
 Nothing is tuned per seed: every parameter is the graph's default.
 """
@@ -67,6 +68,7 @@ from sklearn.metrics import adjusted_rand_score
 from ebdt.nodes.blend import corrections
 from ebdt.nodes.geometry import polar
 from ebdt.runner import Graph, load_graph, run
+from ebdt.runner import node as node_api
 
 GRAPH = "demo"
 """The graph measured (graphs/demo.yaml: the creature through the example-based method)."""
@@ -167,6 +169,12 @@ def _variant_overrides(graph: Graph, method: Method) -> list[str]:
     sets += [f"{name}.inputs.{port}={wire}" for port, wire in blend.inputs.items()]
     if method.side is not None:
         sets.append(f"{name}.params.side={method.side}")
+        # the graph's other blend parameters (smooth): the gradient blends differ only in
+        # their blend law; pyun stays Pyun et al.'s (per patch)
+        accepted = node_api.registry()[str(method.variant)].params
+        for key, value in blend.params.items():
+            if key != "side" and key in accepted:
+                sets.append(f"{name}.params.{key}={value}")
     result = name
     if method.reconstructs:
         result = f"reconstruct_{method.slug}"
@@ -238,6 +246,7 @@ def measure(
     resolution: int | None = None,
     backend: str = "loky",
     jobs: int | None = None,
+    overrides: tuple[str, ...] = (),
 ) -> Measured:
     """Run every method on one creature through the demo graph and measure it.
 
@@ -246,13 +255,14 @@ def measure(
     seed, twist : the creature's ``seed`` and ``twist`` parameters
     frames, resolution : creature parameters; None keeps the graph's
     backend, jobs : ``ebdt.runner.run`` options
+    overrides : extra ``--set`` strings for the graph (``--set`` on the command line)
 
     Returns
     -------
     Measured
     """
     start = time.perf_counter()
-    case = [f"creature.params.seed={seed}", f"creature.params.twist={twist}"]
+    case = [f"creature.params.seed={seed}", f"creature.params.twist={twist}", *overrides]
     if frames is not None:
         case.append(f"creature.params.frames={frames}")
     if resolution is not None:
@@ -465,13 +475,16 @@ def _clone(graph: Graph, names: list[str], suffix: str, rewire: dict[str, str]) 
     return sets
 
 
-def measure_broad(seed: int, *, backend: str = "loky", jobs: int | None = None) -> Broad:
+def measure_broad(
+    seed: int, *, backend: str = "loky", jobs: int | None = None, overrides: tuple[str, ...] = ()
+) -> Broad:
     """The broad benchmark on one seed (see the module text).
 
     One graph run: graphs/demo.yaml with the creature's ``variety`` on, plus a copy of
     the pose pipeline (features, weights, blend, reconstruct, evaluate) per other
     feature variant, and one whose examples are the truth at ``examples.suggest``'s
-    frames (``examples.select`` of ``creature.truth``).
+    frames (``examples.select`` of ``creature.truth``). ``overrides``: extra ``--set``
+    strings, applied before the copies are made (so the copies take them too).
     """
     from ebdt.nodes.synthetic.variety import variety
 
@@ -481,6 +494,7 @@ def measure_broad(seed: int, *, backend: str = "loky", jobs: int | None = None) 
         f"creature.params.seed={seed}",
         "creature.params.variety=true",
         f"creature.params.frames={frames}",
+        *overrides,
     ]
     plain = load_graph(GRAPH, case)
     default = plain.nodes["features"].variant
@@ -589,6 +603,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--markdown", action="store_true", help="also print the README table")
     parser.add_argument("--no-classic", action="store_true", help="the broad benchmark only")
     parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="NODE.params.NAME=VALUE",
+        help="graph override for every run, as ebdt run --set (repeatable), e.g. "
+        "blend.params.smooth=0.03 or weights.params.beta_auto=loo",
+    )
+    parser.add_argument(
         "--broad-seeds", type=int, nargs="*", default=list(TUNING_SEEDS), help="tuning seeds"
     )
     parser.add_argument(
@@ -606,6 +629,7 @@ def main(argv: list[str] | None = None) -> int:
                 resolution=args.resolution,
                 backend=args.backend,
                 jobs=args.jobs,
+                overrides=tuple(args.overrides),
             )
             results.append(m)
             print(table(m), flush=True)
@@ -621,7 +645,9 @@ def main(argv: list[str] | None = None) -> int:
     broad: dict[str, list[Broad]] = {}
     for label, seeds in (("tuning", args.broad_seeds), ("held-out", args.held_out_seeds)):
         for seed in seeds:
-            b = measure_broad(seed, backend=args.backend, jobs=args.jobs)
+            b = measure_broad(
+                seed, backend=args.backend, jobs=args.jobs, overrides=tuple(args.overrides)
+            )
             broad.setdefault(label, []).append(b)
             print(f"broad {label} seed {seed}: {b.seconds:.1f} s", file=sys.stderr, flush=True)
         if broad.get(label):

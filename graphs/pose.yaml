@@ -4,7 +4,9 @@
 # (parameterize.relative_rotations: each neighbour's rotation relative to the patch, plus
 # 0.3 x the patch's own), which generalize better than the paper's absolute rotations
 # (bench/truth.py's held-out seeds); --set features.node=parameterize.patch_rotations
-# gives the paper's.
+# gives the paper's. The RBF width beta of each patch is the one whose weights best
+# reproduce every frame's own features from the key frames' (beta_rule: frames; spread, the
+# seed's automatic beta, and loo, leave one key out, measured worse).
 include: base.yaml
 nodes:
   load_examples:
@@ -19,4 +21,5 @@ nodes:
     inputs: {target: load_target, segmentation: segmentation, transferred: transfer}
   weights:
     node: weights.rbf
-    inputs: {features: features, examples: load_examples}
+    params: {beta_rule: frames}        # per-patch beta that best reproduces every frame's
+    inputs: {features: features, examples: load_examples}  # features (bench/truth.py)

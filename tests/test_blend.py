@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+
 import networkx as nx
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 from ebdt.nodes import blend
-from ebdt.nodes.geometry import gradients, polar
+from ebdt.nodes.blend.corrections import face_weights, patch_coefficients
+from ebdt.nodes.geometry import face_adjacency, gradients, polar
 from ebdt.nodes.types import Mesh, Segmentation
 from ebdt.runner.types import Frames
 
@@ -18,12 +22,13 @@ def rotation_z(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
-def limb() -> Mesh:
-    """A closed box 2 × 0.4 × 0.4 along x, each side split in 4 × 4 squares."""
+def limb(subdivisions: int = 2) -> Mesh:
+    """A closed box 2 × 0.4 × 0.4 along x, each side split in 2^s × 2^s squares."""
     import trimesh
 
     box = trimesh.creation.box(extents=[2.0, 0.4, 0.4])
-    box = box.subdivide().subdivide()
+    for _ in range(subdivisions):
+        box = box.subdivide()
     return Mesh(box.vertices, box.faces, "limb")
 
 
@@ -231,3 +236,94 @@ def test_creature_example_based_beats_plain_transfer_and_displacement():
     )
     assert ebdt <= 0.6 * dt
     assert ebdt < pyun
+
+
+# -- smooth per-face weights (``smooth``: blended across patch boundaries) --------------
+
+
+def two_patches(mesh: Mesh) -> Segmentation:
+    """The limb split at x = 0: patch 0 for x < 0, patch 1 for x > 0."""
+    centroids = mesh.vertices[mesh.faces].mean(axis=1)
+    graph = nx.Graph()
+    graph.add_edge(0, 1)
+    return Segmentation((centroids[:, 0] > 0).astype(int), graph)
+
+
+def test_smooth_coefficients_keep_each_patch_deep_inside_and_share_the_boundary():
+    mesh = limb(4)  # squares 0.125 long along x
+    patches = two_patches(mesh)
+    labels = patches.labels
+    width = 0.2  # r = 0.2 × diagonal ≈ 0.42 (vertex units)
+    radius = width * np.linalg.norm(np.ptp(mesh.vertices, axis=0))
+    C = patch_coefficients(mesh.vertices, mesh.faces, labels, width).toarray()
+    assert C.shape == (len(mesh.faces), 2) and (C >= 0).all()
+    np.testing.assert_allclose(C.sum(axis=1), 1.0, atol=1e-15)
+    # farther than r (along x, a lower bound of the path) from the other patch: its own only
+    x = mesh.vertices[mesh.faces].mean(axis=1)[:, 0]
+    deep = np.abs(x) > radius
+    assert deep.sum() > len(x) / 3
+    np.testing.assert_array_equal(C[deep], np.eye(2)[labels[deep]])
+    W = np.array([[0.7, 0.1], [0.0, 0.4]])  # per-patch weights (P = 2, K = 2)
+    w = face_weights(W, labels, patch_coefficients(mesh.vertices, mesh.faces, labels, width))
+    np.testing.assert_array_equal(w[deep], W[labels[deep]])  # the per-patch weights, exactly
+    # at the boundary the two patches weigh about equally, and nothing jumps from face to face
+    edge = np.abs(x) < 0.1
+    assert np.allclose(C[edge, 0], 0.5, atol=0.1)
+    adjacency = face_adjacency(mesh.faces)
+    jump = np.abs(w[adjacency[:, 0]] - w[adjacency[:, 1]]).max()
+    assert jump < 0.25 * np.abs(W[0] - W[1]).max()
+    # smooth 0: every face its patch's weights (today's blend)
+    np.testing.assert_array_equal(
+        patch_coefficients(mesh.vertices, mesh.faces, labels, 0.0).toarray(),
+        np.eye(2)[labels],
+    )
+    np.testing.assert_array_equal(face_weights(W, labels), W[labels])
+
+
+@pytest.mark.parametrize(
+    "prepare,run",
+    [(blend.prepare_polar_exp, blend.polar_exp), (blend.prepare_linear, blend.linear)],
+)
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_smooth_weights_are_cardinal_at_the_key_frames(prepare, run, side):
+    mesh = limb()
+    keys, examples = key_setup(mesh)
+    state = prepare(mesh, keys, examples, two_patches(mesh), side=side, smooth=0.2)
+    assert state.coefficients is not None
+    for j, k in enumerate(keys.numbers):
+        w = np.zeros((2, 2))
+        w[:, j] = 1.0  # e_j on every patch
+        e_j = np.eye(2)[[j] * len(mesh.faces)]
+        np.testing.assert_allclose(state.weights(w, k), e_j, rtol=0, atol=1e-15)
+        G = run(state, w, frame=k)
+        np.testing.assert_allclose(G, gradients(mesh.vertices, examples[k], mesh.faces), atol=1e-9)
+
+
+def test_smooth_displacement_reproduces_the_examples():
+    mesh = limb()
+    keys, examples = key_setup(mesh)
+    state = blend.prepare_displacement(mesh, keys, examples, two_patches(mesh), smooth=0.2)
+    for j, k in enumerate(keys.numbers):
+        w = np.zeros((2, 2))
+        w[:, j] = 1.0
+        np.testing.assert_allclose(blend.displaced(state, keys[k], w, k), examples[k], atol=1e-12)
+
+
+def test_smooth_blends_pass_the_stage_invariants_on_the_creature():
+    # the creature case of nodes/blend/checks.py (true parts), with a smooth blend
+    from ebdt.nodes.blend import checks
+    from ebdt.runner.node import registry
+
+    for name in ("blend.polar_exp", "blend.linear", "blend.displacement"):
+        spec = registry()[name]
+        assert spec.setup is not None
+        smooth = dataclasses.replace(spec, setup=functools.partial(spec.setup, smooth=0.05))
+        checks.reproduces_the_examples_at_key_frames(smooth)
+        checks.leaves_plain_transfer_alone_without_weights(smooth)
+
+
+def test_smooth_must_be_a_width():
+    mesh = limb()
+    keys, examples = key_setup(mesh)
+    with pytest.raises(blend.BlendError, match="smooth"):
+        blend.prepare_polar_exp(mesh, keys, examples, one_patch(mesh), smooth=-1.0)

@@ -22,7 +22,13 @@ from typing import Annotated, Literal, TypeGuard
 import numpy as np
 import scipy.sparse as sp
 
-from ebdt.nodes.geometry import gradients, inverse_frames, require_vertices
+from ebdt.nodes.geometry import (
+    bbox_diagonal,
+    face_adjacency,
+    gradients,
+    inverse_frames,
+    require_vertices,
+)
 from ebdt.nodes.parameterize import quaternions
 from ebdt.nodes.transfer.system import stacked_frames
 from ebdt.nodes.types import Mesh, Segmentation, Vertices
@@ -33,6 +39,18 @@ SIDES = ("right", "left")
 
 SideParam = Annotated[Side, "correction frame: right (rest frame) or left (the paper, world)"]
 """The ``side`` parameter of the gradient blends."""
+
+SmoothParam = Annotated[
+    float,
+    "width of the weights' blend across patch boundaries, fraction of the target's "
+    "bounding-box diagonal; 0 = constant per patch",
+]
+"""The ``smooth`` parameter of every blend (``patch_coefficients``), default 0.
+
+Measured (bench/truth.py, ebdt/dt worst / mean): on the broad benchmark's tuning seeds
+0.08 gives 0.401 / 0.308 against 0.404 / 0.311 per patch, on its held-out seeds
+0.325 / 0.277 against 0.326 / 0.278; on the classic creature it costs (worst 0.260
+against 0.233), so per patch stays the default."""
 
 SMALL_ANGLE = 1e-6
 """Below this rotation angle (radians) log/exp use their Taylor series."""
@@ -146,9 +164,83 @@ def corrections(
     return out
 
 
-def face_weights(weights: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """Weights of each face: those of its patch, (F, K)."""
-    return np.take(weights, labels, axis=0)  # = weights[labels], several times faster
+def face_weights(
+    weights: np.ndarray, labels: np.ndarray, coefficients: sp.csr_matrix | None = None
+) -> np.ndarray:
+    """Weights of each face, (F, K): w_f = Σ_p c_fp w_p, or its patch's (no coefficients).
+
+    Parameters
+    ----------
+    weights : (P, K) float64, per-patch weights
+    labels : (F,) int64, patch of each face
+    coefficients : (F, P) sparse, rows summing to 1 (``patch_coefficients``), or None
+    """
+    if coefficients is None:
+        return np.take(weights, labels, axis=0)  # = weights[labels], several times faster
+    return np.asarray(coefficients @ weights)  # one sparse product, a few entries a row
+
+
+def smooth_falloff(x: np.ndarray) -> np.ndarray:
+    """1 − (3x² − 2x³) on [0, 1] (1 at 0, 0 at 1, flat at both ends), 0 beyond 1."""
+    x = np.clip(x, 0.0, 1.0)
+    return 1.0 - x * x * (3.0 - 2.0 * x)
+
+
+def patch_coefficients(
+    V: np.ndarray, F: np.ndarray, labels: np.ndarray, width: float
+) -> sp.csr_matrix:
+    """Per-face coefficients of the patches, blending smoothly across patch boundaries.
+
+    Like diffused skinning weights: c_fp ∝ h(d_p(f) / r), d_p(f) the shortest path from
+    face f to patch p over the face adjacency graph (centroid to centroid, 0 on p
+    itself), r = ``width`` × the bounding-box diagonal and h = ``smooth_falloff``; each
+    row is divided by its sum. A face farther than r from every other patch keeps
+    exactly its own patch (c = e_label); on a boundary its two patches weigh about
+    equally, so a frame's per-face weights w_f = Σ_p c_fp w_p change over a band about
+    2r wide instead of jumping. At a key frame every patch weighs e_j and rows sum to 1,
+    so w_f = e_j: the blend still reproduces the examples.
+
+    Parameters
+    ----------
+    V : (V, 3) float64, target reference
+    F : (F, 3) int64
+    labels : (F,) int64, patch of each face, 0 … P−1
+    width : r as a fraction of the bounding-box diagonal; ≤ 0: c_fp = [labels_f = p]
+
+    Returns
+    -------
+    (F, P) sparse csr float64, rows summing to 1.
+    """
+    from scipy.sparse.csgraph import dijkstra  # imported on use: keeps the CLI start fast
+
+    labels = np.asarray(labels, dtype=np.int64)
+    count, P = len(labels), int(labels.max()) + 1
+    rows, cols, values = [np.arange(count)], [labels], [np.ones(count)]
+    radius = float(width) * bbox_diagonal(V)
+    if radius > 0.0:
+        pairs = face_adjacency(F)
+        centroids = np.asarray(V)[np.asarray(F)].mean(axis=1)
+        length = np.linalg.norm(centroids[pairs[:, 0]] - centroids[pairs[:, 1]], axis=1)
+        graph = sp.csr_matrix(
+            (np.maximum(length, 1e-12 * radius), (pairs[:, 0], pairs[:, 1])), shape=(count, count)
+        )
+        for p in range(P):  # patches (few): one bounded multi-source search each
+            d = dijkstra(
+                graph,
+                directed=False,
+                indices=np.flatnonzero(labels == p),
+                min_only=True,
+                limit=radius,
+            )
+            near = np.flatnonzero((d < radius) & (labels != p))
+            rows.append(near)
+            cols.append(np.full(len(near), p))
+            values.append(smooth_falloff(d[near] / radius))
+    C = sp.csr_matrix(
+        (np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))), shape=(count, P)
+    )
+    total = np.asarray(C.sum(axis=1)).ravel()  # ≥ 1: every face has its own patch at 1
+    return sp.csr_matrix(sp.diags(1.0 / total) @ C)
 
 
 def blend_linear(M: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -219,6 +311,8 @@ class KeyCorrections:
     log_rotations, S : polar factors of the corrections (polar_exp only)
     displacement : (K, V, 3) E_j − T_j (displacement only)
     vertex_patch : (V, P) sparse, row-normalized face-patch incidence (displacement only)
+    coefficients : (F, P) sparse per-face patch coefficients (``patch_coefficients``,
+        ``smooth`` > 0), or None: each face takes its patch's weights
     reference_inverse : (F, 3, 3) V_f(T_ref)^−1, computed once (not a constructor argument)
     """
 
@@ -233,6 +327,7 @@ class KeyCorrections:
     S: np.ndarray | None = None
     displacement: np.ndarray | None = None
     vertex_patch: sp.csr_matrix | None = None
+    coefficients: sp.csr_matrix | None = None
     reference_inverse: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -249,7 +344,10 @@ class KeyCorrections:
         )
 
     def weights(self, weights: np.ndarray, number: int) -> np.ndarray:
-        """Frame ``number``'s per-patch weights (P, K) checked, as per-face weights (F, K)."""
+        """Frame ``number``'s per-patch weights (P, K) checked, as per-face weights (F, K).
+
+        w_f = Σ_p c_fp w_p with the ``coefficients`` (smooth), else the weights of f's patch.
+        """
         w = np.asarray(weights, dtype=np.float64)
         P = int(self.labels.max()) + 1
         if w.shape != (P, len(self.keys)):
@@ -257,7 +355,7 @@ class KeyCorrections:
                 f"weights of frame {number}: expected ({P}, {len(self.keys)}) "
                 f"(patches, key frames {self.keys}), got {w.shape}"
             )
-        return face_weights(w, self.labels)
+        return face_weights(w, self.labels, self.coefficients)
 
     def gradients(self, V: np.ndarray) -> np.ndarray:
         """Q_i = Q(T_ref → V) of a frame's vertices V (V, 3), (F, 3, 3) (seed Eq. 1)."""
@@ -291,10 +389,13 @@ def is_side(side: str) -> TypeGuard[Side]:
     return side in SIDES
 
 
-def check_inputs(target: Mesh, segmentation: Segmentation, side: str) -> Side:
-    """``side``, checked: ``BlendError`` unless it is known and the labels cover the faces."""
+def check_inputs(target: Mesh, segmentation: Segmentation, side: str, smooth: float = 0.0) -> Side:
+    """``side``, checked: ``BlendError`` unless it is known, ``smooth`` is finite and ≥ 0
+    and the labels cover the faces."""
     if not is_side(side):
         raise BlendError(f"side must be one of {SIDES}, got {side!r}")
+    if not (np.isfinite(smooth) and smooth >= 0.0):
+        raise BlendError(f"smooth must be a finite width >= 0, got {smooth!r}")
     if len(segmentation.labels) != len(target.faces):
         raise BlendError(
             f"segmentation has {len(segmentation.labels)} labels but "
@@ -309,12 +410,31 @@ def key_corrections(
     examples: Frames[Vertices],
     segmentation: Segmentation,
     side: str,
+    smooth: float = 0.0,
 ) -> tuple[KeyCorrections, np.ndarray]:
-    """The state shared by the gradient blends and the corrections M (K, F, 3, 3)."""
-    checked = check_inputs(target, segmentation, side)
+    """The state shared by the gradient blends and the corrections M (K, F, 3, 3).
+
+    ``smooth`` > 0 sets the state's per-face ``coefficients`` (``patch_coefficients``).
+    """
+    checked = check_inputs(target, segmentation, side, smooth)
     keys, T, E = key_models(target, transferred, examples)
     M = corrections(target.vertices, T, E, target.faces, checked)
     state = KeyCorrections(
-        keys, target.vertices, target.faces, segmentation.labels, checked, transferred
+        keys,
+        target.vertices,
+        target.faces,
+        segmentation.labels,
+        checked,
+        transferred,
+        coefficients=smooth_coefficients(target, segmentation, smooth),
     )
     return state, M
+
+
+def smooth_coefficients(
+    target: Mesh, segmentation: Segmentation, smooth: float
+) -> sp.csr_matrix | None:
+    """``patch_coefficients`` of the target for ``smooth`` > 0, None for 0 (per patch)."""
+    if smooth <= 0.0:
+        return None
+    return patch_coefficients(target.vertices, target.faces, segmentation.labels, smooth)

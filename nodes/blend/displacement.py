@@ -16,7 +16,13 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ebdt.nodes.blend.corrections import KeyCorrections, check_inputs, key_models
+from ebdt.nodes.blend.corrections import (
+    KeyCorrections,
+    SmoothParam,
+    check_inputs,
+    key_models,
+    smooth_coefficients,
+)
 from ebdt.nodes.geometry import vertex_faces
 from ebdt.nodes.types import Gradients, Mesh, Segmentation, Vertices, Weights
 from ebdt.runner.node import node
@@ -28,18 +34,25 @@ def prepare_displacement(
     transferred: Frames[Vertices],
     examples: Frames[Vertices],
     segmentation: Segmentation,
+    *,
+    smooth: SmoothParam = 0.0,
 ) -> KeyCorrections:
     """Setup of ``blend.displacement``: displacements E_j − T_j and vertex-patch weights.
 
-    Ports as in ``blend.polar_exp``'s setup; no ``side`` (offsets are world vectors).
+    Ports and ``smooth`` as in ``blend.polar_exp``'s setup; no ``side`` (offsets are world
+    vectors). With ``smooth`` > 0 a vertex takes the mean of its faces' smooth per-face
+    coefficients (``corrections.patch_coefficients``) instead of their patches'.
     """
-    check_inputs(target, segmentation, "right")
+    check_inputs(target, segmentation, "right", smooth)
     keys, T, E = key_models(target, transferred, examples)
     labels = segmentation.labels
-    P = segmentation.count
-    face_patch = sp.csr_matrix(
-        (np.ones(len(labels)), (np.arange(len(labels)), labels)), shape=(len(labels), P)
-    )
+    P = int(labels.max()) + 1
+    coefficients = smooth_coefficients(target, segmentation, smooth)
+    face_patch = coefficients
+    if face_patch is None:
+        face_patch = sp.csr_matrix(
+            (np.ones(len(labels)), (np.arange(len(labels)), labels)), shape=(len(labels), P)
+        )
     incidence = vertex_faces(target.faces, len(target.vertices)) @ face_patch  # (V, P)
     row = np.asarray(incidence.sum(axis=1)).ravel()
     vertex_patch = sp.csr_matrix(sp.diags(1.0 / np.maximum(row, 1.0)) @ incidence)
@@ -52,6 +65,7 @@ def prepare_displacement(
         transferred,
         displacement=E - T,
         vertex_patch=vertex_patch,
+        coefficients=coefficients,
     )
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from ebdt.nodes.blend.corrections import (
     KeyCorrections,
     SideParam,
+    SmoothParam,
     apply,
     blend_linear,
     key_corrections,
@@ -30,12 +31,13 @@ def prepare_linear(
     segmentation: Segmentation,
     *,
     side: SideParam = "right",
+    smooth: SmoothParam = 0.0,
 ) -> KeyCorrections:
     """Setup of ``blend.linear``: the per-key, per-face corrections (K, F, 3, 3).
 
-    Ports as in ``blend.polar_exp``'s setup (``prepare_polar_exp``).
+    Ports and parameters as in ``blend.polar_exp``'s setup (``prepare_polar_exp``).
     """
-    state, M = key_corrections(target, transferred, examples, segmentation, side)
+    state, M = key_corrections(target, transferred, examples, segmentation, side, smooth)
     return dataclasses.replace(state, M=M)
 
 

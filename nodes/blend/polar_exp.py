@@ -2,8 +2,9 @@
 
 Each key correction is split once into M = R S (polar, Eq. 7); a frame's blended
 correction is exp(Σ w log R) · (Σ w S + (1 − Σ w) I) (Eq. 8) with the weights of the
-face's patch, so rotations blend as rotations (no shrinking where the corrections differ
-by large angles, unlike ``blend.linear``).
+face's patch (with ``smooth`` > 0: per-face weights blended across patch boundaries),
+so rotations blend as rotations (no shrinking where the corrections differ by large
+angles, unlike ``blend.linear``).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 from ebdt.nodes.blend.corrections import (
     KeyCorrections,
     SideParam,
+    SmoothParam,
     apply,
     blend_polar_exp,
     key_corrections,
@@ -33,6 +35,7 @@ def prepare_polar_exp(
     segmentation: Segmentation,
     *,
     side: SideParam = "right",
+    smooth: SmoothParam = 0.0,
 ) -> KeyCorrections:
     """Setup of ``blend.polar_exp``: corrections, polar-decomposed once (seed Eq. 7).
 
@@ -44,8 +47,11 @@ def prepare_polar_exp(
     examples : Frames[Vertices], the examples E_j (V, 3) at the key frames
     segmentation : Segmentation of the target's faces
     side : "right" (rest frame, default) or "left" (world, the paper literally)
+    smooth : width of the weights' blend across patch boundaries, a fraction of the
+        target's bounding-box diagonal (``corrections.patch_coefficients``); 0 (default)
+        = every face takes its patch's weights (the paper)
     """
-    state, M = key_corrections(target, transferred, examples, segmentation, side)
+    state, M = key_corrections(target, transferred, examples, segmentation, side, smooth)
     R, S = polar(M)  # Eq. 7: M = R S
     return dataclasses.replace(state, log_rotations=rotation_log(R), S=S)
 
