@@ -1,4 +1,4 @@
-"""Benchmark: bounded memory at scale, the example-based pipeline on a long, dense animation.
+"""Benchmark: the example-based pipeline at production sizes, time, memory and cache.
 
 Runs ``graphs/ebdt.yaml`` (transfer -> segmentation -> features -> weights -> blend ->
 reconstruct -> write) through ``ebdt.runner.run`` on files: the synthetic creature
@@ -10,15 +10,24 @@ resident set sizes of the process and its worker processes (sampled with psutil 
 0.1 s), and ``maxrss`` is the largest single process (``getrusage``). Only the graph run
 is timed, not the writing of its input files.
 
-    python bench/scale.py                         # 231k faces, 50 and 500 frames (+ 7k ref)
-    python bench/scale.py --faces 30000 --frames 20 100
-    python bench/scale.py --only long --timeline rss.jsonl   # one run, RSS samples kept
+For every size (14k and 56k faces; 231k with ``--large``) it runs the graph with
+``--jobs 1`` and ``--jobs 2`` and prints the segmentation's seconds, every per-frame
+node's milliseconds per frame (one-time setup included) and their sum (the chain), the
+whole run, peak memory and the cache's bytes per node (against the bytes of the output
+frames' vertices, float64). Then, at the largest size, two runs on worker processes
+(``run(adaptive=False)``, so that both have the same processes), of ``--frames`` and of
+``--long`` frames, check that memory does not grow with the animation (peak at the long
+run <= 1.3 x the short one), and last comes one summary line.
 
-Targets (issue #5 item 5): peak memory at the longest run <= 1.3 x the shortest; ms per
-frame within 1.5x of the small (~10k-face) mesh's figure scaled linearly by faces. The
-default size is the issue's: the creature nearest 200k faces is 231,424 faces (115,714
-vertices); the reference is the standard 7,232-face creature. The whole bench takes 8-12
-minutes on 2 cores (the 500-frame run about 6-8 of them, plus 1.5 to write its inputs).
+    python bench/scale.py                       # 14k, 56k faces x 50 frames, 500-frame check
+    python bench/scale.py --large               # also 231k faces (about 10 more minutes)
+    python bench/scale.py --faces 14000 --frames 20 --long 0    # one size, no memory check
+    python bench/scale.py --faces 231000 --long 500 --timeline rss.jsonl
+
+Targets: memory ratio <= 1.3 (issue #5); segmentation linear in the faces (issue #10
+item 2: <= 4.5x from 14k to 56k faces, <= 3 s at 56k, <= 30 s at 231k); the per-frame chain
+>= 1.6x faster with 2 jobs at >= 56k faces (item 3, printed, not checked here); per-frame
+time linear in the faces (<= 1.5x the smallest size's scaled by faces).
 
 The graph runs with its own defaults (``--set`` changes them). Segmentation's rigid steps
 fit at most ``segmentation.params.rigid_poses`` (24) evenly spaced poses, so their
@@ -47,6 +56,8 @@ from ebdt.nodes import io, synthetic
 # (resolution, split) -> faces: 7232 * 4^(resolution - 2), twice that with "center".
 CONFIGS = [(r, s) for r in range(1, 6) for s in synthetic.SPLITS]
 MEM_TARGET, TIME_TARGET = 1.3, 1.5
+SEGMENT_SCALING, SEGMENT_56K, SEGMENT_231K = 4.5, 3.0, 30.0  # issue #10 item 2
+SIZES, LARGE = [14_000, 56_000], 231_000
 
 
 def faces_of(resolution: int, split: str) -> int:
@@ -81,22 +92,43 @@ def write_inputs(folder: Path, resolution: int, split: str, frames: int) -> dict
 
 def child(args: argparse.Namespace) -> None:
     """One measured run (in its own process); prints one JSON line."""
+    from ebdt.runner.cache import Cache
     from ebdt.runner.scheduler import run
 
     folder = Path(args.work)
     start = time.perf_counter()
-    overrides = write_inputs(folder, args.resolution, args.split, args.count)
+    # the inputs in a folder of their own: the output folder may not lie inside theirs
+    overrides = write_inputs(folder / "inputs", args.resolution, args.split, args.count)
     prepared = time.perf_counter() - start
     sets = [f"{k}={v}" for k, v in overrides.items()] + list(args.set)
     start = time.perf_counter()
     started = time.time()
-    result = run("ebdt", overrides=sets, cache=folder / "cache", out=folder / "out", progress=False)
+    result = run(
+        "ebdt",
+        overrides=sets,
+        cache=folder / "cache",
+        out=folder / "out",
+        progress=False,
+        jobs=args.jobs,
+        adaptive=not args.workers,
+    )
     seconds = time.perf_counter() - start
     written = io.read_pc2(folder / "out" / "frames.pc2")
     if len(written) != args.count:
         raise SystemExit(f"wrote {len(written)} frames, expected {args.count}")
-    nodes = {s.name: round(s.seconds, 2) for s in result.summary.values()}
-    report = {"seconds": seconds, "prepare": prepared, "nodes": nodes, "started": started}
+    nodes = {s.name: round(s.seconds, 3) for s in result.summary.values()}
+    per_frame = [s.name for s in result.summary.values() if s.per_frame]
+    info = Cache(folder / "cache").info()
+    report = {
+        "seconds": seconds,
+        "prepare": prepared,
+        "nodes": nodes,
+        "per_frame": per_frame,
+        "started": started,
+        "cache_bytes": info["bytes"],
+        "cache_nodes": {n: r["bytes"] for n, r in info["nodes"].items()},
+        "frame_bytes": int(written[written.numbers[0]].nbytes) * len(written),
+    }
     print(json.dumps(report), flush=True)
 
 
@@ -104,12 +136,21 @@ def child(args: argparse.Namespace) -> None:
 
 
 def measured(
-    resolution: int, split: str, frames: int, extra: list[str], timeline_file: str | None = None
+    resolution: int,
+    split: str,
+    frames: int,
+    jobs: int,
+    extra: list[str],
+    timeline_file: str | None = None,
+    workers: bool = False,
 ) -> dict[str, Any]:
-    """Run ``child`` in a fresh process; its time and peak memory (with its workers)."""
+    """Run ``child`` in a fresh process; its time and peak memory (with its workers).
+
+    ``workers``: per-frame nodes always on worker processes (``run(adaptive=False)``)."""
     with tempfile.TemporaryDirectory(prefix="ebdt-scale-") as work:
         command = [sys.executable, __file__, "--child", "--work", work]
         command += ["--resolution", str(resolution), "--split", split, "--count", str(frames)]
+        command += ["--jobs", str(jobs)] + (["--workers"] if workers else [])
         for text in extra:
             command += ["--set", text]
         process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
@@ -145,12 +186,16 @@ def measured(
     report["by_node"] = peaks_by_node(report, timeline)
     if timeline_file:
         with open(timeline_file, "a") as handle:
-            handle.write(json.dumps({"frames": frames, "report": report, "rss": timeline}) + "\n")
+            line = {"frames": frames, "jobs": jobs, "report": report, "rss": timeline}
+            handle.write(json.dumps(line) + "\n")
     report["peak_rss_mb"] = peak["total"] / 2**20
     report["largest_mb"] = peak["largest"] / 2**20
     report["processes"] = peak["processes"]
     report["maxrss_mb"] = usage.ru_maxrss / 1024  # kilobytes on Linux
     report["ms_per_frame"] = 1000 * report["seconds"] / frames
+    report["frames"], report["jobs"], report["workers"] = frames, jobs, workers
+    report["faces"] = faces_of(resolution, split)
+    report["chain_ms"] = sum(1000 * report["nodes"][n] / frames for n in report["per_frame"])
     return report
 
 
@@ -169,14 +214,55 @@ def peaks_by_node(report: dict[str, Any], timeline: list[tuple[float, list[int]]
     return " ".join(f"{n} {t / 2**20:.0f}/{m / 2**20:.0f}" for n, (t, m) in peaks.items())
 
 
+def mb(count: float) -> str:
+    """Bytes as MB, one decimal."""
+    return f"{count / 2**20:.1f} MB"
+
+
+def describe(r: dict[str, Any]) -> str:
+    """The lines printed for one run."""
+    frames, nodes = r["frames"], r["nodes"]
+    mode = " (workers)" if r["workers"] else ""
+    per_frame = " ".join(f"{n} {1000 * nodes[n] / frames:.1f}" for n in r["per_frame"])
+    whole = " ".join(f"{n} {v:.2f}" for n, v in nodes.items() if n not in r["per_frame"])
+    cache = " ".join(
+        f"{n} {mb(b)}" for n, b in sorted(r["cache_nodes"].items(), key=lambda item: -item[1])
+    )
+    return (
+        f"  jobs={r['jobs']}{mode} frames={frames}: whole run {r['seconds']:.1f} s "
+        f"({r['ms_per_frame']:.1f} ms/frame), "
+        f"segmentation {nodes.get('segmentation', 0.0):.2f} s, per-frame chain "
+        f"{r['chain_ms']:.1f} ms/frame, peak_rss_mb={r['peak_rss_mb']:.0f} (largest process "
+        f"{r['largest_mb']:.0f} MB of {r['processes']}, maxrss {r['maxrss_mb']:.0f} MB; inputs "
+        f"written in {r['prepare']:.0f} s)\n"
+        f"    ms per frame of the per-frame nodes (setup included): {per_frame}\n"
+        f"    seconds of the whole nodes: {whole}\n"
+        f"    cache {mb(r['cache_bytes'])} = {r['cache_bytes'] / r['frame_bytes']:.1f}x the "
+        f"output frames' vertices ({mb(r['frame_bytes'])}): {cache}\n"
+        f"    peak MB while each node ran, all processes/main: {r['by_node']}"
+    )
+
+
+def verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--faces", type=int, default=200_000, help="about this many faces")
-    parser.add_argument("--frames", type=int, nargs=2, default=[50, 500], metavar=("SHORT", "LONG"))
-    parser.add_argument("--small-faces", type=int, default=10_000, help="the reference mesh")
+    parser.add_argument(
+        "--faces", type=int, nargs="+", default=None, help=f"sizes (default {SIZES})"
+    )
+    parser.add_argument("--large", action="store_true", help=f"add {LARGE} faces (~10 min)")
+    parser.add_argument("--frames", type=int, default=50, help="frames of each size's runs")
+    parser.add_argument(
+        "--long", type=int, default=500, help="frames of the memory check; 0 = no check"
+    )
+    parser.add_argument("--jobs", type=int, nargs="+", default=[1, 2], help="jobs to compare")
+    parser.add_argument(
+        "--workers", action="store_true", help="per-frame nodes always on worker processes"
+    )
     parser.add_argument("--set", action="append", default=[], help="graph override")
     parser.add_argument("--timeline", help="append each run's RSS samples (JSON lines) here")
-    parser.add_argument("--only", choices=["small", "short", "long"], help="one run only")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--work", help=argparse.SUPPRESS)
     parser.add_argument("--resolution", type=int, help=argparse.SUPPRESS)
@@ -184,54 +270,111 @@ def main() -> None:
     parser.add_argument("--count", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
+        args.jobs = args.jobs[0]
         child(args)
         return
-    short, long = args.frames
+    sizes = sorted(set(args.faces or SIZES + ([LARGE] if args.large else [])))
     load = os.getloadavg()[0]
     print(f"# {os.cpu_count()} cores, load average {load:.1f} (other work slows the figures)")
     if args.set:
         print("# overrides: " + " ".join(args.set))
-    runs = {}
-    for label, faces, frames in (
-        ("small", args.small_faces, short),
-        ("short", args.faces, short),
-        ("long", args.faces, long),
-    ):
-        if args.only not in (None, label):
-            continue
+    runs: dict[tuple[int, int], dict[str, Any]] = {}  # (faces, jobs) -> report
+    for faces in sizes:
         resolution, split = nearest_config(faces)
-        r = measured(resolution, split, frames, args.set, args.timeline)
-        r["faces"] = faces_of(resolution, split)
-        runs[label] = r
+        print(f"faces={faces_of(resolution, split)} frames={args.frames}", flush=True)
+        for jobs in args.jobs:
+            r = measured(
+                resolution, split, args.frames, jobs, args.set, args.timeline, args.workers
+            )
+            runs[(faces, jobs)] = r
+            print(describe(r), flush=True)
+        if len(args.jobs) > 1:
+            a, b = runs[(faces, args.jobs[0])], runs[(faces, args.jobs[-1])]
+            seg_a, seg_b = a["nodes"].get("segmentation", 0.0), b["nodes"].get("segmentation", 0.0)
+            print(
+                f"  jobs {args.jobs[-1]} against {args.jobs[0]}: per-frame chain "
+                f"{a['chain_ms'] / b['chain_ms']:.2f}x faster, whole run "
+                f"{a['seconds'] / b['seconds']:.2f}x, segmentation "
+                f"{seg_a / max(seg_b, 1e-9):.2f}x",
+                flush=True,
+            )
+    jobs = args.jobs[-1]
+    first, last = runs[(sizes[0], args.jobs[0])], runs[(sizes[-1], args.jobs[0])]
+    summary = [f"faces={'/'.join(str(runs[(f, jobs)]['faces']) for f in sizes)}"]
+    checks = []
+    segment = [runs[(f, jobs)]["nodes"].get("segmentation", 0.0) for f in sizes]
+    summary.append("segmentation_s=" + "/".join(f"{v:.2f}" for v in segment))
+    for f, value in zip(sizes, segment, strict=True):
+        limit = {56_000: SEGMENT_56K, LARGE: SEGMENT_231K}.get(f)
+        if limit is not None:
+            checks.append(
+                (f"segmentation at {f} faces {value:.2f} s <= {limit:.0f} s", value <= limit)
+            )
+    if 14_000 in sizes and 56_000 in sizes:
+        ratio = segment[sizes.index(56_000)] / segment[sizes.index(14_000)]
+        checks.append(
+            (
+                f"segmentation 56k / 14k faces = {ratio:.2f} <= {SEGMENT_SCALING}",
+                ratio <= SEGMENT_SCALING,
+            )
+        )
+    summary.append(
+        "chain_ms_per_frame="
+        + ",".join("/".join(f"{runs[(f, j)]['chain_ms']:.1f}" for f in sizes) for j in args.jobs)
+        + f" (jobs {','.join(map(str, args.jobs))})"
+    )
+    if len(args.jobs) > 1:
+        speed = [runs[(f, args.jobs[0])]["chain_ms"] / runs[(f, jobs)]["chain_ms"] for f in sizes]
+        summary.append(f"jobs{jobs}_speedup=" + "/".join(f"{v:.2f}" for v in speed))
+    summary.append(
+        "cache_x_frames="
+        + "/".join(
+            f"{runs[(f, jobs)]['cache_bytes'] / runs[(f, jobs)]['frame_bytes']:.1f}" for f in sizes
+        )
+    )
+    if len(sizes) > 1:
+        expected = first["ms_per_frame"] * last["faces"] / first["faces"]
+        time_ratio = last["ms_per_frame"] / expected
+        checks.append(
+            (
+                f"time: {last['ms_per_frame']:.1f} ms/frame at {last['faces']} faces / "
+                f"({first['ms_per_frame']:.1f} ms x {last['faces']}/{first['faces']} faces = "
+                f"{expected:.1f}) = {time_ratio:.2f} <= {TIME_TARGET} (jobs {args.jobs[0]})",
+                time_ratio <= TIME_TARGET,
+            )
+        )
+        summary.append(f"time_ratio={time_ratio:.2f}")
+    if args.long > 0:
+        # both runs on worker processes: the scheduler would run the short one in-process
+        # (workers do not pay for few frames) and the peaks would not compare
+        resolution, split = nearest_config(sizes[-1])
         print(
-            f"faces={r['faces']} frames={frames} ms_per_frame={r['ms_per_frame']:.1f} "
-            f"peak_rss_mb={r['peak_rss_mb']:.0f} (largest process {r['largest_mb']:.0f} MB of "
-            f"{r['processes']}, maxrss {r['maxrss_mb']:.0f} MB; inputs written in "
-            f"{r['prepare']:.0f} s)\n  node seconds: "
-            + " ".join(f"{n} {v}" for n, v in r["nodes"].items())
-            + f"\n  peak MB while each node ran, all processes/main: {r['by_node']}",
+            f"faces={faces_of(resolution, split)} frames={args.frames} and {args.long} "
+            f"(memory check, jobs {jobs} on worker processes)",
             flush=True,
         )
-    if args.only:
-        return
-    small, big = runs["small"], runs["long"]
-    mem_ratio = big["peak_rss_mb"] / runs["short"]["peak_rss_mb"]
-    expected = small["ms_per_frame"] * big["faces"] / small["faces"]
-    time_ratio = big["ms_per_frame"] / expected
-    print(
-        f"memory: peak at {long} frames / at {short} frames = {mem_ratio:.2f} "
-        f"(target <= {MEM_TARGET}): {'PASS' if mem_ratio <= MEM_TARGET else 'FAIL'}"
-    )
-    print(
-        f"time: {big['ms_per_frame']:.1f} ms/frame / ({small['ms_per_frame']:.1f} ms x "
-        f"{big['faces']}/{small['faces']} faces = {expected:.1f}) = {time_ratio:.2f} "
-        f"(target <= {TIME_TARGET}): {'PASS' if time_ratio <= TIME_TARGET else 'FAIL'}"
-    )
-    print(
-        f"faces={big['faces']} frames={long} ms_per_frame={big['ms_per_frame']:.1f} "
-        f"peak_rss_mb={big['peak_rss_mb']:.0f} mem_ratio={mem_ratio:.2f} "
-        f"time_ratio={time_ratio:.2f}"
-    )
+        short, long = (
+            measured(resolution, split, n, jobs, args.set, args.timeline, workers=True)
+            for n in (args.frames, args.long)
+        )
+        print(describe(short), flush=True)
+        print(describe(long), flush=True)
+        mem_ratio = long["peak_rss_mb"] / short["peak_rss_mb"]
+        checks.append(
+            (
+                f"memory: peak at {args.long} frames / at {args.frames} frames = {mem_ratio:.2f} "
+                f"<= {MEM_TARGET} ({short['faces']} faces, jobs {jobs})",
+                mem_ratio <= MEM_TARGET,
+            )
+        )
+        summary.append(
+            f"long_ms_per_frame={long['ms_per_frame']:.1f} peak_rss_mb={long['peak_rss_mb']:.0f} "
+            f"mem_ratio={mem_ratio:.2f} long_cache_mb={long['cache_bytes'] / 2**20:.0f}"
+        )
+    for text, ok in checks:
+        print(f"{verdict(ok)}: {text}")
+    summary.append(f"checks={sum(ok for _, ok in checks)}/{len(checks)}")
+    print(" ".join(summary))
 
 
 if __name__ == "__main__":

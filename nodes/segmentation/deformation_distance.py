@@ -15,10 +15,12 @@ from collections.abc import Iterable
 from typing import Annotated
 
 import numpy as np
+import scipy.sparse as sp
 
 from ebdt.nodes.geometry import (
     face_adjacency,
-    gradients,
+    frames,
+    inverse_frames,
 )
 from ebdt.nodes.segmentation.patches import (
     automatic_min_faces,
@@ -28,6 +30,7 @@ from ebdt.nodes.segmentation.patches import (
     mask_components,
     merge_small,
     patch_graph,
+    threaded,
 )
 from ebdt.nodes.segmentation.rigid import (
     RIGID_MERGE_RATIO,
@@ -61,7 +64,8 @@ def deformation_distances(
     V_ref : (V, 3) float64
         Target reference vertices.
     poses : iterable of (V, 3) float64
-        Deformed poses (read one at a time; a lazy sequence stays lazy).
+        Deformed poses (read one at a time, in this thread; a lazy sequence stays lazy;
+        the poses' gradients are computed on ``threaded``'s threads).
     F : (F, 3) int64
     pairs : (E, 2) int64
         Adjacent face pairs (``geometry.face_adjacency``).
@@ -71,12 +75,25 @@ def deformation_distances(
     (E,) float64
         Dimensionless (gradients are unit-free); 0 when there is no pose.
     """
-    distance = np.zeros(len(pairs))
-    for V in poses:
-        Q = gradients(V_ref, V, F)  # seed Eq. 1, target reference → pose
-        difference = np.linalg.norm(Q[pairs[:, 0]] - Q[pairs[:, 1]], axis=(1, 2))
-        np.maximum(distance, difference, out=distance)  # max over all poses (Lee et al.)
-    return distance
+    inverse = inverse_frames(V_ref, F, "reference")  # once: Q = V_f(pose) V_f(ref)^-1
+    count = len(pairs)
+    across = sp.csr_matrix(  # row e: Q_f − Q_g of dual edge e = (f, g)
+        (
+            np.concatenate([np.ones(count), -np.ones(count)]),
+            (np.tile(np.arange(count), 2), np.concatenate([pairs[:, 0], pairs[:, 1]])),
+        ),
+        shape=(count, len(F)),
+    )
+
+    def squared(V: np.ndarray) -> np.ndarray:  # ||Q_f − Q_g||² of one pose
+        Q = np.matmul(frames(V, F), inverse)  # seed Eq. 1, target reference → pose
+        difference = across @ Q.reshape(len(F), 9)
+        return np.einsum("ei,ei->e", difference, difference)
+
+    largest = np.zeros(len(pairs))
+    for value in threaded(squared, poses):  # the poses' gradients on all cores
+        np.maximum(largest, value, out=largest)  # max over all poses (Lee et al.)
+    return np.sqrt(largest)
 
 
 def face_distances(distance: np.ndarray, pairs: np.ndarray, face_count: int) -> np.ndarray:

@@ -8,7 +8,11 @@ edges; loops run over rounds (merges: tens), never over faces.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+import os
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import TypeVar
 
 import networkx as nx
 import numpy as np
@@ -21,6 +25,12 @@ from ebdt.nodes.geometry import (
 )
 from ebdt.nodes.types import Vertices
 from ebdt.runner.types import Frames
+
+Item = TypeVar("Item")
+Result = TypeVar("Result")
+
+MAX_THREADS = 4
+"""Most threads of ``threaded`` (each holds a frame's worth of per-face arrays)."""
 
 MIN_FACES_FRACTION = 0.01
 """Automatic minimum patch size: this fraction of the face count (at least 1 face)."""
@@ -165,6 +175,40 @@ def checked_poses(transferred: Frames[Vertices], vertex_count: int) -> Iterable[
     """The transferred poses one at a time, each checked (error names the frame)."""
     for number in transferred.numbers:
         yield require_vertices(transferred[number], vertex_count, f"transferred frame {number}")
+
+
+def worker_threads() -> int:
+    """Threads for the per-frame loops of segmentation: the CPUs this process may use,
+    at most ``MAX_THREADS``."""
+    try:
+        available = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        available = os.cpu_count() or 1
+    return max(1, min(MAX_THREADS, available))
+
+
+def threaded(
+    function: Callable[[Item], Result], items: Iterable[Item], threads: int = 0
+) -> Iterator[Result]:
+    """``map(function, items)`` on ``threads`` threads (0 = ``worker_threads``), in order.
+
+    The items are drawn here, in the calling thread (a lazy sequence of frames is read one
+    at a time, its errors raised where they occur), and at most twice as many as there are
+    threads wait: memory stays that of a few frames. Pays where ``function`` is numpy
+    work that releases the GIL (batched 3×3 algebra over the faces of one frame).
+    """
+    count = threads if threads > 0 else worker_threads()
+    if count <= 1:
+        yield from map(function, items)
+        return
+    with ThreadPoolExecutor(count) as pool:
+        pending: deque[Future[Result]] = deque()
+        for item in items:
+            pending.append(pool.submit(function, item))
+            if len(pending) >= 2 * count:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
 
 
 def evenly_spaced(numbers: list[int], count: int) -> list[int]:

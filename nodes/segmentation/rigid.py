@@ -30,12 +30,16 @@ from ebdt.nodes.segmentation.patches import (
     merge_small,
     patch_sums,
     renumber,
+    threaded,
 )
 from ebdt.nodes.types import Mesh, Vertices
 from ebdt.runner.types import Frames
 
 REFINE_ITERATIONS = 100
 """Most rounds of ``refine_rigid`` (it stops earlier once no face moves)."""
+
+MOMENT_CHUNK = 4096
+"""``face_moments`` fills the moments of this many faces at a time (one thread's task)."""
 
 RIGID_POSES = 24
 """Default number of poses the rigid steps fit (``evenly_spaced``): bounded memory."""
@@ -68,35 +72,81 @@ class RigidMoments:
 
     Each face contributes its three corners with weight area / 3 (so a face counts by its
     area, whatever the resolution). ``x`` are reference positions, ``y`` posed positions;
-    N = number of poses, F = number of faces (or of patches, after ``patch_moments``).
+    N = number of poses, K = number of faces (or of patches, after ``patch_moments``).
+
+    Stored packed, one row per item (``data``, (K, 5 + 13 N): n, Sx, Sxx, then per pose
+    Sy, Syy, Syx), so that the moments of some items (``take``) and the sums over a patch
+    (``patch_moments``) are one gather or one sparse product of contiguous rows; the
+    attributes below are views of it.
 
     Attributes
     ----------
-    n : (F,) float64, total weight (area, length²)
-    Sx : (F, 3) float64, Σ w x
-    Sxx : (F,) float64, Σ w |x|²
-    Sy : (N, F, 3) float64, Σ w y
-    Syy : (N, F) float64, Σ w |y|²
-    Syx : (N, F, 3, 3) float64, Σ w y xᵀ
+    n : (K,) float64, total weight (area, length²)
+    Sx : (K, 3) float64, Σ w x
+    Sxx : (K,) float64, Σ w |x|²
+    Sy : (N, K, 3) float64, Σ w y
+    Syy : (N, K) float64, Σ w |y|²
+    Syx : (N, K, 3, 3) float64, Σ w y xᵀ
     """
 
-    n: np.ndarray
-    Sx: np.ndarray
-    Sxx: np.ndarray
-    Sy: np.ndarray
-    Syy: np.ndarray
-    Syx: np.ndarray
+    data: np.ndarray
+
+    @classmethod
+    def pack(
+        cls,
+        n: np.ndarray,
+        Sx: np.ndarray,
+        Sxx: np.ndarray,
+        Sy: np.ndarray,
+        Syy: np.ndarray,
+        Syx: np.ndarray,
+    ) -> RigidMoments:
+        """The moments from their parts (shapes as the attributes)."""
+        count, poses = len(n), Sy.shape[0]
+        data = np.empty((count, 5 + 13 * poses))
+        data[:, 0], data[:, 1:4], data[:, 4] = n, Sx, Sxx
+        block = data[:, 5:].reshape(count, poses, 13)
+        block[..., 0:3] = np.moveaxis(Sy, 0, 1)
+        block[..., 3] = Syy.T
+        block[..., 4:] = np.moveaxis(Syx, 0, 1).reshape(count, poses, 9)
+        return cls(data)
+
+    @property
+    def poses(self) -> int:
+        """N, the number of poses."""
+        return (self.data.shape[1] - 5) // 13
+
+    def _block(self) -> np.ndarray:  # (K, N, 13) view: Sy, Syy, Syx per pose
+        return self.data[:, 5:].reshape(len(self.data), self.poses, 13)
+
+    @property
+    def n(self) -> np.ndarray:
+        return self.data[:, 0]
+
+    @property
+    def Sx(self) -> np.ndarray:  # noqa: N802 (the moments' names)
+        return self.data[:, 1:4]
+
+    @property
+    def Sxx(self) -> np.ndarray:  # noqa: N802 (the moments' names)
+        return self.data[:, 4]
+
+    @property
+    def Sy(self) -> np.ndarray:  # noqa: N802 (the moments' names)
+        return self._block()[..., 0:3].transpose(1, 0, 2)
+
+    @property
+    def Syy(self) -> np.ndarray:  # noqa: N802 (the moments' names)
+        return self._block()[..., 3].T
+
+    @property
+    def Syx(self) -> np.ndarray:  # noqa: N802 (the moments' names)
+        block = self._block()
+        return block[..., 4:].reshape(len(self.data), self.poses, 3, 3).transpose(1, 0, 2, 3)
 
     def take(self, index: np.ndarray) -> RigidMoments:
         """The moments of the faces (or patches) ``index`` (int or bool array)."""
-        return RigidMoments(
-            self.n[index],
-            self.Sx[index],
-            self.Sxx[index],
-            self.Sy[:, index],
-            self.Syy[:, index],
-            self.Syx[:, index],
-        )
+        return RigidMoments(self.data[index])
 
 
 def face_moments(V_ref: np.ndarray, poses: Iterable[np.ndarray], F: np.ndarray) -> RigidMoments:
@@ -105,7 +155,8 @@ def face_moments(V_ref: np.ndarray, poses: Iterable[np.ndarray], F: np.ndarray) 
     Parameters
     ----------
     V_ref : (V, 3) float64, reference vertices
-    poses : iterable of (V, 3) float64 posed vertices (read one at a time)
+    poses : iterable of (V, 3) float64 posed vertices (all read first: they take 3 V
+        floats each, the moments 13 F)
     F : (F, 3) int64
 
     Returns
@@ -113,22 +164,29 @@ def face_moments(V_ref: np.ndarray, poses: Iterable[np.ndarray], F: np.ndarray) 
     RigidMoments with N = number of poses.
     """
     w = face_areas(V_ref, F) / 3.0
-    X = V_ref[F]  # (F, 3 corners, 3)
-    Sy, Syy, Syx = [], [], []
-    for V in poses:
-        Y = V[F]
-        Sy.append(np.einsum("f,fcj->fj", w, Y))
-        Syy.append(np.einsum("f,fcj,fcj->f", w, Y, Y))
-        Syx.append(np.einsum("f,fci,fcj->fij", w, Y, X))
+    posed = [np.asarray(V) for V in poses]
     count = len(F)
-    return RigidMoments(
-        3.0 * w,
-        np.einsum("f,fcj->fj", w, X),
-        np.einsum("f,fcj,fcj->f", w, X, X),
-        np.array(Sy).reshape(-1, count, 3),
-        np.array(Syy).reshape(-1, count),
-        np.array(Syx).reshape(-1, count, 3, 3),
-    )
+    data = np.empty((count, 5 + 13 * len(posed)))
+    block = data[:, 5:].reshape(count, len(posed), 13)
+
+    def fill(start: int) -> None:  # the rows of a chunk of faces, every pose
+        rows = slice(start, min(start + MOMENT_CHUNK, count))
+        corners, weight = F[rows], w[rows]
+        X = V_ref[corners]  # (faces, 3 corners, 3)
+        wX = weight[:, None, None] * X
+        data[rows, 0] = 3.0 * weight
+        data[rows, 1:4] = wX.sum(axis=1)
+        data[rows, 4] = np.einsum("fcj,fcj->f", wX, X)
+        out = block[rows]
+        for k, V in enumerate(posed):
+            Y = V[corners]
+            out[:, k, 0:3] = weight[:, None] * Y.sum(axis=1)
+            out[:, k, 3] = np.einsum("fcj,fcj->f", Y, Y) * weight
+            out[:, k, 4:] = np.matmul(Y.transpose(0, 2, 1), wX).reshape(len(corners), 9)
+
+    for _ in threaded(fill, range(0, count, MOMENT_CHUNK)):  # chunks of faces, all cores
+        pass
+    return RigidMoments(data)
 
 
 def patch_moments(moments: RigidMoments, labels: np.ndarray, count: int) -> RigidMoments:
@@ -144,23 +202,20 @@ def patch_moments(moments: RigidMoments, labels: np.ndarray, count: int) -> Rigi
     -------
     RigidMoments over the P patches.
     """
+    return RigidMoments(_sums(moments, labels, count))
+
+
+def _sums(
+    moments: RigidMoments, labels: np.ndarray, count: int, rows: np.ndarray | None = None
+) -> np.ndarray:
+    """``patch_moments``' packed rows, (count, 5 + 13 N); with ``rows``, ``labels`` are
+    those of the faces ``rows`` of ``moments`` (a part of the mesh, not copied)."""
     inside = labels >= 0
-    faces = np.flatnonzero(inside)
-    M = sp.csr_matrix((np.ones(faces.size), (labels[inside], faces)), shape=(count, len(labels)))
-    N = moments.Sy.shape[0]
-
-    def total(a: np.ndarray) -> np.ndarray:  # sum over faces on axis 1 of (N, F, ...)
-        flat = np.moveaxis(a, 1, 0).reshape(len(labels), -1)
-        return np.moveaxis((M @ flat).reshape((count, N) + a.shape[2:]), 0, 1)
-
-    return RigidMoments(
-        M @ moments.n,
-        M @ moments.Sx,
-        M @ moments.Sxx,
-        total(moments.Sy),
-        total(moments.Syy),
-        total(moments.Syx),
+    faces = np.flatnonzero(inside) if rows is None else rows[inside]
+    M = sp.csr_matrix(
+        (np.ones(faces.size), (labels[inside], faces)), shape=(count, len(moments.data))
     )
+    return np.asarray(M @ moments.data)
 
 
 def rigid_motions(moments: RigidMoments) -> tuple[np.ndarray, np.ndarray]:
@@ -197,16 +252,48 @@ def rigid_residuals(R: np.ndarray, t: np.ndarray, moments: RigidMoments) -> np.n
     -------
     (K,) float64, squared length (vertex unit²), summed over the N poses.
     """
+    return _residuals(_coefficients(R, t), moments)
+
+
+Coefficients = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""Rigid motions per pose as the coefficients of their squared misfit in the moments:
+(K, N, 13) for the packed Sy, Syy, Syx of each pose, (K, N, 3) Rᵀ t and (K, N) |t|²."""
+
+
+def _coefficients(R: np.ndarray, t: np.ndarray) -> Coefficients:
+    """``Coefficients`` of the motions R (N, K, 3, 3), t (N, K, 3)."""
+    poses, count = t.shape[:2]
+    c = np.empty((count, poses, 13))
+    c[..., 0:3] = -2.0 * t.transpose(1, 0, 2)
+    c[..., 3] = 1.0
+    c[..., 4:] = -2.0 * R.transpose(1, 0, 2, 3).reshape(count, poses, 9)
+    u = np.einsum("nkji,nkj->kni", R, t)  # Rᵀ t
+    return c, u, (t * t).sum(-1).T
+
+
+def _residuals(coefficients: Coefficients, moments: RigidMoments) -> np.ndarray:
+    """``rigid_residuals`` from the motions' ``Coefficients``: per pose
+    Sxx + Syy + n |t|² − 2 R : Syx + 2 (Rᵀ t) · Sx − 2 t · Sy, clamped at 0."""
+    c, u, tt = coefficients
     m = moments
-    squared = (
-        m.Sxx[None]
-        + m.Syy
-        + m.n[None] * (t * t).sum(-1)
-        - 2.0 * np.einsum("nkij,nkij->nk", R, m.Syx)
-        + 2.0 * np.einsum("nki,nkij,kj->nk", t, R, m.Sx)
-        - 2.0 * (t * m.Sy).sum(-1)
-    )
-    return np.maximum(squared, 0.0).sum(axis=0) / m.n
+    squared = np.einsum("knd,knd->kn", c, m._block())
+    squared += m.Sxx[:, None] + m.n[:, None] * tt + 2.0 * np.einsum("kni,ki->kn", u, m.Sx)
+    return np.maximum(squared, 0.0).sum(axis=1) / m.n
+
+
+def neighbour_table(pairs: np.ndarray, face_count: int) -> np.ndarray:
+    """Dual-graph neighbours of every face, (F, k) int64, k = the largest degree (3 on a
+    triangle mesh); rows with fewer neighbours are padded with the face itself."""
+    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    degree = np.bincount(a, minlength=face_count)
+    width = int(degree.max()) if degree.size else 0
+    table = np.repeat(np.arange(face_count)[:, None], max(width, 1), axis=1)
+    order = np.argsort(a, kind="stable")
+    a, b = a[order], b[order]
+    start = np.concatenate([[0], np.cumsum(degree)[:-1]]) if face_count else degree
+    table[a, np.arange(a.size) - start[a]] = b
+    return table
 
 
 def refine_rigid(
@@ -226,6 +313,10 @@ def refine_rigid(
     threshold left to chance end up where one rigid part hands over to the next. Pieces
     cut off from their patch by the moves rejoin a neighbour (``grow``).
 
+    Each round costs what the boundary costs, not the mesh: the patches' moments are
+    updated by the moments of the faces that moved, and the boundary faces by the moved
+    faces' neighbourhoods.
+
     Parameters
     ----------
     labels : (F,) int64, patches 0..P-1 (every face labelled)
@@ -237,40 +328,96 @@ def refine_rigid(
     -------
     (F,) int64 labels 0..P'-1 (P' ≤ P: a patch may vanish), each patch connected.
     """
-    labels = renumber(labels)
-    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
-    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    labels, _, _ = _refine(
+        renumber(labels), neighbour_table(pairs, len(labels)), moments, iterations
+    )
+    return keep_connected(labels, pairs)
+
+
+def _refine(
+    labels: np.ndarray,
+    table: np.ndarray,
+    moments: RigidMoments,
+    iterations: int,
+    changed: np.ndarray | None = None,
+    patch: np.ndarray | None = None,
+    rows: np.ndarray | None = None,
+) -> tuple[np.ndarray, bool, np.ndarray]:
+    """``refine_rigid``'s rounds on labels 0..P-1 (``table``: ``neighbour_table``).
+
+    A face whose own and neighbouring patches kept their faces since it was last looked
+    at meets the same motions again and stays: each round looks only at the boundary
+    faces next to a patch that changed in the round before (in the first round, the
+    patches ``changed``; None = all). ``patch``: the patches' packed moments if known;
+    ``rows``: the faces are the rows ``rows`` of ``moments`` (a part of the mesh).
+    Returns the labels (the same array, updated; a patch may have vanished, a patch may
+    be in pieces), whether no face moves any more (False: ``iterations`` ran out) and
+    the patches' packed moments, (P, 5 + 13 N).
+    """
+    count = int(labels.max()) + 1 if labels.size else 0
+    patch = _sums(moments, labels, count, rows) if patch is None else patch.copy()
+    sizes = np.bincount(labels, minlength=count)
+    on_boundary = (labels[table] != labels[:, None]).any(axis=1)
+    c = np.zeros((count, moments.poses, 13))
+    u = np.zeros((count, moments.poses, 3))
+    tt = np.zeros((count, moments.poses))
+    fit = sizes > 0  # the patches whose motions are to be fitted
+    dirty = np.ones(count, dtype=bool) if changed is None else changed.copy()
     for _ in range(iterations):
-        R, t = rigid_motions(patch_moments(moments, labels, int(labels.max()) + 1))
-        crossing = labels[a] != labels[b]
-        candidates = np.unique(np.stack([a[crossing], labels[b[crossing]]], axis=1), axis=0)
-        if len(candidates) == 0:
-            break
-        face, other = candidates[:, 0], candidates[:, 1]
-        cost = rigid_residuals(R[:, other], t[:, other], moments.take(face))
-        own = rigid_residuals(R[:, labels[face]], t[:, labels[face]], moments.take(face))
+        if fit.any():
+            index = np.flatnonzero(fit)
+            motions = rigid_motions(RigidMoments(patch[index]))
+            c[index], u[index], tt[index] = _coefficients(*motions)
+        boundary = np.flatnonzero(on_boundary)
+        other = labels[table[boundary]]
+        active = dirty[labels[boundary]] | dirty[other].any(axis=1)
+        boundary, other = boundary[active], other[active]
+        row, column = np.nonzero(other != labels[boundary, None])
+        if row.size == 0:
+            return labels, True, patch
+        # (face, neighbouring patch) candidates, each once, sorted by face then patch
+        key = np.unique(boundary[row] * count + other[row, column])
+        face, other_patch = key // count, key % count
+        sub = moments.take(face if rows is None else rows[face])
+        cost = _residuals((c[other_patch], u[other_patch], tt[other_patch]), sub)
+        mine = labels[face]
+        own = _residuals((c[mine], u[mine], tt[mine]), sub)
         order = np.lexsort((cost, face))  # per face, best neighbouring patch first
         faces, first = np.unique(face[order], return_index=True)
         best = order[first]
         move = cost[best] < own[best]
         if not move.any():
-            break
-        labels = labels.copy()
-        labels[faces[move]] = other[best][move]
-        labels = renumber(labels)
-    return keep_connected(labels, pairs)
+            return labels, True, patch
+        moved, to, source = faces[move], other_patch[best][move], labels[faces[move]]
+        following = moments.data[moved if rows is None else rows[moved]]
+        patch += _transfers(to, source, count) @ following  # the moments follow the faces
+        sizes += np.bincount(to, minlength=count) - np.bincount(source, minlength=count)
+        labels[moved] = to
+        dirty[:] = False
+        dirty[to] = dirty[source] = True
+        fit = dirty & (sizes > 0)
+        touched = np.unique(np.concatenate([moved, table[moved].ravel()]))
+        on_boundary[touched] = (labels[table[touched]] != labels[touched, None]).any(axis=1)
+    return labels, False, patch
+
+
+def _transfers(to: np.ndarray, source: np.ndarray, count: int) -> np.ndarray | sp.csr_matrix:
+    """(count, M) matrix: +1 at (to[j], j), −1 at (source[j], j) (to[j] ≠ source[j]);
+    dense while small (a product with it is then one BLAS call)."""
+    column = np.arange(to.size)
+    if count * to.size > 2**22:
+        values = np.concatenate([np.ones(to.size), -np.ones(to.size)])
+        where = (np.concatenate([to, source]), np.concatenate([column, column]))
+        return sp.csr_matrix((values, where), shape=(count, to.size))
+    matrix = np.zeros((count, to.size))
+    matrix[to, column] = 1.0
+    matrix[source, column] = -1.0
+    return matrix
 
 
 def _sum_moments(moments: RigidMoments, a: np.ndarray, b: np.ndarray) -> RigidMoments:
     """Moments of the unions of items ``a[k]`` and ``b[k]`` (index arrays of equal length)."""
-    return RigidMoments(
-        moments.n[a] + moments.n[b],
-        moments.Sx[a] + moments.Sx[b],
-        moments.Sxx[a] + moments.Sxx[b],
-        moments.Sy[:, a] + moments.Sy[:, b],
-        moments.Syy[:, a] + moments.Syy[:, b],
-        moments.Syx[:, a] + moments.Syx[:, b],
-    )
+    return RigidMoments(moments.data[a] + moments.data[b])
 
 
 def misfit(moments: RigidMoments) -> np.ndarray:
@@ -337,16 +484,17 @@ def split_rigid(
         local[faces] = np.arange(len(faces))
         inside = (local[pairs[:, 0]] >= 0) & (local[pairs[:, 1]] >= 0)
         sub_pairs = local[pairs[inside]]
-        sub = moments.take(faces)
-        weight = sub.n / sub.n.sum()
+        weight = moments.n[faces] / moments.n[faces].sum()
         x = centroid[faces] - weight @ centroid[faces]
         _, _, axes = np.linalg.svd(x * np.sqrt(weight)[:, None], full_matrices=False)
         along = x @ axes[0]
-        halves = (along > np.median(along)).astype(np.int64)
-        halves = refine_rigid(halves, sub_pairs, sub)
+        halves = renumber((along > np.median(along)).astype(np.int64))
+        table = neighbour_table(sub_pairs, len(faces))  # refine_rigid on the patch's faces
+        halves, _, _ = _refine(halves, table, moments, REFINE_ITERATIONS, rows=faces)
+        halves = keep_connected(halves, sub_pairs)
         if halves.max() != 1:
             continue
-        two = patch_moments(sub, halves, 2)
+        two = RigidMoments(_sums(moments, halves, 2, faces))
         if _merge_growth(two, np.array([0]), np.array([1]), ratio)[0] <= ratio:
             continue  # the pieces would merge again: no joint inside
         new = int(labels.max()) + 1
@@ -394,18 +542,40 @@ def merge_rigid(
     -------
     (F,) int64 labels 0..P'-1, each patch connected, boundaries refined.
     """
+    table = neighbour_table(pairs, len(labels))
+    labels = renumber(labels)
+    changed: np.ndarray | None = None
+    known: np.ndarray | None = None  # the patches' packed moments, if carried over
     while True:  # one merge per round: fewer rounds than patches
-        labels = refine_rigid(labels, pairs, moments)
+        refined, settled, moved = _refine(labels, table, moments, REFINE_ITERATIONS, changed, known)
+        labels = keep_connected(refined, pairs)
+        # settled: no face moves and no piece rejoined another patch; then the next
+        # round's refinement starts from the merged patch alone, and the moments carry
+        count = int(labels.max()) + 1
+        if settled and np.array_equal(labels, renumber(refined)):
+            old = np.empty(count, dtype=np.int64)
+            old[labels] = refined
+            patch = moved[old]
+        else:
+            settled, patch = False, patch_moments(moments, labels, count).data
         key, _, _ = patch_sums(labels, pairs, np.ones(len(pairs)))
         if len(key) == 0:
             return labels
-        patch = patch_moments(moments, labels, int(labels.max()) + 1)
         a, b = key[:, 0], key[:, 1]
-        growth = _merge_growth(patch, a, b, ratio)
+        growth = _merge_growth(RigidMoments(patch), a, b, ratio)
         best = int(np.argmin(growth))  # smallest E(A ∪ B) / (E(A) + E(B))
         if not growth[best] <= ratio:
             return labels
-        labels = renumber(np.where(labels == b[best], a[best], labels))
+        joined = renumber(np.where(labels == b[best], a[best], labels))
+        new = np.empty(count, dtype=np.int64)
+        new[labels] = joined
+        known = np.zeros((int(joined.max()) + 1, patch.shape[1]))
+        np.add.at(known, new, patch)  # the pair's rows summed, the others copied
+        changed = None
+        if settled:
+            changed = np.zeros(len(known), dtype=bool)
+            changed[new[a[best]]] = True
+        labels = joined
 
 
 # -- the rigid tail both variants end with ----------------------------------------------
