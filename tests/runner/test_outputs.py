@@ -15,6 +15,14 @@ nodes:
 """
 
 
+TWO_WRITERS = """
+nodes:
+  c: {node: toy.constant, params: {value: 1}}
+  a: {node: toy.write, params: {path: "${OUT}/a.txt"}, inputs: {x: c}}
+  b: {node: toy.write, params: {path: "${OUT}/b.txt"}, inputs: {x: c}}
+"""
+
+
 @pytest.fixture
 def data(tmp_path):
     folder = tmp_path / "data"
@@ -46,27 +54,17 @@ def test_no_write_follows_a_link_onto_an_input(write_graph, tmp_path, data):
 
 
 def test_a_rerun_replaces_what_an_earlier_run_wrote_and_nothing_else(write_graph, tmp_path):
-    graph = """
-    nodes:
-      c: {node: toy.constant, params: {value: 1}}
-      a: {node: toy.write, params: {path: "${OUT}/a.txt"}, inputs: {x: c}}
-      b: {node: toy.write, params: {path: "${OUT}/b.txt"}, inputs: {x: c}}
-    """
+    graph = TWO_WRITERS
     out = tmp_path / "o"
     run(load_graph(write_graph("g.yaml", graph), out=out), cache=tmp_path / "c")
     (out / "mine.txt").write_text("not ebdt's")
-    smaller = write_graph("h.yaml", graph.replace("      b:", "      # b:"))
+    smaller = write_graph("h.yaml", graph.replace("  b:", "  # b:"))
     run(load_graph(smaller, out=out), cache=tmp_path / "c")
     assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "a.txt", "mine.txt"]
 
 
 def test_a_run_that_cannot_write_everything_writes_nothing(write_graph, tmp_path):
-    graph = """
-    nodes:
-      c: {node: toy.constant, params: {value: 2}}
-      a: {node: toy.write, params: {path: "${OUT}/a.txt"}, inputs: {x: c}}
-      b: {node: toy.write, params: {path: "${OUT}/b.txt"}, inputs: {x: c}}
-    """
+    graph = TWO_WRITERS
     out = tmp_path / "o"
     (out / "b.txt").mkdir(parents=True)  # a folder in the way of one output
     with pytest.raises(RunError, match="nothing was written"):
