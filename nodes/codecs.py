@@ -11,7 +11,7 @@ from typing import Any
 
 import networkx as nx
 
-from ebdt.nodes.types import Correspondence, Mesh, Segmentation
+from ebdt.nodes.types import Correspondence, Mesh, Segmentation, Surface
 from ebdt.runner import codec
 
 
@@ -31,6 +31,7 @@ def _graph_from_plain(plain: dict[str, Any]) -> nx.Graph:
 
 
 codec.register(Mesh, name="ebdt.Mesh")
+codec.register(Surface, name="ebdt.Surface")
 codec.register(Correspondence, name="ebdt.Correspondence")
 codec.register(Segmentation, name="ebdt.Segmentation")
 codec.register(nx.Graph, _graph_to_plain, _graph_from_plain, name="networkx.Graph")

@@ -60,6 +60,103 @@ def require_finite(V: np.ndarray, where: str = "") -> None:
 
 
 @dataclass(frozen=True, eq=False)
+class Surface:
+    """The polygons of a mesh file as an artist's tool wrote them, carried to the outputs.
+
+    The computation runs on ``Mesh.faces``, the fan triangulation of these polygons (polygon
+    ``p`` with corners ``c0 c1 .. cn`` gives triangles ``(c0 ck ck+1)``, in polygon order);
+    writers put the new positions back on these polygons, UVs, groups and materials.
+
+    Attributes
+    ----------
+    counts : (P,) int64, corners of each polygon (>= 3)
+    corners : (C,) int64, vertex of each corner, polygon after polygon (C = counts.sum())
+    uvs : (T, 2) float64 texture coordinates (T = 0: none)
+    uv_corners : (C,) int64 index into ``uvs`` of each corner, -1 where a corner has none
+        (all -1, or empty, when the file has no UVs)
+    normal_corners : (C,) int64 index of each corner's normal in the file, -1 where none;
+        the normals themselves are recomputed per frame (``normal_count`` of them)
+    normal_count : how many normals the file had (``vn`` lines)
+    groups : group (or object) names; ``polygon_groups`` (P,) int64 index into them, -1 none
+    materials : material names; ``polygon_materials`` (P,) int64 index into them, -1 none
+    libraries : material library files the mesh file names (OBJ ``mtllib``)
+    uv_text : the UV lines exactly as the file wrote them (OBJ ``vt`` lines, one per UV),
+        so that an OBJ comes back with the same ``vt`` lines; empty when not from an OBJ
+    """
+
+    counts: np.ndarray
+    corners: np.ndarray
+    uvs: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    uv_corners: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    normal_corners: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    normal_count: int = 0
+    groups: tuple[str, ...] = ()
+    polygon_groups: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    materials: tuple[str, ...] = ()
+    polygon_materials: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    libraries: tuple[str, ...] = ()
+    uv_text: str = ""
+
+    def __post_init__(self) -> None:
+        ints = ("counts", "corners", "uv_corners", "normal_corners")
+        for name in (*ints, "polygon_groups", "polygon_materials"):
+            object.__setattr__(
+                self, name, np.ascontiguousarray(getattr(self, name), dtype=np.int64).ravel()
+            )
+        uvs = np.ascontiguousarray(self.uvs, dtype=np.float64).reshape(-1, 2)
+        object.__setattr__(self, "uvs", uvs)
+        object.__setattr__(self, "groups", tuple(self.groups))
+        object.__setattr__(self, "materials", tuple(self.materials))
+        object.__setattr__(self, "libraries", tuple(self.libraries))
+        P, C = len(self.counts), len(self.corners)
+        if P and self.counts.min() < 3:
+            bad = int(np.flatnonzero(self.counts < 3)[0])
+            raise MeshError(f"polygon {bad} has {self.counts[bad]} corners: at least 3")
+        if int(self.counts.sum()) != C:
+            raise MeshError(f"polygons have {int(self.counts.sum())} corners, {C} given")
+        for name, size, bound in (
+            ("uv_corners", C, len(uvs)),
+            ("normal_corners", C, self.normal_count),
+            ("polygon_groups", P, len(self.groups)),
+            ("polygon_materials", P, len(self.materials)),
+        ):
+            values = getattr(self, name)
+            if values.size == 0:
+                continue
+            if values.size != size:
+                raise MeshError(f"{name} has {values.size} entries, expected {size}")
+            if values.min() < -1 or values.max() >= bound:
+                raise MeshError(f"{name} indexes outside -1..{bound - 1}")
+
+    @property
+    def has_uvs(self) -> bool:
+        """Whether some corner has a UV."""
+        return bool(self.uv_corners.size) and bool((self.uv_corners >= 0).any())
+
+    @property
+    def starts(self) -> np.ndarray:
+        """(P,) int64 index in ``corners`` of each polygon's first corner."""
+        return np.concatenate([[0], np.cumsum(self.counts)[:-1]]).astype(np.int64)
+
+    def triangle_corners(self) -> np.ndarray:
+        """(F, 3) int64 corner indices (into ``corners``) of the fan triangulation: polygon
+        ``p`` gives ``counts[p] - 2`` triangles, in polygon order."""
+        fans = self.counts - 2
+        polygon = np.repeat(np.arange(len(self.counts)), fans)
+        k = np.arange(len(polygon)) - np.repeat(np.cumsum(fans) - fans, fans)  # 0..n-3
+        first = self.starts[polygon]
+        return np.stack([first, first + k + 1, first + k + 2], axis=1)
+
+    def triangles(self) -> np.ndarray:
+        """(F, 3) int64 vertex indices of the fan triangulation (see ``triangle_corners``)."""
+        return self.corners[self.triangle_corners()]
+
+    def triangle_polygons(self) -> np.ndarray:
+        """(F,) int64 polygon of each triangle of the fan triangulation."""
+        return np.repeat(np.arange(len(self.counts)), self.counts - 2)
+
+
+@dataclass(frozen=True, eq=False)
 class Mesh:
     """A triangle mesh.
 
@@ -68,11 +165,14 @@ class Mesh:
     vertices : (V, 3) float64
     faces : (F, 3) int64, 0-based indices into ``vertices``
     name : where it came from (file name), for error messages
+    surface : the file's own polygons, UVs, groups and materials (``Surface``), whose fan
+        triangulation ``faces`` is; None for a triangle mesh made in code
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     name: str = ""
+    surface: Surface | None = None
 
     def __post_init__(self) -> None:
         V = np.ascontiguousarray(self.vertices, dtype=np.float64)
@@ -86,6 +186,12 @@ class Mesh:
         if F.size and (F.min() < 0 or F.max() >= len(V)):
             bad = int(np.flatnonzero((F < 0).any(axis=1) | (F >= len(V)).any(axis=1))[0])
             raise MeshError(f"face {bad} indexes a vertex outside 0..{len(V) - 1}{where}")
+        surface = self.surface
+        if surface is not None:
+            if surface.corners.size and surface.corners.max() >= len(V):
+                raise MeshError(f"a polygon indexes a vertex outside 0..{len(V) - 1}{where}")
+            if not np.array_equal(surface.triangles(), F):
+                raise MeshError(f"faces are not the fan triangulation of the polygons{where}")
         object.__setattr__(self, "vertices", V)
         object.__setattr__(self, "faces", F)
 
@@ -96,7 +202,13 @@ class Mesh:
                 f"expected {self.vertices.shape} vertices for {self.name or 'mesh'}, "
                 f"got {np.shape(vertices)}"
             )
-        return Mesh(vertices, self.faces, self.name)
+        return Mesh(vertices, self.faces, self.name, self.surface)
+
+    @classmethod
+    def from_surface(cls, vertices: np.ndarray, surface: Surface, name: str = "") -> Mesh:
+        """The mesh of ``surface``'s polygons on ``vertices`` ([V,3]), faces = their fan
+        triangulation."""
+        return cls(vertices, surface.triangles(), name, surface)
 
 
 @dataclass(frozen=True, eq=False)
