@@ -21,11 +21,16 @@ from ebdt.runner.types import Frames
 # How `ebdt transfer` options become `--set` overrides of the packaged graph
 # `<method>.yaml`. `{}` is replaced by the option's value as YAML (JSON-quoted).
 # `--example N=PATH` (repeatable) becomes one mapping {N: PATH, ...} for io.load_frames'
-# `files` parameter, so the files may have any names.
+# `files` parameter, so the files may have any names. A USD `--source` without
+# `--source-ref` is its own reference (load_source_ref reads the stage's rest points), and
+# `--source-prim` picks the mesh of both when they are USD stages.
 TRANSFER_OVERRIDES: dict[str, list[str]] = {
     "source_ref": ["load_source_ref.params.path={}"],
+    "source_ref_prim": ["load_source_ref.params.prim={}"],
     "source": ["load_source.params.pattern={}"],
+    "source_prim": ["load_source.params.prim={}"],
     "target": ["load_target.params.path={}"],
+    "target_prim": ["load_target.params.prim={}"],
     "examples": ["load_examples.params.pattern={}"],
     "example": ["load_examples.params.files={}"],
     "markers": ["correspondence.node=correspondence.markers", "correspondence.params.markers={}"],
@@ -46,9 +51,28 @@ def register(commands: Any) -> list[tuple[str, str]]:
     p.set_defaults(handler=_cmd_demo)
 
     p = commands.add_parser("transfer", help="transfer a source animation onto a target")
-    p.add_argument("--source-ref", required=True, metavar="S0", help="source reference mesh")
-    p.add_argument("--source", required=True, metavar="GLOB", help="source frames, e.g. 'd/*.obj'")
-    p.add_argument("--target", required=True, metavar="T0", help="target reference mesh")
+    p.add_argument(
+        "--source-ref",
+        metavar="S0",
+        help="source reference mesh (default, for a USD --source: the stage's rest points)",
+    )
+    p.add_argument(
+        "--source",
+        required=True,
+        metavar="GLOB|STAGE",
+        help="source frames, e.g. 'd/*.obj', a .pc2/.npz, or a USD stage (.usd/.usda/.usdc: "
+        "the time samples of a mesh's points, frame = time code)",
+    )
+    p.add_argument("--target", required=True, metavar="T0", help="target reference mesh (or USD)")
+    p.add_argument(
+        "--source-prim",
+        metavar="PATH",
+        help="the mesh prim of a USD --source (and USD --source-ref), e.g. /World/Cat; "
+        "needed when the stage holds several meshes",
+    )
+    p.add_argument(
+        "--target-prim", metavar="PATH", help="the mesh prim of a USD --target, e.g. /World/Lion"
+    )
     p.add_argument(
         "--method",
         choices=TRANSFER_METHODS,
@@ -70,9 +94,15 @@ def register(commands: Any) -> list[tuple[str, str]]:
         help="target example for source frame N, any file name (repeatable)",
     )
     p.add_argument("--markers", metavar="FILE", help="marker file: correspondence.markers")
-    p.add_argument("--format", choices=("obj", "npz", "ply", "pc2", "glb"), default=None)
     p.add_argument(
-        "--fps", type=float, default=None, help="frames per second of a glb (default 24)"
+        "--format",
+        choices=("obj", "npz", "ply", "pc2", "glb", "usd"),
+        default=None,
+        help="output: obj (default), ply, npz, pc2, glb, or usd (OUT/animation.usd: the "
+        "target's polygons and UVs, points time-sampled per frame)",
+    )
+    p.add_argument(
+        "--fps", type=float, default=None, help="frames per second of a glb or usd (default 24)"
     )
     cli.graph_options(p)
     cli.run_options(p, out_required=True)
@@ -130,10 +160,14 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
             f"--method {method} needs at least {MIN_EXAMPLES} target examples "
             "(--examples GLOB or --example N=PATH, repeated)"
         )
+    source_ref, source_ref_prim = _source_reference(args)
     values: dict[str, Any] = {
-        "source_ref": args.source_ref,
+        "source_ref": source_ref,
+        "source_ref_prim": source_ref_prim,
         "source": args.source,
+        "source_prim": args.source_prim,
         "target": args.target,
+        "target_prim": args.target_prim,
         "examples": args.examples,
         "markers": args.markers,
         "out": args.out,
@@ -178,6 +212,28 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
     return 0
 
 
+def _is_usd(path: str | None) -> bool:
+    from ebdt.nodes.io.usd import USD_SUFFIXES  # pxr itself is imported on use
+
+    return path is not None and Path(path).suffix.lower() in USD_SUFFIXES
+
+
+def _source_reference(args: argparse.Namespace) -> tuple[str, str | None]:
+    """(``--source-ref``, its prim): a USD ``--source`` is its own reference when
+    ``--source-ref`` is left out; ``--source-prim`` / ``--target-prim`` only for USD files."""
+    if args.source_prim is not None and not (_is_usd(args.source) or _is_usd(args.source_ref)):
+        raise cli.UsageError("--source-prim picks a mesh of a USD stage; --source is no stage")
+    if args.target_prim is not None and not _is_usd(args.target):
+        raise cli.UsageError(f"--target-prim picks a mesh of a USD stage; {args.target} is none")
+    if args.source_ref is None and not _is_usd(args.source):
+        raise cli.UsageError(
+            "--source-ref S0 is required (it may be left out only when --source is a USD "
+            "stage, whose rest points are the reference)"
+        )
+    source_ref = args.source_ref if args.source_ref is not None else args.source
+    return source_ref, args.source_prim if _is_usd(source_ref) else None
+
+
 def _mesh_files(folder: Path) -> list[str]:
     """The frame files (OBJ / PLY / OFF) directly in ``folder``, sorted."""
     from ebdt.nodes.io import FRAME_SUFFIXES
@@ -197,14 +253,31 @@ def _check_transfer(
     """Check ``ebdt transfer``'s files before running; ``cli.UsageError`` names file and frame.
 
     Reads the source frames' numbers (not their vertices), the target's vertex count and
-    each example's vertices.
+    each example's vertices; a USD source or target is opened and its mesh prim found
+    (a USD source that is its own reference must have rest points, not only samples).
     """
     from ebdt.nodes import io
 
     try:
-        source = io.read_frames(values["source"], lazy=True).numbers
+        source = io.read_frames(values["source"], lazy=True, prim=values["source_prim"]).numbers
     except (OSError, ValueError) as error:  # missing files, unnumbered names, bad formats
-        raise cli.UsageError(f"--source {values['source']}: {error}") from None
+        raise cli.UsageError(
+            f"--source {values['source']}: {_usd_hint(error, '--source-prim')}"
+        ) from None
+    if values["source_ref"] == values["source"]:  # a USD source as its own reference
+        try:
+            io.read_usd_mesh(values["source"], values["source_prim"], rest_only=True)
+        except (OSError, ValueError) as error:
+            rest = isinstance(error, io.UsdTimeError)  # only time samples: no rest pose
+            hint = "; give the source's rest pose with --source-ref S0" if rest else ""
+            raise cli.UsageError(f"--source {values['source']}: {error}{hint}") from None
+    if _is_usd(values["target"]):  # the prim is found (or refused) before any work
+        try:
+            io.read_usd_mesh(values["target"], values["target_prim"])
+        except (OSError, ValueError) as error:
+            raise cli.UsageError(
+                f"--target {values['target']}: {_usd_hint(error, '--target-prim')}"
+            ) from None
     if values["examples"] is not None:
         try:
             numbered = io.frame_numbers(io.expand_paths(values["examples"]))
@@ -239,7 +312,7 @@ def _check_transfer(
                 f"(selected: {_span(selection)}); key frames must be transferred"
             )
     try:
-        count = len(io.read_vertices(values["target"]))
+        count = len(io.read_mesh(values["target"], values["target_prim"]).vertices)
     except (OSError, ValueError) as error:
         raise cli.UsageError(f"target {values['target']}: {error}") from None
     for number, path in examples.items():
@@ -252,6 +325,14 @@ def _check_transfer(
                 f"example {path} (frame {number}) has {example} vertices, but the target "
                 f"{values['target']} has {count}"
             )
+
+
+def _usd_hint(error: Exception, option: str) -> str:
+    """A reader's message, its generic way of picking a USD prim said as this command's
+    ``option`` (``--source-prim``)."""
+    from ebdt.nodes.io.usd import PRIM_OPTION
+
+    return str(error).replace(PRIM_OPTION, f"{option} PATH")
 
 
 def _span(numbers: Sequence[int]) -> str:

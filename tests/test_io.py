@@ -364,7 +364,7 @@ def test_atomic_write_keeps_the_old_file_on_error(tmp_path):
 
 def test_nodes_are_registered_with_their_ports():
     load_frames = node_api.get("io.load_frames")
-    assert list(load_frames.params) == ["pattern", "files"]
+    assert list(load_frames.params) == ["pattern", "files", "prim"]
     assert load_frames.outputs["out"].type_name == "Frames[Vertices]"
     write = node_api.get("io.write_frames")
     assert write.sink and list(write.inputs) == ["frames", "mesh"]

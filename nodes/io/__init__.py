@@ -1,9 +1,12 @@
 """Stage ``io``: mesh and animation files, read and written (SPEC §3.8).
 
-Formats: meshes OBJ, PLY, OFF, GLB/glTF, STL (``meshes``, through trimesh, keeping the
-file's vertex order); animations as one OBJ/PLY/OFF file per frame (``sequences``), PC2
-and NPZ point caches (``caches``) or an animated GLB with one morph target per frame
-(``glb``); metrics as JSON (``metrics``). Every writer is atomic (``files.atomic_write``).
+Formats: meshes OBJ (``obj``, ebdt's own reader and writer: the file's polygons, UVs,
+groups and materials kept as a ``Surface``), PLY, OFF, GLB/glTF, STL (``meshes``, through
+trimesh), always keeping the file's vertex order; animations as one OBJ/PLY/OFF file per
+frame (``sequences``), PC2 and NPZ point caches (``caches``), an animated GLB with one
+morph target per frame (``glb``) or a USD stage whose mesh points are time-sampled per
+frame (``usd``, also a mesh reader: pxr imported on use); metrics as JSON (``metrics``).
+Every writer is atomic (``files.atomic_write``).
 
 Contract: ``io`` is a family of three roles, and a node fits one of them by its ports
 (so a plugin's ``io.load_fbx`` is a mesh reader because it takes nothing and gives a
@@ -27,7 +30,13 @@ from ebdt.nodes.io.caches import (
     write_pc2,
 )
 from ebdt.nodes.io.files import FrameNameError, PathLike, atomic_write
-from ebdt.nodes.io.glb import read_glb_animation, read_glb_faces, read_glb_frames, write_glb
+from ebdt.nodes.io.glb import (
+    read_glb_animation,
+    read_glb_faces,
+    read_glb_frames,
+    split_vertices,
+    write_glb,
+)
 from ebdt.nodes.io.meshes import (
     MESH_SUFFIXES,
     read_mesh,
@@ -45,6 +54,7 @@ from ebdt.nodes.io.nodes import (
     write_mesh_node,
     write_metrics_node,
 )
+from ebdt.nodes.io.obj import corner_normals, read_obj, read_obj_faces
 from ebdt.nodes.io.sequences import (
     FORMATS,
     FRAME_SUFFIXES,
@@ -55,6 +65,17 @@ from ebdt.nodes.io.sequences import (
     read_frames,
     read_numbered_frames,
     write_frames,
+)
+from ebdt.nodes.io.usd import (
+    USD_SUFFIXES,
+    UsdError,
+    UsdPrimError,
+    UsdTimeError,
+    UsdTopologyError,
+    read_usd_frames,
+    read_usd_mesh,
+    usd_meshes,
+    write_usd,
 )
 from ebdt.nodes.types import Mesh, Vertices
 from ebdt.runner.stages import role, stage
@@ -77,10 +98,16 @@ __all__ = [
     "MESH_SUFFIXES",
     "PC2_MAGIC",
     "STAGE",
+    "USD_SUFFIXES",
     "FileSequence",
     "FrameNameError",
     "PathLike",
+    "UsdError",
+    "UsdPrimError",
+    "UsdTimeError",
+    "UsdTopologyError",
     "atomic_write",
+    "corner_normals",
     "expand_paths",
     "frame_number",
     "frame_numbers",
@@ -94,9 +121,15 @@ __all__ = [
     "read_npz",
     "read_npz_faces",
     "read_numbered_frames",
+    "read_obj",
+    "read_obj_faces",
     "read_obj_vertices",
     "read_pc2",
+    "read_usd_frames",
+    "read_usd_mesh",
     "read_vertices",
+    "split_vertices",
+    "usd_meshes",
     "write_frames",
     "write_frames_node",
     "write_glb",
@@ -108,4 +141,5 @@ __all__ = [
     "write_obj",
     "write_pc2",
     "write_ply",
+    "write_usd",
 ]

@@ -21,6 +21,7 @@ from ebdt.nodes.io.files import (
     frame_vertices,
     stack_frames,
 )
+from ebdt.nodes.types import Mesh, Surface
 from ebdt.runner.types import Frames
 
 if TYPE_CHECKING:  # trimesh and pygltflib are imported on use: a fast CLI start
@@ -36,6 +37,7 @@ def write_glb(
     base: np.ndarray | None = None,
     interpolation: str = "STEP",
     name: str = "ebdt",
+    surface: Surface | None = None,
 ) -> Path:
     """Write an animated GLB: one mesh, one morph target per frame, a ``weights`` animation.
 
@@ -50,6 +52,11 @@ def write_glb(
     base : (V, 3) base (rest) positions of the mesh; default the first frame
     interpolation : "STEP" (frames shown as they are) or "LINEAR" (blended in between)
     name : mesh and node name
+    surface : the mesh file's own polygons (``Mesh.surface``, whose fan triangulation
+        ``faces`` must be): with UVs, a ``TEXCOORD_0`` attribute. glTF UVs are per vertex,
+        so the vertices are split at UV seams: one glTF vertex per distinct (vertex, UV)
+        pair of the corners (``split_vertices``), positions and morph targets gathered
+        through that map; the V axis is flipped (glTF's origin is the top left: t = 1 - v)
 
     Returns
     -------
@@ -73,10 +80,19 @@ def write_glb(
     N, V_count = stack.shape[:2]
     base = stack[0] if base is None else frame_vertices(base, "base", V_count)
     _, F = check_mesh_arrays(base, faces, str(path))
+    uv = None
+    if surface is not None and surface.has_uvs:
+        Mesh(base, F, str(path), surface)  # faces must be the surface's triangulation
+        vertex, uv, F = split_vertices(surface)
+        base, stack = base[vertex], stack[:, vertex]
 
     buffer = _Buffer()
     vec3, scalar, float_ = pygltflib.VEC3, pygltflib.SCALAR, pygltflib.FLOAT
     position = buffer.add(base.astype(np.float32), vec3, float_, pygltflib.ARRAY_BUFFER, True)
+    texcoord = None
+    if uv is not None:
+        flipped = np.column_stack([uv[:, 0], 1 - uv[:, 1]]).astype(np.float32)
+        texcoord = buffer.add(flipped, pygltflib.VEC2, float_, pygltflib.ARRAY_BUFFER, False)
     indices = buffer.add(
         F.reshape(-1).astype(np.uint32),
         scalar,
@@ -96,6 +112,8 @@ def write_glb(
         buffer.add(weights.reshape(-1), scalar, float_, None, False),
     )
     gltf = _document(buffer, position, indices, targets, keys, numbers, name, interpolation)
+    if texcoord is not None:
+        gltf.meshes[0].primitives[0].attributes.TEXCOORD_0 = texcoord
     blob = buffer.blob()
     gltf.buffers = [pygltflib.Buffer(byteLength=len(blob))]
     gltf.set_binary_blob(blob)
@@ -103,6 +121,28 @@ def write_glb(
         for part in gltf.save_to_bytes():
             handle.write(part)
     return Path(path)
+
+
+def split_vertices(surface: Surface) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The vertices of ``surface`` split at UV seams, for formats with one UV per vertex.
+
+    Returns
+    -------
+    vertex : (W,) int64, the mesh vertex of each split vertex (one per distinct
+        (vertex, UV value) pair of the corners, in order of the pairs)
+    uv : (W, 2) float64 its UV (0 0 for corners without one)
+    triangles : (F, 3) int64 the fan triangles on the split vertices
+    """
+    C = len(surface.corners)
+    has = surface.uv_corners >= 0 if surface.uv_corners.size else np.zeros(C, bool)
+    values = np.zeros((C, 2))
+    if has.any():
+        values[has] = surface.uvs[surface.uv_corners[has]]
+    # one key per distinct (vertex, u, v): the values' bits, exact
+    keys = np.column_stack([surface.corners, values.view(np.int64)])
+    unique, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    return unique[:, 0], values[first], inverse[surface.triangle_corners()]
 
 
 class _Buffer:

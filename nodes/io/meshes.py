@@ -1,8 +1,10 @@
-"""Mesh files: OBJ and PLY written by hand, everything read through trimesh.
+"""Mesh files: OBJ (``obj``) and PLY read and written by ebdt, the others through trimesh.
 
-Meshes are read with ``process=False, maintain_order=True``: the vertex order of the file
-is kept, which is what makes frame files, examples and references line up vertex by
-vertex. OBJ vertices are read by a vectorized ``v`` line parser (frames need no faces).
+The vertex order of the file is always kept, which is what makes frame files, examples
+and references line up vertex by vertex: OBJ by ebdt's own reader (which also keeps the
+file's polygons, UVs and groups as a ``Surface``), the other formats by trimesh with
+``process=False, maintain_order=True``. Frames need no faces: their OBJ vertices are read
+by the vectorized ``v`` line parser alone.
 """
 
 from __future__ import annotations
@@ -17,38 +19,34 @@ from ebdt.nodes.io.files import (
     atomic_write,
     check_mesh_arrays,
 )
-from ebdt.nodes.types import Mesh, MeshError, excerpt, require_finite
+from ebdt.nodes.io.obj import read_obj, read_obj_faces, read_obj_vertices, write_obj
+from ebdt.nodes.io.usd import USD_SUFFIXES
+from ebdt.nodes.types import Mesh, MeshError, Surface, require_finite
 
-MESH_SUFFIXES = (".obj", ".ply", ".off", ".glb", ".gltf", ".stl")
+__all__ = [
+    "MESH_SUFFIXES",
+    "check_faces",
+    "read_mesh",
+    "read_obj_faces",
+    "read_obj_vertices",
+    "read_vertices",
+    "write_mesh",
+    "write_obj",
+    "write_ply",
+]
+
+MESH_SUFFIXES = (".obj", ".ply", ".off", ".glb", ".gltf", ".stl", *USD_SUFFIXES)
 """File suffixes ``read_mesh`` accepts."""
 
 
-def write_obj(path: PathLike, V: np.ndarray, F: np.ndarray, comment: str = "") -> Path:
-    """Write a triangle mesh as OBJ, coordinates with round-trip (shortest repr) precision.
-
-    Parameters
-    ----------
-    path : destination file
-    V : (V, 3) float vertex positions
-    F : (F, 3) int, 0-based vertex indices
-    comment : optional first-line comment
-
-    Returns
-    -------
-    The written path.
-    """
-    V, F = check_mesh_arrays(V, F, str(path))
-    header = f"# {comment}\n" if comment else ""
-    # %r of a Python float is its shortest round-trip representation: exact float64 I/O.
-    vertex_lines = ("v %r %r %r\n" * len(V)) % tuple(V.ravel().tolist())
-    face_lines = ("f %d %d %d\n" * len(F)) % tuple((F + 1).ravel().tolist())
-    with atomic_write(path) as handle:
-        handle.write((header + vertex_lines + face_lines).encode("ascii"))
-    return Path(path)
-
-
-def write_ply(path: PathLike, V: np.ndarray, F: np.ndarray, comment: str = "") -> Path:
-    """Write a triangle mesh as binary little-endian PLY with float64 coordinates.
+def write_ply(
+    path: PathLike,
+    V: np.ndarray,
+    F: np.ndarray,
+    comment: str = "",
+    surface: Surface | None = None,
+) -> Path:
+    """Write a mesh as binary little-endian PLY with float64 coordinates.
 
     Parameters
     ----------
@@ -56,12 +54,22 @@ def write_ply(path: PathLike, V: np.ndarray, F: np.ndarray, comment: str = "") -
     V : (V, 3) float vertex positions (stored as ``double``, exact)
     F : (F, 3) int, 0-based vertex indices (stored as ``int``)
     comment : optional header comment
+    surface : the mesh file's own polygons (``Mesh.surface``): then the faces are its
+        polygons (``vertex_indices`` lists of any length) and, when it has UVs, each face
+        carries a ``texcoord`` list (u0 v0 u1 v1 ..., float, MeshLab's convention; 0 0
+        at a corner without UV); without it, the triangles ``F``
 
     Returns
     -------
     The written path.
     """
     V, F = check_mesh_arrays(V, F, str(path))
+    if surface is None:
+        counts, corners = np.full(len(F), 3, np.int64), F.ravel()
+    else:
+        Mesh(V, F, str(path), surface)  # faces must be the surface's triangulation
+        counts, corners = surface.counts, surface.corners
+    has_uvs = surface is not None and surface.has_uvs
     lines = ["ply", "format binary_little_endian 1.0"]
     if comment:
         lines.append(f"comment {comment}")
@@ -70,17 +78,45 @@ def write_ply(path: PathLike, V: np.ndarray, F: np.ndarray, comment: str = "") -
         "property double x",
         "property double y",
         "property double z",
-        f"element face {len(F)}",
+        f"element face {len(counts)}",
         "property list uchar int vertex_indices",
-        "end_header",
     ]
-    records = np.empty(len(F), dtype=np.dtype([("n", "u1"), ("v", "<i4", (3,))]))
-    records["n"] = 3
-    records["v"] = F
+    if counts.size and counts.max() > 255:
+        raise MeshError(f"{path}: a polygon has {counts.max()} corners; PLY lists hold 255")
+    # Each face record: uchar n, n int32 (, uchar 2n, 2n float32); bytes laid out at once.
+    sizes = 1 + 4 * counts
+    if has_uvs:
+        assert surface is not None
+        lines.append("property list uchar float texcoord")
+        uv = np.where((surface.uv_corners >= 0)[:, None], surface.uvs[surface.uv_corners], 0.0)
+        sizes = sizes + 1 + 8 * counts
+    lines.append("end_header")
+    header = ("\n".join(lines) + "\n").encode("ascii")
+    if not has_uvs and (counts == 3).all():  # triangles: fixed-size records
+        records = np.empty(len(counts), dtype=np.dtype([("n", "u1"), ("v", "<i4", (3,))]))
+        records["n"] = 3
+        records["v"] = corners.reshape(-1, 3)
+        with atomic_write(path) as handle:
+            handle.write(header)
+            handle.write(V.astype("<f8").tobytes())
+            handle.write(records.tobytes())
+        return Path(path)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    record = np.zeros(int(sizes.sum()), np.uint8)
+    polygon = np.repeat(np.arange(len(counts)), counts)
+    k = np.arange(len(corners)) - np.repeat(np.cumsum(counts) - counts, counts)  # corner in polygon
+    record[starts] = counts
+    at = (starts[polygon] + 1 + 4 * k)[:, None] + np.arange(4)
+    record[at] = corners.astype("<i4").view(np.uint8).reshape(-1, 4)
+    if has_uvs:
+        uv_start = starts + 1 + 4 * counts
+        record[uv_start] = 2 * counts
+        at = (uv_start[polygon] + 1 + 8 * k)[:, None] + np.arange(8)
+        record[at] = uv.astype("<f4").view(np.uint8).reshape(-1, 8)
     with atomic_write(path) as handle:
-        handle.write(("\n".join(lines) + "\n").encode("ascii"))
+        handle.write(header)
         handle.write(V.astype("<f8").tobytes())
-        handle.write(records.tobytes())
+        handle.write(record.tobytes())
     return Path(path)
 
 
@@ -90,7 +126,7 @@ def write_mesh(path: PathLike, mesh: Mesh) -> Path:
     Parameters
     ----------
     path : destination file
-    mesh : the mesh
+    mesh : the mesh; OBJ and PLY carry its ``surface`` (polygons, UVs, groups) if any
 
     Returns
     -------
@@ -98,9 +134,13 @@ def write_mesh(path: PathLike, mesh: Mesh) -> Path:
     """
     suffix = Path(path).suffix.lower()
     if suffix == ".obj":
-        return write_obj(path, mesh.vertices, mesh.faces, comment=mesh.name)
+        return write_obj(path, mesh.vertices, mesh.faces, mesh.name, surface=mesh.surface)
     if suffix == ".ply":
-        return write_ply(path, mesh.vertices, mesh.faces, comment=mesh.name)
+        return write_ply(path, mesh.vertices, mesh.faces, mesh.name, surface=mesh.surface)
+    if suffix in USD_SUFFIXES:  # a stage with the mesh alone (no time samples)
+        from ebdt.nodes.io.usd import write_usd
+
+        return write_usd(path, None, mesh)
     if suffix not in MESH_SUFFIXES:
         raise ValueError(f"cannot write {path}: unknown mesh suffix (one of {MESH_SUFFIXES})")
     import trimesh  # imported on use, like pygltflib: a fast CLI start
@@ -117,23 +157,26 @@ def write_mesh(path: PathLike, mesh: Mesh) -> Path:
     return Path(path)
 
 
-def read_mesh(path: PathLike) -> Mesh:
-    """Read a triangle mesh (OBJ, PLY, OFF, GLB/glTF, STL), keeping the file's vertex order.
+def read_mesh(path: PathLike, prim: str | None = None) -> Mesh:
+    """Read a triangle mesh (OBJ, PLY, OFF, GLB/glTF, STL, USD), keeping the vertex order.
 
     Parameters
     ----------
     path : the file
+    prim : USD only: the mesh prim's path (see ``usd.read_usd_mesh``; None: the only mesh)
 
     Returns
     -------
-    Mesh with ``name`` = the path. Polygons are triangulated (by trimesh); a GLB scene
-    is flattened into one mesh (node transforms applied).
+    Mesh with ``name`` = the path. An OBJ is read by ``obj.read_obj``: its ``surface``
+    keeps the file's polygons, UVs, groups and materials, ``faces`` are their fan
+    triangulation; other formats are triangulated by trimesh (a GLB scene is flattened
+    into one mesh, node transforms applied).
 
     Raises
     ------
     FileNotFoundError : no such file.
-    MeshError : unreadable, no triangles, no vertices, or (OBJ) the vertex order of the
-        file could not be kept; the message names the file.
+    MeshError : unreadable, no triangles, no vertices, or (OBJ) a bad line; the message
+        names the file (and the line).
     """
     import trimesh
 
@@ -142,8 +185,16 @@ def read_mesh(path: PathLike) -> Mesh:
         raise FileNotFoundError(f"mesh file not found: {path}")
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise MeshError(f"cannot read {path}: unknown mesh suffix (one of {MESH_SUFFIXES})")
+    if path.suffix.lower() in USD_SUFFIXES:
+        from ebdt.nodes.io.usd import read_usd_mesh
+
+        return read_usd_mesh(path, prim)
+    if prim is not None:
+        raise MeshError(f"{path}: prim {prim!r} given, but only a USD stage has prims")
+    if path.suffix.lower() == ".obj":  # ebdt's own reader: polygons, UVs, groups kept
+        return read_obj(path)
     try:
-        with warnings.catch_warnings():  # trimesh's texture code warns on 'f 1//1' (no uv)
+        with warnings.catch_warnings():
             warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"trimesh\.")
             loaded = trimesh.load(path, process=False, maintain_order=True, force="mesh")
     except Exception as error:  # trimesh raises many kinds; name the file
@@ -153,102 +204,8 @@ def read_mesh(path: PathLike) -> Mesh:
     if faces.ndim != 2 or len(faces) == 0:
         what = "an empty mesh" if len(vertices) == 0 else f"{len(vertices)} vertices"
         raise MeshError(f"{path} has no triangles ({what})")
-    if path.suffix.lower() == ".obj":
-        raw = read_obj_vertices(path)
-        require_finite(raw, str(path))  # NaN never equals itself: name it as such
-        if raw.shape != vertices.shape or not np.array_equal(raw, vertices):
-            raise MeshError(
-                f"{path}: trimesh changed the vertex order or count ({len(raw)} 'v' lines, "
-                f"{len(vertices)} vertices read); frame files would not line up"
-            )
     require_finite(vertices, str(path))
     return Mesh(vertices, faces, str(path))
-
-
-def read_obj_vertices(path: PathLike) -> np.ndarray:
-    """The ``v`` lines of an OBJ file, in file order, by a vectorized parser.
-
-    Parameters
-    ----------
-    path : the OBJ file
-
-    Returns
-    -------
-    (V, 3) float64 positions (a 4th ``w`` or colour values after x y z are ignored).
-
-    Raises
-    ------
-    FileNotFoundError : no such file.
-    MeshError : a ``v`` line that is not numbers, or with fewer than 3 values (the
-        message names the file and line).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"frame file not found: {path}")
-    data = path.read_bytes() + b"\n"
-    buffer = np.frombuffer(data, np.uint8)
-    ends = np.flatnonzero(buffer == 0x0A)  # each line is [start, end)
-    starts = np.concatenate([[0], ends[:-1] + 1])
-    long_enough = ends - starts >= 2
-    line_numbers = np.flatnonzero(long_enough) + 1
-    starts, ends = starts[long_enough], ends[long_enough]
-    second = buffer[starts + 1]
-    is_vertex = (buffer[starts] == ord("v")) & ((second == 0x20) | (second == 0x09))
-    starts, ends, line_numbers = starts[is_vertex], ends[is_vertex], line_numbers[is_vertex]
-    if len(starts) == 0:
-        return np.empty((0, 3))
-    marks = np.zeros(len(buffer) + 1, np.int8)
-    marks[starts] += 1  # starts are distinct, ends are distinct: += is exact
-    marks[ends + 1] -= 1  # the newline itself stays, it separates tokens
-    keep = np.cumsum(marks[:-1], dtype=np.int8).astype(bool)
-    tokens = np.array(buffer[keep].tobytes().split())
-    heads = np.flatnonzero(tokens == b"v")
-    counts = np.diff(np.append(heads, len(tokens))) - 1
-    if len(heads) != len(starts) or (counts < 3).any():
-        bad = int(np.flatnonzero(counts < 3)[0]) if (counts < 3).any() else 0
-        raise MeshError(f"{path} line {line_numbers[bad]}: a vertex needs 3 coordinates")
-    try:
-        return tokens[heads[:, None] + np.arange(1, 4)].astype(np.float64)
-    except ValueError:
-        for line_number, start, end in zip(line_numbers, starts, ends, strict=True):
-            try:  # error path only: find the line to name it
-                [float(x) for x in data[start:end].split()[1:4]]
-            except ValueError:
-                text = data[start:end].decode(errors="replace")
-                raise MeshError(f"{path} line {line_number}: bad vertex {excerpt(text)}") from None
-        raise
-
-
-def read_obj_faces(path: PathLike) -> np.ndarray:
-    """The ``f`` lines of an OBJ file as triangles, polygons fan-triangulated.
-
-    Returns
-    -------
-    (F, 3) int64, 0-based vertex indices (``v/vt/vn`` forms and negative indices read);
-    empty when the file has no faces. ``MeshError`` names the line of a bad face.
-    """
-    path = Path(path)
-    triangles: list[tuple[int, int, int]] = []
-    vertices = 0
-    with open(path, "rb") as handle:
-        for line_number, line in enumerate(handle, 1):
-            words = line.split()
-            if not words:
-                continue
-            if words[0] == b"v":
-                vertices += 1
-            elif words[0] == b"f":
-                try:
-                    corners = [int(w.split(b"/")[0]) for w in words[1:]]
-                except ValueError:
-                    raise MeshError(f"{path} line {line_number}: bad face") from None
-                if len(corners) < 3:
-                    raise MeshError(f"{path} line {line_number}: a face needs 3 vertices")
-                corners = [c - 1 if c > 0 else vertices + c for c in corners]
-                triangles += [
-                    (corners[0], corners[k], corners[k + 1]) for k in range(1, len(corners) - 1)
-                ]
-    return np.array(triangles, dtype=np.int64).reshape(-1, 3)
 
 
 def check_faces(path: PathLike, faces: np.ndarray, reference: np.ndarray, what: str) -> None:

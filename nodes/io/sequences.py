@@ -33,13 +33,14 @@ from ebdt.nodes.io.meshes import (
     write_obj,
     write_ply,
 )
-from ebdt.nodes.types import MeshError, require_finite
+from ebdt.nodes.io.usd import USD_SUFFIXES, read_usd_frames, write_usd
+from ebdt.nodes.types import Mesh, MeshError, require_finite
 from ebdt.runner.types import Frames
 
 FRAME_SUFFIXES = (".obj", ".ply", ".off")
 """Suffixes of one-file-per-frame sequences."""
 
-FORMATS = ("obj", "ply", "npz", "pc2", "glb")
+FORMATS = ("obj", "ply", "npz", "pc2", "glb", "usd")
 """Output formats of ``write_frames``."""
 
 
@@ -52,6 +53,7 @@ def write_frames(
     *,
     base: np.ndarray | None = None,
     interpolation: str = "STEP",
+    mesh: Mesh | None = None,
 ) -> list[Path]:
     """Write an animation sharing one connectivity.
 
@@ -63,10 +65,15 @@ def write_frames(
     folder : output folder (created if missing)
     format : "obj" / "ply" -> ``folder/frame_NNN.obj|ply`` keeping the frame numbers
         (zero padded to 3 digits or more); "npz" -> ``folder/frames.npz``; "pc2" ->
-        ``folder/frames.pc2``; "glb" -> ``folder/animation.glb`` (morph targets)
-    fps : frames per second (glb only)
+        ``folder/frames.pc2``; "glb" -> ``folder/animation.glb`` (morph targets); "usd" ->
+        ``folder/animation.usd`` (one mesh, points time-sampled per frame, ``write_usd``)
+    fps : frames per second (glb and usd)
     base : (V, 3) rest positions of the GLB mesh (default: the first frame)
     interpolation : GLB animation interpolation, "STEP" or "LINEAR"
+    mesh : the target (usd: its polygons, UVs and rest vertices; default the triangles
+        ``faces`` on ``base``, else on the first frame). Its ``surface``, if any, is what
+        obj, ply and glb write the frames on: the target's own polygons, UVs, groups and
+        materials (``faces`` must then be ``mesh.faces``, their fan triangulation)
 
     Returns
     -------
@@ -76,10 +83,16 @@ def write_frames(
         raise ValueError(f"unknown format {format!r}: one of {', '.join(FORMATS)}")
     folder = Path(folder)
     numbers, get = frame_access(frames)
+    surface = mesh.surface if mesh is not None else None
+    if mesh is not None and surface is not None and not np.array_equal(faces, mesh.faces):
+        raise MeshError(f"write_frames: the faces are not those of {mesh.name or 'the mesh'}")
     if format == "npz":
         return [write_npz(folder / "frames.npz", frames, faces)]
     if format == "pc2":
         return [write_pc2(folder / "frames.pc2", frames)]
+    if format == "usd":
+        rest = Mesh(get(numbers[0]) if base is None else base, faces) if mesh is None else mesh
+        return [write_usd(folder / "animation.usd", frames, rest, fps)]
     if format == "glb":
         return [
             write_glb(
@@ -89,6 +102,7 @@ def write_frames(
                 fps=fps,
                 base=base,
                 interpolation=interpolation,
+                surface=surface,
             )
         ]
     writer = write_obj if format == "obj" else write_ply
@@ -99,7 +113,7 @@ def write_frames(
         V = frame_vertices(get(number), number, count)
         count = len(V)
         target = folder / f"frame_{number:0{width}d}.{format}"
-        written.append(writer(target, V, faces, comment=f"ebdt frame {number}"))
+        written.append(writer(target, V, faces, f"ebdt frame {number}", surface=surface))
     return written
 
 
@@ -204,7 +218,11 @@ class FileSequence:
 
 
 def read_frames(
-    source: PathLike | Sequence[PathLike], lazy: bool = True, faces: np.ndarray | None = None
+    source: PathLike | Sequence[PathLike],
+    lazy: bool = True,
+    faces: np.ndarray | None = None,
+    *,
+    prim: str | None = None,
 ) -> Frames[np.ndarray]:
     """Read an animation: frame files (glob or list), one PC2 file or one NPZ file.
 
@@ -212,10 +230,12 @@ def read_frames(
     ----------
     source : glob pattern (``"poses/cat-0*.obj"``), a list of OBJ/PLY/OFF files (one per
         frame, numbered by ``frame_number``), or the path of one ``.pc2`` / ``.npz``
-        (/ ``.glb`` written by ``write_glb``) file
+        (/ ``.glb`` written by ``write_glb``) file, or one USD stage (``.usd`` / ``.usda``
+        / ``.usdc``: the time samples of a mesh's points, ``usd.read_usd_frames``)
     lazy : if true, frames are read when accessed (and not kept)
     faces : (F, 3) int64, optional: the reference's faces, which frame files that carry
         faces must have (``MeshError`` names the file and the first face that differs)
+    prim : USD only: the mesh prim's path (None: the stage's only mesh)
 
     Returns
     -------
@@ -229,6 +249,13 @@ def read_frames(
         on access when lazy), or a malformed file.
     """
     paths = expand_paths(source)
+    stages = [p for p in paths if p.suffix.lower() in USD_SUFFIXES]
+    if stages and len(paths) != 1:
+        raise ValueError(f"a USD stage ({stages[0]}) must be the only frame source")
+    if stages:
+        return read_usd_frames(paths[0], prim, lazy=lazy, faces=faces)
+    if prim is not None:
+        raise ValueError(f"prim {prim!r} given, but only a USD stage has prims")
     caches = [p for p in paths if p.suffix.lower() in (".pc2", ".npz", ".glb")]
     if caches:
         if len(paths) != 1:
