@@ -10,6 +10,10 @@ with ``MMD_AT_PLUS_A``, factorized once; per frame the source gradients, the rig
 side and one back-substitution). It also times writing one frame as OBJ
 (``io.write_obj``) and, with ``--segmentation``, the segmentation node once.
 
+``reconstruct.poisson``'s setup finds ``transfer.sumner``'s factorization (the same
+system: identity pairs, area weights; ``transfer.system.shared_system``), so its setup
+figure is the cost of recognising it.
+
 The blend's weights come from the graph's own nodes (``parameterize.relative_rotations``
 and ``weights.rbf``) on the creature's ground-truth parts as the segmentation, so the
 chain's figures do not depend on the (separately timed) segmentation.

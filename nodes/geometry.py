@@ -156,7 +156,91 @@ def inverse_frames(
     indices in the whole mesh, when ``F`` is a subset) and ``where``.
     """
     require_nondegenerate(V, F, where, face_ids)
-    return np.linalg.inv(frames(V, F))
+    return inverse3(frames(V, F))
+
+
+# -- batched 3×3 algebra, component-major ------------------------------------------------
+# numpy's batched matmul / inv / solve loop over the matrices one by one (a few µs each
+# for 3×3); written out entry by entry over all faces at once they are 5–10× faster. The
+# "columns" layout is component-major: M[r, c] is the (F,) array of entry (r, c) of every
+# face's matrix, i.e. an (F, 3, 3) array M_f seen as ``M_f.transpose(1, 2, 0)`` (a view).
+
+
+def columns(M: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> the component-major view (3, 3, ...) with [r, c] = entry (r, c)."""
+    return np.moveaxis(M, (-2, -1), (0, 1))
+
+
+def product3(A: np.ndarray, B: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Batched 3×3 product C = A B of component-major matrices, (3, 3, ...) each.
+
+    ``out`` (3, 3, ...) may be any view (e.g. ``columns`` of an (F, 3, 3) array, to write
+    the result in the faces-first layout without a copy); it must not share memory with
+    A or B.
+    """
+    if out is None:
+        out = np.empty(np.broadcast_shapes(A.shape, B.shape), dtype=np.float64)
+    scratch = np.empty(out.shape[2:])
+    for r in range(3):
+        for c in range(3):
+            np.multiply(A[r, 0], B[0, c], out=out[r, c, ...])
+            for k in (1, 2):
+                np.multiply(A[r, k], B[k, c], out=scratch)
+                out[r, c, ...] += scratch
+    return out
+
+
+def inverse_columns(M: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Batched 3×3 inverse of component-major matrices (3, 3, ...): adjugate / determinant.
+
+    The closed form M^−1 = adj(M) / det M (Cramer); for the well-conditioned frames of
+    non-degenerate triangles it agrees with LU (``np.linalg.inv``) to a few ulps times the
+    condition number. Singular matrices give inf / nan entries (no exception).
+    """
+    if out is None:
+        out = np.empty(M.shape, dtype=np.float64)
+    for r in range(3):  # adj(M)[r, c] = cofactor (c, r)
+        r1, r2 = (r + 1) % 3, (r + 2) % 3
+        for c in range(3):
+            c1, c2 = (c + 1) % 3, (c + 2) % 3
+            np.subtract(M[c1, r1] * M[c2, r2], M[c1, r2] * M[c2, r1], out=out[r, c, ...])
+    det = M[0, 0] * out[0, 0] + M[0, 1] * out[1, 0] + M[0, 2] * out[2, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        np.divide(out, det, out=out)
+    return out
+
+
+def inverse3(M: np.ndarray) -> np.ndarray:
+    """Batched 3×3 inverse of (..., 3, 3) float64 matrices, (..., 3, 3) contiguous.
+
+    ``inverse_columns`` (adjugate / determinant) in the faces-first layout.
+    """
+    M = np.asarray(M, dtype=np.float64)
+    out = np.empty(M.shape)
+    inverse_columns(columns(M), out=columns(out))
+    return out
+
+
+def frame_columns(V: np.ndarray, F: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``frames(V, F)`` component-major, (3, 3, F): [r, c] = row r of column c (seed §4).
+
+    Column 0 = v2 − v1, 1 = v3 − v1, 2 = n / sqrt(|n|) with n = (v2 − v1) × (v3 − v1); a
+    degenerate face gets a zero third column. ``out`` may be any (3, 3, F) view.
+    """
+    Vt = np.ascontiguousarray(np.asarray(V, dtype=np.float64).T)  # (3, V)
+    F = np.asarray(F)
+    if out is None:
+        out = np.empty((3, 3, len(F)))
+    first = np.take(Vt, F[:, 0], axis=1)
+    np.subtract(np.take(Vt, F[:, 1], axis=1), first, out=out[:, 0])
+    np.subtract(np.take(Vt, F[:, 2], axis=1), first, out=out[:, 1])
+    a, b, n = out[:, 0], out[:, 1], out[:, 2]
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):  # n = a × b
+        np.multiply(a[j], b[k], out=n[i])
+        n[i] -= a[k] * b[j]
+    length = np.sqrt(np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]))  # sqrt(|n|)
+    np.divide(n, length, out=n, where=length > 0)
+    return out
 
 
 def gradients(V_ref: np.ndarray, V_def: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -181,9 +265,18 @@ def gradients(V_ref: np.ndarray, V_def: np.ndarray, F: np.ndarray) -> np.ndarray
         If a reference triangle has zero area (named by face index).
     """
     require_nondegenerate(V_ref, F, "reference")
-    O_ref, O_def = frames(V_ref, F), frames(V_def, F)
-    # Q = O_def O_ref^-1  <=>  O_ref^T Q^T = O_def^T   (seed Eq. 1)
-    return np.linalg.solve(O_ref.transpose(0, 2, 1), O_def.transpose(0, 2, 1)).transpose(0, 2, 1)
+    out = np.empty((len(F), 3, 3))
+    inverse = inverse_columns(frame_columns(V_ref, F))
+    product3(frame_columns(V_def, F), inverse, out=columns(out))  # Q = V_f(def) V_f(ref)^-1
+    return out
+
+
+POLAR_NEWTON_MIN = 256
+"""Batches of at least this many matrices take ``polar``'s Newton iteration, smaller ones
+the SVD alone (the iteration's fixed cost per numpy call outweighs LAPACK's per matrix)."""
+
+POLAR_CHUNK = 8192
+"""``polar``'s Newton iteration runs over chunks of this many matrices (0.6 MB an array)."""
 
 
 def polar(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -204,8 +297,28 @@ def polar(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Notes
     -----
     From the SVD M = U Σ Wᵀ: R = U D Wᵀ and S = W D Σ Wᵀ with D = diag(1, 1, det(U Wᵀ)),
-    so R S = U Σ Wᵀ = M exactly.
+    so R S = U Σ Wᵀ = M exactly (``polar_svd``). For a large batch, the matrices with a
+    clearly positive determinant (R = U Wᵀ, the orthogonal polar factor) take the scaled
+    Newton iteration instead (``polar_newton``, 5–10× faster, the same R and S to
+    rounding); the others, and any that did not converge, the SVD.
     """
+    M = np.asarray(M, dtype=np.float64)
+    flat = M.reshape(-1, 3, 3)
+    if len(flat) < POLAR_NEWTON_MIN:
+        return polar_svd(M)
+    R, S = np.empty(flat.shape), np.empty(flat.shape)
+    done = np.empty(len(flat), dtype=bool)
+    for start in range(0, len(flat), POLAR_CHUNK):  # chunks that stay in the cache
+        part = slice(start, start + POLAR_CHUNK)
+        done[part] = polar_newton(columns(flat[part]), columns(R[part]), columns(S[part]))
+    rest = np.flatnonzero(~done)
+    if rest.size:
+        R[rest], S[rest] = polar_svd(flat[rest])
+    return R.reshape(M.shape), S.reshape(M.shape)
+
+
+def polar_svd(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``polar`` through the SVD, for any (..., 3, 3) float64 (see ``polar``'s Notes)."""
     U, sigma, Wt = np.linalg.svd(np.asarray(M, dtype=np.float64))
     d = np.sign(np.linalg.det(U @ Wt))
     d = np.where(d == 0, 1.0, d)
@@ -215,6 +328,63 @@ def polar(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     S = (Wt.swapaxes(-1, -2) * (D * sigma)[..., None, :]) @ Wt
     S = 0.5 * (S + S.swapaxes(-1, -2))
     return R, S
+
+
+def polar_newton(M: np.ndarray, R: np.ndarray, S: np.ndarray, iterations: int = 30) -> np.ndarray:
+    """Polar factors of component-major matrices M (3, 3, N) by the scaled Newton iteration.
+
+    X_0 = M, X_{k+1} = (γ_k X_k + X_k^−T / γ_k) / 2 with γ_k = (|X_k^−1|_F / |X_k|_F)^½
+    (Higham 1986; γ = 1 once the step is small, for the quadratic end) converges to the
+    orthogonal polar factor U Wᵀ of M = U Σ Wᵀ; then R = X and S = sym(Rᵀ M). Written out
+    with ``inverse_columns`` over the whole batch at once.
+
+    Parameters
+    ----------
+    M : (3, 3, N) float64, component-major (``columns``)
+    R, S : (3, 3, N) float64 views, written where the result is valid
+    iterations : at most this many steps
+
+    Returns
+    -------
+    (N,) bool: True where R, S hold the result: det(M / s) > 1e-6 with s = |M|_F / √3
+    finite and > 0 (a rotation, not near-singular) and XᵀX = I to 1e-12 after the
+    iteration. The others are left to ``polar_svd``.
+    """
+    with np.errstate(all="ignore"):  # extreme or singular matrices are left to the SVD
+        scale = np.sqrt(np.einsum("abn,abn->n", M, M) / 3.0)  # polar(c M) = (R, c S)
+        X = M / scale
+        det = X[0, 0] * (X[1, 1] * X[2, 2] - X[1, 2] * X[2, 1])
+        det -= X[0, 1] * (X[1, 0] * X[2, 2] - X[1, 2] * X[2, 0])
+        det += X[0, 2] * (X[1, 0] * X[2, 1] - X[1, 1] * X[2, 0])
+        valid = np.isfinite(scale) & (scale > 0) & (det > 1e-6)
+    X = np.where(valid, X, np.eye(3)[:, :, None])  # the others iterate on I, harmlessly
+    norm2 = np.einsum("abn,abn->n", X, X)
+    inverse, step = np.empty_like(X), np.empty_like(X)
+    scaled = True
+    for _ in range(iterations):
+        inverse_columns(X, out=inverse)
+        inverse_t = inverse.transpose(1, 0, 2)  # X^-T
+        if scaled:  # step = (γ X + X^-T / γ) / 2 − X
+            gamma = np.sqrt(np.sqrt(np.einsum("abn,abn->n", inverse, inverse) / norm2))
+            np.multiply(inverse_t, 0.5 / gamma, out=step)
+            step += X * (0.5 * gamma - 1.0)
+        else:  # step = (X + X^-T) / 2 − X
+            np.subtract(inverse_t, X, out=step)
+            step *= 0.5
+        X += step
+        change = max(step.max(), -step.min())
+        if change < 1e-3:
+            scaled = False
+        else:
+            norm2 = np.einsum("abn,abn->n", X, X)
+        if change < 1e-15:
+            break
+    residual = np.abs(product3(X.transpose(1, 0, 2), X) - np.eye(3)[:, :, None]).max(axis=(0, 1))
+    done = valid & (residual < 1e-12)
+    R[...] = X
+    product3(X.transpose(1, 0, 2), M, out=S)  # S = Rᵀ M, symmetric up to rounding
+    S[...] = 0.5 * (S + S.transpose(1, 0, 2))
+    return done
 
 
 def face_adjacency(F: np.ndarray) -> np.ndarray:

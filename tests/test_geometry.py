@@ -10,6 +10,7 @@ from ebdt.nodes.geometry import (
     DegenerateFaceError,
     bbox_diagonal,
     best_rotation,
+    columns,
     components,
     corner_angles,
     edge_lengths,
@@ -18,7 +19,10 @@ from ebdt.nodes.geometry import (
     face_normals,
     frames,
     gradients,
+    inverse3,
     polar,
+    polar_svd,
+    product3,
     require_vertices,
     shared_edge_lengths,
     vertex_faces,
@@ -141,3 +145,34 @@ def test_require_vertices_names_where() -> None:
     bad[2, 1] = np.nan
     with pytest.raises(MeshError, match="vertex 2 is not finite"):
         require_vertices(bad, 4, "frame 1")
+
+
+def test_batched_3x3_algebra_matches_numpy() -> None:
+    A, B = RNG.normal(size=(2, 50, 3, 3))
+    out = np.empty((50, 3, 3))
+    product3(columns(A), columns(B), out=columns(out))
+    np.testing.assert_allclose(out, A @ B, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(inverse3(A), np.linalg.inv(A), rtol=1e-10, atol=1e-12)
+
+
+def test_polar_newton_agrees_with_the_svd_and_leaves_hard_cases_to_it() -> None:
+    """Large batches take the Newton iteration: the same factors as the SVD, det R = +1
+    also for reflections, singular, zero, tiny and huge matrices."""
+    count = 2000
+    R0 = np.stack(
+        [best_rotation(RNG.normal(size=(4, 3)), RNG.normal(size=(4, 3))) for _ in range(8)]
+    )
+    A = RNG.normal(size=(count, 3, 3))
+    M = R0[np.arange(count) % 8] @ (np.eye(3) + 0.2 * (A + A.transpose(0, 2, 1)))
+    M[:5] *= -1.0  # reflections
+    M[5:10, :, 2] = M[5:10, :, 1]  # singular
+    M[10:15] = 0.0
+    M[15:20] *= 1e-200
+    M[20:25] *= 1e200
+    R, S = polar(M)
+    R_svd, S_svd = polar_svd(M)
+    np.testing.assert_allclose(R, R_svd, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(S[:15], S_svd[:15], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(S[25:], S_svd[25:], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
+    np.testing.assert_allclose(R[25:] @ S[25:], M[25:], rtol=0, atol=1e-12)

@@ -12,6 +12,7 @@ from ebdt.nodes.transfer import (
     DeformationTransfer,
     GradientSystem,
     UnconstrainedVertexError,
+    face_weights,
     factorize,
 )
 from ebdt.nodes.types import Correspondence, Mesh, MeshError
@@ -151,6 +152,22 @@ def test_factorizations_agree() -> None:
 
     for solver in ("splu", "cholespy"):
         np.testing.assert_allclose(factorize(sp.csr_matrix(A), solver)(b), np.linalg.solve(A, b))
+
+
+def test_reconstruction_shares_the_transfer_factorization(
+    capsule: Mesh, other_target: Mesh
+) -> None:
+    """Identity pairs and area weights: reconstruct.poisson's system is transfer's own."""
+    from ebdt.nodes.reconstruct import GradientSolver
+
+    transfer = DeformationTransfer(capsule, other_target)
+    solver = GradientSolver(other_target)
+    assert solver.system is transfer.system
+    assert GradientSolver(other_target, weighting="pairs").system is not transfer.system
+    frame = smooth_deformation(capsule.vertices)
+    Q = gradients(capsule.vertices, frame, capsule.faces)  # the same targets, same solve
+    expected = GradientSystem(other_target, face_weights(other_target, "area")).solve(Q)
+    assert relative_error(solver.solve(Q), expected) <= 1e-12
 
 
 # ------------------------------------------------------------------ preconditions

@@ -24,13 +24,15 @@ import scipy.sparse as sp
 
 from ebdt.nodes.geometry import (
     bbox_diagonal,
+    columns,
     face_adjacency,
-    gradients,
-    inverse_frames,
+    frame_columns,
+    inverse_columns,
+    product3,
+    require_nondegenerate,
     require_vertices,
 )
 from ebdt.nodes.parameterize import quaternions
-from ebdt.nodes.transfer.system import stacked_frames
 from ebdt.nodes.types import Mesh, Segmentation, Vertices
 from ebdt.runner.types import Frames
 
@@ -89,8 +91,7 @@ def rotation_log(R: np.ndarray) -> np.ndarray:
 def rotation_exp(omega: np.ndarray) -> np.ndarray:
     """Rotation matrices of rotation vectors (Rodrigues: matrix exponential, seed Eq. 8).
 
-    R = I + a [ω]× + b [ω]×², a = sin θ / θ, b = (1 − cos θ) / θ², θ = |ω|, with
-    Taylor series of a and b below ``SMALL_ANGLE``.
+    ``rotation_exp_columns`` in the faces-first layout.
 
     Parameters
     ----------
@@ -101,31 +102,47 @@ def rotation_exp(omega: np.ndarray) -> np.ndarray:
     (..., 3, 3) float64, proper rotations.
     """
     omega = np.asarray(omega, dtype=np.float64)
-    x, y, z = omega[..., 0], omega[..., 1], omega[..., 2]
+    R = np.empty(omega.shape + (3,))
+    rotation_exp_columns(np.moveaxis(omega, -1, 0), out=columns(R))
+    return R
+
+
+def rotation_exp_columns(omega: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Rodrigues' formula, component-major: omega (3, ...) -> R (3, 3, ...) (seed Eq. 8).
+
+    R = exp([ω]×) = I + a [ω]× + b [ω]×², a = sin θ / θ, b = (1 − cos θ) / θ², θ = |ω|,
+    with Taylor series of a and b below ``SMALL_ANGLE``: the closed form of the 3×3
+    exponential of a skew matrix, no generic ``expm``. ``out`` may be any (3, 3, ...) view.
+    """
+    x, y, z = omega[0], omega[1], omega[2]
     xx, yy, zz = x * x, y * y, z * z
     theta2 = xx + yy + zz
     theta = np.sqrt(theta2)
     small = theta < SMALL_ANGLE
     t = np.where(small, 1.0, theta)
-    a = np.sin(t) / t
-    b = (1.0 - np.cos(t)) / (t * t)
+    a = np.sin(t)
+    a /= t
+    b = 1.0 - np.cos(t)
+    b /= t * t
     if small.any():  # Taylor series of a and b near 0
         a = np.where(small, 1.0 - theta2 / 6.0, a)
         b = np.where(small, 0.5 - theta2 / 24.0, b)
+    if out is None:
+        out = np.empty((3, 3) + theta.shape)
     # R = I + a K + b K², K = [ω]×, K² = ω ωᵀ − θ² I: written out entry by entry
     ax, ay, az = a * x, a * y, a * z
-    bxy, bxz, byz = b * x * y, b * x * z, b * y * z
-    R = np.empty(omega.shape + (3,))
-    R[..., 0, 0] = 1.0 - b * (yy + zz)
-    R[..., 0, 1] = bxy - az
-    R[..., 0, 2] = bxz + ay
-    R[..., 1, 0] = bxy + az
-    R[..., 1, 1] = 1.0 - b * (xx + zz)
-    R[..., 1, 2] = byz - ax
-    R[..., 2, 0] = bxz - ay
-    R[..., 2, 1] = byz + ax
-    R[..., 2, 2] = 1.0 - b * (xx + yy)
-    return R
+    bx, by = b * x, b * y
+    bxy, bxz, byz = bx * y, bx * z, by * z
+    np.subtract(1.0, b * (yy + zz), out=out[0, 0, ...])
+    np.subtract(bxy, az, out=out[0, 1, ...])
+    np.add(bxz, ay, out=out[0, 2, ...])
+    np.add(bxy, az, out=out[1, 0, ...])
+    np.subtract(1.0, b * (xx + zz), out=out[1, 1, ...])
+    np.subtract(byz, ax, out=out[1, 2, ...])
+    np.subtract(bxz, ay, out=out[2, 0, ...])
+    np.add(byz, ax, out=out[2, 1, ...])
+    np.subtract(1.0, b * (xx + yy), out=out[2, 2, ...])
+    return out
 
 
 # -- corrections and their blends ------------------------------------------------------
@@ -155,12 +172,18 @@ def corrections(
         right: C_jf = Q_jf^−1 Q_f(T_ref → E_j), Q_jf = Q_f(T_ref → T_j).
     """
     out = np.empty((len(examples), len(F), 3, 3))
+    O_ref = frame_columns(V_ref, F)  # component-major frames (3, 3, F)
+    inverse_ref = inverse_columns(O_ref)
+    scratch = np.empty((3, 3, len(F)))
     for j, (T, E) in enumerate(zip(key_transferred, examples, strict=True)):  # key frames
+        # D_j = V(E_j) V(T_j)^-1 (seed §5 via Eq. 1), and in the rest frame
+        # C_j = Q_j^-1 Q(T_ref -> E_j) = V(ref) V(T_j)^-1 V(E_j) V(ref)^-1
+        inverse_T = inverse_columns(frame_columns(T, F))
         if side == "left":
-            out[j] = gradients(T, E, F)  # D_j = V(E_j) V(T_j)^-1, seed §5 via Eq. 1
+            product3(frame_columns(E, F), inverse_T, out=columns(out[j]))
         else:
-            # C_j = Q_j^-1 Q(T_ref -> E_j): the correction in the rest frame
-            out[j] = np.linalg.solve(gradients(V_ref, T, F), gradients(V_ref, E, F))
+            product3(inverse_T, frame_columns(E, F), out=scratch)
+            product3(product3(O_ref, scratch), inverse_ref, out=columns(out[j]))
     return out
 
 
@@ -261,6 +284,8 @@ def blend_linear(M: np.ndarray, w: np.ndarray) -> np.ndarray:
 def blend_polar_exp(log_rotations: np.ndarray, S: np.ndarray, w: np.ndarray) -> np.ndarray:
     """exp(Σ w log R) · (Σ w S + (1 − Σ w) I) (seed Eq. 7–8 plus "no correction").
 
+    ``blend_polar_exp_columns`` in the faces-first layout.
+
     Parameters
     ----------
     log_rotations : (K, F, 3) float64, rotation vectors of the corrections' rotations (Eq. 7)
@@ -271,9 +296,63 @@ def blend_polar_exp(log_rotations: np.ndarray, S: np.ndarray, w: np.ndarray) -> 
     -------
     (F, 3, 3) float64
     """
-    rotation = rotation_exp(np.einsum("fk,kfa->fa", w, log_rotations))  # Eq. 8, exp(Σ w log R)
-    stretch = _plus_identity(np.einsum("fk,kfab->fab", w, S), 1.0 - _total(w))
-    return rotation @ stretch  # Eq. 8
+    out = np.empty(S.shape[1:])
+    factors = polar_factors(log_rotations, S)
+    blend_polar_exp_columns(factors, np.ascontiguousarray(w.T), out=columns(out))
+    return out
+
+
+POLAR_ROWS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+"""Entries of the symmetric factor S kept in rows 3–8 of ``polar_factors``."""
+
+
+def polar_factors(log_rotations: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """The polar factors of the corrections packed component-major, (K, 9, F).
+
+    Rows 0–2: the rotation vector ω = log R (Eq. 7–8); rows 3–8: the entries
+    ``POLAR_ROWS`` of the symmetric S. One array, so that a frame's weighted sums over the
+    key frames (Eq. 8) are one product.
+
+    Parameters
+    ----------
+    log_rotations : (K, F, 3) float64, radians
+    S : (K, F, 3, 3) float64, symmetric
+    """
+    factors = np.empty((len(S), 9, S.shape[1]))
+    factors[:, :3] = log_rotations.transpose(0, 2, 1)
+    for row, (a, b) in enumerate(POLAR_ROWS, start=3):
+        factors[:, row] = S[:, :, a, b]
+    return factors
+
+
+def blend_polar_exp_columns(
+    factors: np.ndarray, w: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
+    """Eq. 8 component-major: exp(Σ w log R) (Σ w S + (1 − Σ w) I), (3, 3, F).
+
+    Parameters
+    ----------
+    factors : (K, 9, F) float64, ``polar_factors`` of the key corrections
+    w : (K, F) float64, per-face weights of the key frames, Σ ≤ 1
+    out : (3, 3, F) view to write into, optional
+
+    Returns
+    -------
+    (3, 3, F) float64, the blended corrections ([r, c] = entry (r, c) of every face's).
+    """
+    blended = w[0] * factors[0]  # Σ_j w_j [log R_j; S_j], (9, F): K products
+    for k in range(1, len(w)):  # key frames (few)
+        blended += w[k] * factors[k]
+    rest = 1.0 - np.ones(len(w)) @ w  # 1 − Σ w, "no correction"
+    stretch = np.empty((3, 3, w.shape[1]))
+    for row, (a, b) in enumerate(POLAR_ROWS, start=3):
+        stretch[a, b] = blended[row]
+        if a != b:
+            stretch[b, a] = blended[row]
+        else:
+            stretch[a, a] += rest
+    rotation = rotation_exp_columns(blended[:3])  # exp(Σ w log R), Rodrigues
+    return product3(rotation, stretch, out=out)  # Eq. 8
 
 
 def _total(w: np.ndarray) -> np.ndarray:
@@ -308,12 +387,13 @@ class KeyCorrections:
     side : "left" | "right"
     transferred : the transferred frames T_i (may be lazy: each frame is read on use)
     M : (K, F, 3, 3) corrections (linear only)
-    log_rotations, S : polar factors of the corrections (polar_exp only)
+    factors : (K, 9, F) ``polar_factors`` of the corrections: log R and S (polar_exp only)
     displacement : (K, V, 3) E_j − T_j (displacement only)
     vertex_patch : (V, P) sparse, row-normalized face-patch incidence (displacement only)
     coefficients : (F, P) sparse per-face patch coefficients (``patch_coefficients``,
         ``smooth`` > 0), or None: each face takes its patch's weights
-    reference_inverse : (F, 3, 3) V_f(T_ref)^−1, computed once (not a constructor argument)
+    reference_inverse : (3, 3, F) V_f(T_ref)^−1 component-major (``geometry.columns``);
+        computed once when not given
     """
 
     keys: list[int]
@@ -323,17 +403,17 @@ class KeyCorrections:
     side: Side
     transferred: Frames[Vertices]
     M: np.ndarray | None = None
-    log_rotations: np.ndarray | None = None
-    S: np.ndarray | None = None
+    factors: np.ndarray | None = None
     displacement: np.ndarray | None = None
     vertex_patch: sp.csr_matrix | None = None
     coefficients: sp.csr_matrix | None = None
-    reference_inverse: np.ndarray = field(init=False, repr=False)
+    reference_inverse: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
-        # V_f(ref)^-1 once, so that a frame's gradients are one product (seed Eq. 1)
-        inverse = inverse_frames(self.reference, self.faces, "reference")
-        object.__setattr__(self, "reference_inverse", inverse)
+        if self.reference_inverse is None:  # V_f(ref)^-1 once: a frame's Q is one product
+            require_nondegenerate(self.reference, self.faces, "reference")
+            inverse = inverse_columns(frame_columns(self.reference, self.faces))
+            object.__setattr__(self, "reference_inverse", inverse)
 
     def frame(self, number: int) -> np.ndarray:
         """T_i, the transferred frame ``number``, (V, 3), checked."""
@@ -348,6 +428,10 @@ class KeyCorrections:
 
         w_f = Σ_p c_fp w_p with the ``coefficients`` (smooth), else the weights of f's patch.
         """
+        return self.key_weights(weights, number).T
+
+    def key_weights(self, weights: np.ndarray, number: int) -> np.ndarray:
+        """``weights`` key-major, (K, F) contiguous: row j = every face's weight of key j."""
         w = np.asarray(weights, dtype=np.float64)
         P = int(self.labels.max()) + 1
         if w.shape != (P, len(self.keys)):
@@ -355,12 +439,20 @@ class KeyCorrections:
                 f"weights of frame {number}: expected ({P}, {len(self.keys)}) "
                 f"(patches, key frames {self.keys}), got {w.shape}"
             )
-        return face_weights(w, self.labels, self.coefficients)
+        if self.coefficients is None:
+            return np.take(np.ascontiguousarray(w.T), self.labels, axis=1)
+        return np.ascontiguousarray((self.coefficients @ w).T)
 
     def gradients(self, V: np.ndarray) -> np.ndarray:
         """Q_i = Q(T_ref → V) of a frame's vertices V (V, 3), (F, 3, 3) (seed Eq. 1)."""
-        O = stacked_frames(V, self.faces).reshape(-1, 3, 3).transpose(0, 2, 1)  # V_f(V)
-        return O @ self.reference_inverse  # Q = V_f(V) V_f(ref)^-1
+        Q = np.empty((len(self.faces), 3, 3))
+        self.gradient_columns(V, out=columns(Q))
+        return Q
+
+    def gradient_columns(self, V: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Q_i = V_f(V) V_f(ref)^−1 component-major, (3, 3, F) (seed Eq. 1)."""
+        assert self.reference_inverse is not None  # __post_init__
+        return product3(frame_columns(V, self.faces), self.reference_inverse, out=out)
 
 
 def key_models(
@@ -418,6 +510,9 @@ def key_corrections(
     """
     checked = check_inputs(target, segmentation, side, smooth)
     keys, T, E = key_models(target, transferred, examples)
+    require_nondegenerate(target.vertices, target.faces, "reference")
+    for k, T_k in zip(keys, T, strict=True):  # corrections invert the key frames' frames
+        require_nondegenerate(T_k, target.faces, f"transferred key frame {k}")
     M = corrections(target.vertices, T, E, target.faces, checked)
     state = KeyCorrections(
         keys,

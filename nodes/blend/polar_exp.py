@@ -17,12 +17,12 @@ from ebdt.nodes.blend.corrections import (
     KeyCorrections,
     SideParam,
     SmoothParam,
-    apply,
-    blend_polar_exp,
+    blend_polar_exp_columns,
     key_corrections,
+    polar_factors,
     rotation_log,
 )
-from ebdt.nodes.geometry import polar
+from ebdt.nodes.geometry import columns, polar, product3
 from ebdt.nodes.types import Gradients, Mesh, Segmentation, Vertices, Weights
 from ebdt.runner.node import node
 from ebdt.runner.types import Frame, Frames
@@ -53,21 +53,28 @@ def prepare_polar_exp(
     """
     state, M = key_corrections(target, transferred, examples, segmentation, side, smooth)
     R, S = polar(M)  # Eq. 7: M = R S
-    return dataclasses.replace(state, log_rotations=rotation_log(R), S=S)
+    return dataclasses.replace(state, factors=polar_factors(rotation_log(R), S))
 
 
 def refine(state: KeyCorrections, V: np.ndarray, weights: np.ndarray, frame: int) -> np.ndarray:
     """Refined gradients of one transferred frame V (V, 3) with per-patch weights (P, K).
+
+    Per frame only what depends on the frame: the weighted sums, one exp and the products,
+    batched over the faces component-major (``geometry.columns``).
 
     Returns
     -------
     (F, 3, 3) float64, G_i = D_i Q_i (left) or Q_i C_i (right), with the blended
     correction exp(Σ w log R) (Σ w S + (1 − Σ w) I) (seed Eq. 8).
     """
-    assert state.log_rotations is not None and state.S is not None  # prepare_polar_exp
-    w = state.weights(weights, frame)
-    correction = blend_polar_exp(state.log_rotations, state.S, w)  # Eq. 8
-    return apply(correction, state.gradients(V), state.side)
+    assert state.factors is not None  # prepare_polar_exp
+    w = state.key_weights(weights, frame)  # (K, F)
+    correction = blend_polar_exp_columns(state.factors, w)  # Eq. 8, (3, 3, F)
+    Q = state.gradient_columns(V)  # Q_i = V_f(T_i) V_f(ref)^-1, Eq. 1
+    G = np.empty((len(state.faces), 3, 3))
+    pair = (correction, Q) if state.side == "left" else (Q, correction)
+    product3(*pair, out=columns(G))  # G = D Q (left) or Q C (right), seed §5.2
+    return G
 
 
 @node("blend.polar_exp", version=2, setup=prepare_polar_exp)

@@ -15,7 +15,7 @@ from typing import Annotated, Literal
 import numpy as np
 
 from ebdt.nodes.geometry import require_vertices
-from ebdt.nodes.transfer.system import GradientSystem, face_weights
+from ebdt.nodes.transfer.system import face_weights, shared_system
 from ebdt.nodes.types import Gradients, Mesh, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frame
@@ -41,7 +41,9 @@ class GradientSolver:
 
     def __init__(self, target: Mesh, *, weighting: str = "area", solver: str = "auto") -> None:
         self.target = target
-        self.system = GradientSystem(target, face_weights(target, weighting), solver=solver)
+        # the same system as transfer.sumner's when its weights are (identity pairs, the
+        # same weighting): then one factorization serves both (``shared_system``)
+        self.system = shared_system(target, face_weights(target, weighting), solver)
 
     def solve(
         self, G: np.ndarray, placement: np.ndarray | None = None, where: str = "gradients"

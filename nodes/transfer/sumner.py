@@ -16,11 +16,12 @@ import scipy.sparse as sp
 from ebdt.nodes.correspondence.pairs import check_pairs
 from ebdt.nodes.geometry import (
     bbox_diagonal,
+    frame_columns,
     frames,
     inverse_frames,
 )
 from ebdt.nodes.geometry import require_vertices as _require_vertices
-from ebdt.nodes.transfer.system import GradientSystem, face_weights, stacked_frames
+from ebdt.nodes.transfer.system import face_weights, shared_system
 from ebdt.nodes.types import Correspondence, Mesh, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frame
@@ -114,7 +115,8 @@ class DeformationTransfer:
         pairs = check_pairs(pairs, len(source_ref.faces), len(target.faces))
         # 1. per target face: pair count n_t, the weight w_t, the averaging of its sources
         counts = np.bincount(pairs[:, 1], minlength=len(target.faces)).astype(np.float64)
-        self.system = GradientSystem(target, face_weights(target, weighting, counts), solver=solver)
+        weights = face_weights(target, weighting, counts)
+        self.system = shared_system(target, weights, solver)  # reconstruct's, if equal
         self.source_faces, source_column = np.unique(pairs[:, 0], return_inverse=True)
         target_row = np.searchsorted(self.system.faces, pairs[:, 1])
         self._mean = sp.csr_matrix(
@@ -141,8 +143,24 @@ class DeformationTransfer:
             shape=(3 * k, 3 * k),
         )
         mean_rows = sp.kron(self._mean, sp.identity(3), format="csr")
-        self._frames_to_rhs = self.system.right_hand_side(mean_rows @ inverse_t)
-        assert self._frames_to_rhs.shape[1] == 3 * k
+        frames_to_rhs = self.system.right_hand_side(mean_rows @ inverse_t)  # (m, 3k)
+        # ... as a map of the frames' component-major layout (geometry.frame_columns,
+        # entry r·3k + c·k + s = row r of column c of source frame s) to the right-hand
+        # side's (m, 3) layout raveled: one sparse matrix-vector product per frame
+        entries = frames_to_rhs.tocoo()
+        face, column = np.divmod(entries.col, 3)
+        r = np.arange(3)
+        self._columns_to_rhs = sp.csr_matrix(
+            (
+                np.repeat(entries.data, 3),
+                (
+                    (3 * entries.row[:, None] + r).ravel(),
+                    (r * 3 * k + (column * k + face)[:, None]).ravel(),
+                ),
+            ),
+            shape=(3 * frames_to_rhs.shape[0], 9 * k),
+        )
+        self._frame_faces = np.ascontiguousarray(source_ref.faces[self.source_faces])
         self._scale = bbox_diagonal(target.vertices) / bbox_diagonal(source_ref.vertices)
         self._source_centroid = source_ref.vertices.mean(axis=0)
 
@@ -167,9 +185,8 @@ class DeformationTransfer:
         """
         source_V = _require_vertices(source_V, len(self.source_ref.vertices), where)
         displacement = source_V.mean(axis=0) - self._source_centroid
-        rhs = self._frames_to_rhs @ stacked_frames(
-            source_V, self.source_ref.faces[self.source_faces]
-        )
+        O = frame_columns(source_V, self._frame_faces)  # V_s(frame), (3, 3, S)
+        rhs = (self._columns_to_rhs @ O.reshape(-1)).reshape(-1, 3)  # Eq. 1 + normal eq.
         return self._place(self.system.solve_reduced(rhs), displacement)
 
     def transfer_gradients(

@@ -10,16 +10,20 @@ work depends only on the mesh; each right-hand side is one back-substitution.
 from __future__ import annotations
 
 import importlib.util
+import threading
+from collections import OrderedDict
 from collections.abc import Callable
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+import xxhash
 
 from ebdt.nodes.geometry import (
     DegenerateFaceError,
     components,
     degenerate_faces,
+    frame_columns,
     inverse_frames,
     relative_areas,
 )
@@ -290,6 +294,48 @@ class GradientSystem:
         return X + (goal - self.component_centroids(X))[self.labels]
 
 
+SHARED_SYSTEMS = 1
+"""How many factorized systems ``shared_system`` keeps per process (most recent first)."""
+
+_SHARED: OrderedDict[str, GradientSystem] = OrderedDict()
+_SHARED_LOCK = threading.Lock()
+
+
+def shared_system(mesh: Mesh, weights: np.ndarray, solver: str = "auto") -> GradientSystem:
+    """``GradientSystem(mesh, weights, solver=solver)``, built once per process for equal inputs.
+
+    Deformation transfer with one pair per target face and reconstruction (seed Eq. 9)
+    minimize the same Σ_f w_f ||T_f(x) − C_f||² on the same target: same normal matrix,
+    same factorization. The system is keyed by the bytes of the mesh's vertices and faces,
+    the weights and the solver; the last ``SHARED_SYSTEMS`` are kept (the runner forgets a
+    node's setup state when the process serves the next node, so a weak reference would
+    not outlive transfer). The second setup of a run costs a hash instead of an assembly
+    and a factorization (0.9 s at 56k faces), and a process holds one factorization.
+
+    Parameters
+    ----------
+    mesh : Mesh, the reference (see ``GradientSystem``)
+    weights : (F,) float64 ≥ 0, per-face weights
+    solver : {"auto", "cholespy", "splu"}
+    """
+    weights = np.asarray(weights, dtype=np.float64)
+    digest = xxhash.xxh3_128()
+    for array in (mesh.vertices, mesh.faces, weights):
+        array = np.ascontiguousarray(array)
+        digest.update(f"{array.dtype.str}{array.shape};".encode())
+        digest.update(array.data)
+    key = f"{digest.hexdigest()}:{solver}"
+    with _SHARED_LOCK:  # setups of one process may run on threads
+        system = _SHARED.get(key)
+        if system is None:
+            system = GradientSystem(mesh, weights, solver=solver)
+            _SHARED[key] = system
+        _SHARED.move_to_end(key)
+        while len(_SHARED) > SHARED_SYSTEMS:
+            _SHARED.popitem(last=False)
+    return system
+
+
 def face_weights(mesh: Mesh, weighting: str, counts: np.ndarray | None = None) -> np.ndarray:
     """Per-face weights w_f of the gradient system (see ``DeformationTransfer``).
 
@@ -333,20 +379,8 @@ def stack_columns(M: np.ndarray) -> np.ndarray:
 def stacked_frames(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``geometry.frames(V, F)`` with its columns as rows, (3F, 3): row 3f + c = column c.
 
-    The layout of the system's right-hand sides (``stack_columns``), computed directly:
-    v2 − v1, v3 − v1 and n / sqrt(|n|), n = (v2 − v1) × (v3 − v1) (seed §4); a
-    degenerate face gets a zero third row. ``np.take`` gathers and component-major
-    products make it a few times faster than ``frames``.
+    The layout of the system's right-hand sides (``stack_columns``): v2 − v1, v3 − v1 and
+    n / sqrt(|n|), n = (v2 − v1) × (v3 − v1) (seed §4); a degenerate face gets a zero
+    third row. (``geometry.frame_columns``, transposed.)
     """
-    V = np.asarray(V, dtype=np.float64)
-    out = np.empty((len(F), 3, 3))
-    np.subtract(np.take(V, F[:, 1:], axis=0), np.take(V, F[:, :1], axis=0), out=out[:, :2])
-    a, b = out[:, 0].T, out[:, 1].T  # (3, F) views
-    n = np.empty((3, len(F)))
-    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-        np.multiply(a[j], b[k], out=n[i])
-        n[i] -= a[k] * b[j]
-    length = np.sqrt(np.sqrt(np.einsum("ij,ij->j", n, n)))  # sqrt(|n|)
-    np.divide(n, length, out=n, where=length > 0)
-    out[:, 2] = n.T
-    return out.reshape(-1, 3)
+    return frame_columns(V, F).transpose(2, 1, 0).reshape(-1, 3)
