@@ -21,18 +21,3 @@ def sumner() -> Path:
             pytest.fail(f"shared data not found at {folder} (EBDT_REQUIRE_DATA=1)")
         pytest.skip(f"shared data not found at {folder} (set EBDT_DATA)")
     return folder
-
-
-def require_module(name: str, extra: str) -> object:
-    """Import the optional library ``name`` (from ebdt's ``[extra]``) for a test module.
-
-    Skips when it is missing, or fails when EBDT_REQUIRE_TOOLS=1 (as in CI, which installs
-    every extra through ``.[dev]``), so that CI never passes by skipping.
-    """
-    try:
-        return __import__(name)
-    except ImportError as error:
-        message = f"{name} not importable ({error}); pip install -e '.[{extra}]'"
-        if os.environ.get("EBDT_REQUIRE_TOOLS") == "1":
-            pytest.fail(f"{message} (EBDT_REQUIRE_TOOLS=1)", pytrace=False)
-        pytest.skip(message, allow_module_level=True)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import require_module
+from ebdt_tools import require_module
 
 require_module("pxr", "usd")
 
