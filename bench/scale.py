@@ -11,22 +11,28 @@ resident set sizes of the process and its worker processes (sampled with psutil 
 is timed, not the writing of its input files.
 
 For every size (14k and 56k faces; 231k with ``--large``) it runs the graph with
-``--jobs 1`` and ``--jobs 2`` and prints the segmentation's seconds, every per-frame
-node's milliseconds per frame (one-time setup included) and their sum (the chain), the
-whole run, peak memory and the cache's bytes per node (against the bytes of the output
-frames' vertices, float64). Then, at the largest size, two runs on worker processes
-(``run(adaptive=False)``, so that both have the same processes), of ``--frames`` and of
-``--long`` frames, check that memory does not grow with the animation (peak at the long
-run <= 1.3 x the short one), and last comes one summary line.
+``--jobs 1`` and ``--jobs 2`` (``--repeat`` times, interleaved: the machine's other work
+slows runs unevenly) and prints the segmentation's seconds, every per-frame node's
+milliseconds per frame (one-time setup included) and their sum (the chain), the chain's
+per-frame part alone (setup excluded: what parallelism can divide; the setups of
+transfer, blend and reconstruct run once per process, serially), the whole run, peak
+memory and the cache's bytes per node (against the bytes of the output frames' vertices,
+float64); then the jobs 2 against 1 speed-up of the chain, of its per-frame part and of
+the whole run, from the fastest (min) and the median runs. Then, at the largest size, two
+runs on worker processes (``run(adaptive=False)``, so that both have the same
+processes), of ``--frames`` and of ``--long`` frames, check that memory does not grow with
+the animation (peak at the long run <= 1.3 x the short one), and last comes one summary
+line.
 
     python bench/scale.py                       # 14k, 56k faces x 50 frames, 500-frame check
     python bench/scale.py --large               # also 231k faces (about 10 more minutes)
     python bench/scale.py --faces 14000 --frames 20 --long 0    # one size, no memory check
+    python bench/scale.py --faces 56000 --long 0 --repeat 3     # jobs 1 vs 2, min / median
     python bench/scale.py --faces 231000 --long 500 --timeline rss.jsonl
 
 Targets: memory ratio <= 1.3 (issue #5); segmentation linear in the faces (issue #10
 item 2: <= 4.5x from 14k to 56k faces, <= 3 s at 56k, <= 30 s at 231k); the per-frame chain
->= 1.6x faster with 2 jobs at >= 56k faces (item 3, printed, not checked here); per-frame
+>= 1.6x faster with 2 jobs at >= 56k faces (item 3, checked on the minima); per-frame
 time linear in the faces (<= 1.5x the smallest size's scaled by faces).
 
 The graph runs with its own defaults (``--set`` changes them). Segmentation's rigid steps
@@ -41,6 +47,7 @@ import contextlib
 import json
 import math
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -58,6 +65,7 @@ CONFIGS = [(r, s) for r in range(1, 6) for s in synthetic.SPLITS]
 MEM_TARGET, TIME_TARGET = 1.3, 1.5
 SEGMENT_SCALING, SEGMENT_56K, SEGMENT_231K = 4.5, 3.0, 30.0  # issue #10 item 2
 SIZES, LARGE = [14_000, 56_000], 231_000
+PARALLEL_FACES, PARALLEL_TARGET = 56_000, 1.6  # issue #10 item 3: jobs 2 against jobs 1
 
 
 def faces_of(resolution: int, split: str) -> int:
@@ -117,12 +125,14 @@ def child(args: argparse.Namespace) -> None:
     if len(written) != args.count:
         raise SystemExit(f"wrote {len(written)} frames, expected {args.count}")
     nodes = {s.name: round(s.seconds, 3) for s in result.summary.values()}
+    setups = {s.name: round(s.setup_seconds, 3) for s in result.summary.values() if s.per_frame}
     per_frame = [s.name for s in result.summary.values() if s.per_frame]
     info = Cache(folder / "cache").info()
     report = {
         "seconds": seconds,
         "prepare": prepared,
         "nodes": nodes,
+        "setups": setups,
         "per_frame": per_frame,
         "started": started,
         "cache_bytes": info["bytes"],
@@ -196,6 +206,9 @@ def measured(
     report["frames"], report["jobs"], report["workers"] = frames, jobs, workers
     report["faces"] = faces_of(resolution, split)
     report["chain_ms"] = sum(1000 * report["nodes"][n] / frames for n in report["per_frame"])
+    setups = report.get("setups", {})
+    report["setup_s"] = sum(setups.get(n, 0.0) for n in report["per_frame"])
+    report["frames_ms"] = report["chain_ms"] - 1000 * report["setup_s"] / frames
     return report
 
 
@@ -232,7 +245,8 @@ def describe(r: dict[str, Any]) -> str:
         f"  jobs={r['jobs']}{mode} frames={frames}: whole run {r['seconds']:.1f} s "
         f"({r['ms_per_frame']:.1f} ms/frame), "
         f"segmentation {nodes.get('segmentation', 0.0):.2f} s, per-frame chain "
-        f"{r['chain_ms']:.1f} ms/frame, peak_rss_mb={r['peak_rss_mb']:.0f} (largest process "
+        f"{r['chain_ms']:.1f} ms/frame ({r['frames_ms']:.1f} without its setups of "
+        f"{r['setup_s']:.2f} s), peak_rss_mb={r['peak_rss_mb']:.0f} (largest process "
         f"{r['largest_mb']:.0f} MB of {r['processes']}, maxrss {r['maxrss_mb']:.0f} MB; inputs "
         f"written in {r['prepare']:.0f} s)\n"
         f"    ms per frame of the per-frame nodes (setup included): {per_frame}\n"
@@ -241,6 +255,22 @@ def describe(r: dict[str, Any]) -> str:
         f"output frames' vertices ({mb(r['frame_bytes'])}): {cache}\n"
         f"    peak MB while each node ran, all processes/main: {r['by_node']}"
     )
+
+
+def compare(
+    one: list[dict[str, Any]], other: list[dict[str, Any]]
+) -> dict[str, tuple[float, float]]:
+    """How many times faster ``other``'s runs are than ``one``'s: (ratio of the minima,
+    ratio of the medians) for the chain, its per-frame part and the whole run."""
+    fields = {"chain": "chain_ms", "chain without setups": "frames_ms", "whole run": "seconds"}
+    return {
+        what: (
+            min(r[field] for r in one) / max(min(r[field] for r in other), 1e-9),
+            statistics.median(r[field] for r in one)
+            / max(statistics.median(r[field] for r in other), 1e-9),
+        )
+        for what, field in fields.items()
+    }
 
 
 def verdict(ok: bool) -> str:
@@ -258,6 +288,9 @@ def main() -> None:
         "--long", type=int, default=500, help="frames of the memory check; 0 = no check"
     )
     parser.add_argument("--jobs", type=int, nargs="+", default=[1, 2], help="jobs to compare")
+    parser.add_argument(
+        "--repeat", type=int, default=1, help="runs of each jobs count, interleaved (min, median)"
+    )
     parser.add_argument(
         "--workers", action="store_true", help="per-frame nodes always on worker processes"
     )
@@ -278,24 +311,31 @@ def main() -> None:
     print(f"# {os.cpu_count()} cores, load average {load:.1f} (other work slows the figures)")
     if args.set:
         print("# overrides: " + " ".join(args.set))
-    runs: dict[tuple[int, int], dict[str, Any]] = {}  # (faces, jobs) -> report
+    runs: dict[tuple[int, int], dict[str, Any]] = {}  # (faces, jobs) -> fastest report
+    speedups: dict[int, dict[str, tuple[float, float]]] = {}  # faces -> (min, median) ratios
     for faces in sizes:
         resolution, split = nearest_config(faces)
         print(f"faces={faces_of(resolution, split)} frames={args.frames}", flush=True)
-        for jobs in args.jobs:
-            r = measured(
-                resolution, split, args.frames, jobs, args.set, args.timeline, args.workers
-            )
-            runs[(faces, jobs)] = r
-            print(describe(r), flush=True)
+        repeats: dict[int, list[dict[str, Any]]] = {jobs: [] for jobs in args.jobs}
+        for _ in range(max(1, args.repeat)):
+            for jobs in args.jobs:  # interleaved: load from other work hits both alike
+                r = measured(
+                    resolution, split, args.frames, jobs, args.set, args.timeline, args.workers
+                )
+                repeats[jobs].append(r)
+                print(describe(r), flush=True)
+        for jobs, reports in repeats.items():
+            runs[(faces, jobs)] = min(reports, key=lambda r: r["chain_ms"])
         if len(args.jobs) > 1:
-            a, b = runs[(faces, args.jobs[0])], runs[(faces, args.jobs[-1])]
-            seg_a, seg_b = a["nodes"].get("segmentation", 0.0), b["nodes"].get("segmentation", 0.0)
+            speedups[faces] = compare(repeats[args.jobs[0]], repeats[args.jobs[-1]])
             print(
-                f"  jobs {args.jobs[-1]} against {args.jobs[0]}: per-frame chain "
-                f"{a['chain_ms'] / b['chain_ms']:.2f}x faster, whole run "
-                f"{a['seconds'] / b['seconds']:.2f}x, segmentation "
-                f"{seg_a / max(seg_b, 1e-9):.2f}x",
+                f"  jobs {args.jobs[-1]} against jobs {args.jobs[0]} at "
+                f"{faces_of(resolution, split)} faces x {args.frames} frames "
+                f"({args.repeat} runs each; min / median):\n"
+                + "\n".join(
+                    f"    {what}: {low:.2f}x / {middle:.2f}x faster"
+                    for what, (low, middle) in speedups[faces].items()
+                ),
                 flush=True,
             )
     jobs = args.jobs[-1]
@@ -324,8 +364,22 @@ def main() -> None:
         + f" (jobs {','.join(map(str, args.jobs))})"
     )
     if len(args.jobs) > 1:
-        speed = [runs[(f, args.jobs[0])]["chain_ms"] / runs[(f, jobs)]["chain_ms"] for f in sizes]
-        summary.append(f"jobs{jobs}_speedup=" + "/".join(f"{v:.2f}" for v in speed))
+        for what, label in (("chain", "speedup"), ("chain without setups", "frames_speedup")):
+            summary.append(
+                f"jobs{jobs}_{label}="
+                + "/".join(f"{speedups[f][what][0]:.2f}" for f in sizes)
+                + "(min)"
+            )
+        for f in sizes:
+            if f >= PARALLEL_FACES:
+                low = speedups[f]["chain"][0]
+                checks.append(
+                    (
+                        f"per-frame chain at {f} faces x {args.frames} frames {low:.2f}x faster "
+                        f"with jobs {jobs} (min of {args.repeat}) >= {PARALLEL_TARGET}",
+                        low >= PARALLEL_TARGET,
+                    )
+                )
     summary.append(
         "cache_x_frames="
         + "/".join(

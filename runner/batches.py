@@ -1,17 +1,28 @@
 """Work shipped to workers: batches of frames of one per-frame node, run in a worker
-process (or in-process), each frame's outputs stored as soon as it is computed."""
+process (or in-process), each frame's outputs stored as soon as it is computed.
+
+A worker builds a node's setup state once per run (``resources``: memoized under the
+setup's key), or, when the main process already built it and it pickles, memory-maps the
+copy the main process dumped once into the run's scratch folder (``share_state``) instead
+of building it again. ``WorkerPool`` keeps one loky pool for the per-frame nodes of a run
+and hands batches to its workers one at a time (``WorkerPool.share``), so that the main
+process can take batches too and no worker is left holding work that the others could do.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import os
+import shutil
+import tempfile
 import threading
 import time
 import traceback
-from collections.abc import Iterator, Mapping
+from collections import deque
+from collections.abc import Callable, Iterator, Mapping
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass
 from typing import Any
-
-import joblib
 
 from ebdt.runner import node as node_api
 from ebdt.runner import resources
@@ -60,6 +71,7 @@ class Batch:
     broadcast: dict[str, Any]
     frames: list[tuple[int, str, dict[str, Any]]]  # frame, result key, port -> ref
     folder: str | None  # cache folder, or None: return the values
+    state_file: str | None = None  # the setup state dumped by the main process, if any
 
 
 @dataclass
@@ -72,6 +84,7 @@ class Outcome:
     error: str | None = None
     where: str = ""
     details: str = ""
+    pid: int = 0  # the process that computed it
 
 
 def _materialize(ref: Any) -> Any:
@@ -96,12 +109,13 @@ def _serve(setup_key: str) -> None:
 
 
 def release_workers() -> None:
-    """Shut the loky worker pool down once a per-frame node is done.
+    """Shut the loky worker pool down (its workers killed).
 
-    Idle workers would keep that node's setup state (a factorization: hundreds of MB on a
-    large mesh) while the main process runs the next whole node, so the memory of a run
-    would depend on which nodes happened to use workers. The next per-frame node starts
-    a fresh pool (about a second), and holds only its own state.
+    Idle workers would keep a node's setup state (a factorization: hundreds of MB on a
+    large mesh) while the main process runs a whole node, so the memory of a run would
+    depend on which nodes happened to use workers. The scheduler therefore releases the
+    pool before it computes a whole node and when the run ends; consecutive per-frame
+    nodes share it (a worker forgets the previous node's state when it serves the next).
     """
     from joblib.externals.loky import reusable_executor
 
@@ -110,16 +124,33 @@ def release_workers() -> None:
         executor.shutdown(wait=True, kill_workers=True)
 
 
+def _build_state(batch: Batch) -> Any:
+    """The setup state of ``batch``'s node: the main process's copy (memory-mapped) when
+    it left one, else built here from the setup inputs."""
+    if batch.state_file is not None:
+        import joblib
+
+        with contextlib.suppress(Exception):  # gone or unreadable: build it instead
+            return joblib.load(batch.state_file, mmap_mode="r")
+    values = {p: _materialize(r) for p, r in batch.setup_inputs.items()}
+    return batch.spec.prepare(values, batch.params)
+
+
 def run_batch(batch: Batch) -> list[Outcome]:
-    """Run a batch of frames of one per-frame node (in a worker or in-process)."""
+    """Run a batch of frames of one per-frame node (in a worker or in-process), its setup
+    included, with one BLAS thread (``single_threaded``)."""
+    with single_threaded():
+        return _run_batch(batch)
+
+
+def _run_batch(batch: Batch) -> list[Outcome]:
     outcomes: list[Outcome] = []
     try:
         spec = batch.spec
         _serve(batch.setup_key)
-        setup_values = lambda: {p: _materialize(r) for p, r in batch.setup_inputs.items()}  # noqa: E731
         started = time.perf_counter()
         state = (
-            resources.state(batch.setup_key, lambda: spec.prepare(setup_values(), batch.params))
+            resources.state(batch.setup_key, lambda: _build_state(batch))
             if spec.setup is not None
             else None
         )
@@ -151,6 +182,9 @@ def run_batch(batch: Batch) -> list[Outcome]:
         outcomes.append(Outcome(frame, time.perf_counter() - start, manifest=manifest))
     if outcomes:
         outcomes[0].setup_seconds = setup_seconds
+    pid = os.getpid()
+    for outcome in outcomes:
+        outcome.pid = pid
     return outcomes
 
 
@@ -170,7 +204,170 @@ def failure(frame: int, seconds: float, error: BaseException, prefix: str = "") 
         error=f"{prefix}{type(error).__name__}: {error}",
         where=where,
         details="".join(traceback.format_exception(error)),
+        pid=os.getpid(),
     )
+
+
+# --------------------------------------------------------------------------------------
+# Setup states shared through memory-mapped files
+
+
+def scratch_folder() -> str:
+    """A private folder for a run's shared setup states (``/dev/shm`` when it exists, as
+    joblib does: memory-mapping a file there costs no disk)."""
+    shm = "/dev/shm"
+    parent = shm if os.path.isdir(shm) and os.access(shm, os.W_OK) else None
+    return tempfile.mkdtemp(prefix="ebdt-run-", dir=parent)
+
+
+def remove_scratch(folder: str | None) -> None:
+    """Remove a scratch folder (workers that memory-mapped its files keep their pages)."""
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def share_state(setup_key: str, folder: str) -> tuple[str | None, float]:
+    """Dump this process's setup state under ``setup_key`` into ``folder`` once, for the
+    workers to memory-map (its arrays are then read-only pages shared by all processes).
+
+    Returns the file (None: no such state, or it does not pickle, e.g. a factorization
+    object of a C library) and the seconds the dump took (about what a worker's load
+    costs).
+    """
+    import joblib
+
+    state = resources.peek(setup_key)
+    if state is None:
+        return None, 0.0
+    path = os.path.join(folder, f"{setup_key}.state")
+    if os.path.exists(path):
+        return path, 0.0
+    start = time.perf_counter()
+    temporary = f"{path}.{os.getpid()}.tmp"
+    try:
+        joblib.dump(state, temporary)
+        os.replace(temporary, path)
+    except Exception:  # unpicklable (a C extension's object): the workers build their own
+        with contextlib.suppress(OSError):
+            os.remove(temporary)
+        return None, time.perf_counter() - start
+    return path, time.perf_counter() - start
+
+
+# --------------------------------------------------------------------------------------
+# The worker pool
+
+
+def _thread_environment(threads: int) -> dict[str, str]:
+    """Environment variables that cap the BLAS / OpenMP thread pools of a worker."""
+    from joblib._parallel_backends import LokyBackend
+
+    return {name: str(threads) for name in LokyBackend.MAX_NUM_THREADS_VARS}
+
+
+class WorkerPool:
+    """One loky pool of worker processes for the per-frame nodes of a run.
+
+    ``share`` hands batches to the workers one at a time (at most two in flight per
+    worker that has answered, one per worker before), taking them from the end of the
+    list, while the main process, if it takes part, runs batches from the front itself:
+    every frame is computed exactly once, by whichever process is free first, so the
+    workers' start-up and setup cost only the frames the main process would have done
+    meanwhile. Every process runs frames with one BLAS thread (``single_threaded``), so
+    that the processes together use ``jobs`` cores (no oversubscription).
+    """
+
+    def __init__(self, jobs: int) -> None:
+        self.jobs = jobs
+        self._executor: Any = None
+
+    @property
+    def alive(self) -> bool:
+        """Whether the pool's workers are running (started and not released)."""
+        return self._executor is not None
+
+    def _start(self, workers: int) -> Any:
+        """The pool with ``workers`` processes (loky reuses, or resizes, a running one)."""
+        from joblib.executor import get_memmapping_executor
+
+        self._executor = get_memmapping_executor(workers, env=_thread_environment(1), timeout=300)
+        return self._executor
+
+    def release(self) -> None:
+        """Kill the workers (their setup states go with them)."""
+        if self._executor is not None:
+            self._executor = None
+            release_workers()
+
+    def share(
+        self, batches: list[Batch], *, main: bool, run: Callable[[Batch], list[Outcome]]
+    ) -> Iterator[list[Outcome]]:
+        """The outcomes of ``batches``, computed by the workers and (``main``) by this
+        process with ``run``; in completion order."""
+        workers = max(1, self.jobs - 1 if main else self.jobs)
+        executor = self._start(workers)
+        queue = deque(batches)
+        inflight: dict[Future[list[Outcome]], Batch] = {}
+        answered: set[int] = set()  # worker processes that have returned a batch
+        try:
+            while queue or inflight:
+                while queue and len(inflight) < workers + len(answered):
+                    batch = queue.pop()
+                    inflight[executor.submit(run_batch, batch)] = batch
+                finished = [future for future in inflight if future.done()]
+                for future in finished:
+                    del inflight[future]
+                    outcomes = future.result()
+                    answered.update(o.pid for o in outcomes)
+                    yield outcomes
+                if finished:
+                    continue
+                if main and queue:
+                    yield run(queue.popleft())
+                elif main and not answered:
+                    # no worker is ready yet (start-up, setup): rather than wait, compute
+                    # their batches here; a late worker writes the same entries again
+                    for future, batch in list(inflight.items()):
+                        future.cancel()
+                        del inflight[future]
+                        yield run(batch)
+                elif inflight:
+                    wait(list(inflight), return_when=FIRST_COMPLETED)
+        finally:
+            for future in inflight:
+                future.cancel()
+
+
+_LIMIT_LOCK = threading.Lock()
+_LIMIT: dict[str, Any] = {"users": 0, "limiter": None}
+
+
+@contextlib.contextmanager
+def single_threaded() -> Iterator[None]:
+    """Cap this process's BLAS / OpenMP thread pools at one thread while the block runs.
+
+    Per-frame work runs in parallel over frames, not within a frame; and the same call
+    gives the same bits only with the same thread count (OpenBLAS splits a solve
+    differently over 1 and 2 threads), so every frame, wherever it runs, uses one.
+
+    The cap is process-wide, so blocks running at once on several threads share it: the
+    first to enter sets it, the last to leave restores the previous limits (a thread
+    leaving early must not lift the cap under one still computing).
+    """
+    from threadpoolctl import threadpool_limits
+
+    with _LIMIT_LOCK:
+        if _LIMIT["users"] == 0:
+            _LIMIT["limiter"] = threadpool_limits(limits=1)
+        _LIMIT["users"] += 1
+    try:
+        yield
+    finally:
+        with _LIMIT_LOCK:
+            _LIMIT["users"] -= 1
+            if _LIMIT["users"] == 0:
+                _LIMIT["limiter"].restore_original_limits()
+                _LIMIT["limiter"] = None
 
 
 @contextlib.contextmanager
@@ -192,5 +389,7 @@ def dask_backend(scheduler: str | None, jobs: int) -> Iterator[None]:
             )
             stack.enter_context(cluster)
             stack.enter_context(Client(cluster))
+        import joblib
+
         stack.enter_context(joblib.parallel_config(backend="dask"))
         yield

@@ -102,10 +102,9 @@ def library_versions(code: Iterable[str]) -> dict[str, str]:
     packages: set[str] = set()
     for module in modules:
         packages |= _third_party_imports(module)
-    provided = _distributions()
     versions = {}
     for package in sorted(packages):
-        for distribution in provided.get(package, [package]):
+        for distribution in _providers(package):
             if distribution not in _VERSIONS:
                 try:
                     _VERSIONS[distribution] = importlib.metadata.version(distribution)
@@ -152,6 +151,19 @@ def _module_file(name: str) -> str | None:
 
 
 _DISTRIBUTIONS: dict[str, list[str]] | None = None
+
+
+def _providers(package: str) -> list[str]:
+    """The distributions that provide top-level ``package``: the one of the same name
+    when there is one (numpy, scipy, ...: no scan), else found in every installed
+    distribution's file list (``yaml`` -> PyYAML; a scan of 0.2 s, done once)."""
+    if package in _VERSIONS and _VERSIONS[package] != "absent":
+        return [package]
+    try:
+        _VERSIONS[package] = importlib.metadata.version(package)
+        return [package]
+    except importlib.metadata.PackageNotFoundError:
+        return _distributions().get(package, [package])
 
 
 def _distributions() -> dict[str, list[str]]:

@@ -31,9 +31,10 @@ A node is an ordinary function; its signature is its interface::
 Decorating registers the function and returns it unchanged, so every algorithm stays
 testable with numpy arrays alone, without a graph or a cache.
 
-**The registry.** ``get(name)`` and ``registry()`` first import the node modules that
-applications and plugins declare (entry points, ``$EBDT_PLUGINS``: see
-``ebdt.runner.plugins``). ``scoped_registry()`` keeps the nodes registered inside a
+**The registry.** ``registry()`` first imports the node modules that applications and
+plugins declare (entry points, ``$EBDT_PLUGINS``: see ``ebdt.runner.plugins``);
+``get(name)`` imports only the module that defines ``name`` (all of them if it is not
+found there). ``scoped_registry()`` keeps the nodes registered inside a
 ``with`` block out of the global registry, so that test nodes never show in
 ``ebdt nodes`` or the catalogue.
 """
@@ -262,15 +263,21 @@ def node(
 
 
 def get(name: str) -> NodeSpec:
-    """The node registered as ``name`` (after discovery); ``UnknownNodeError`` otherwise,
-    with suggestions and the node modules that failed to import."""
+    """The node registered as ``name``; ``UnknownNodeError`` otherwise, with suggestions
+    and the node modules that failed to import.
+
+    Only the module that defines ``name`` is imported (``plugins.locate``), so loading a
+    graph imports the nodes it uses; an unknown name imports every node module first
+    (``plugins.discover``), for the suggestions.
+    """
     from ebdt.runner import plugins  # (it imports this module)
 
-    plugins.discover()
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        pass
+    for find in (lambda: None, lambda: plugins.locate(name), plugins.discover):
+        find()
+        try:
+            return _REGISTRY[name]
+        except KeyError:
+            pass
     close = difflib.get_close_matches(name, list(_REGISTRY), n=3, cutoff=0.5)
     error = UnknownNodeError(name, close)
     if note := plugins.note():

@@ -5,8 +5,12 @@ An application or a plugin names its modules of nodes in its ``pyproject.toml``:
     [project.entry-points."ebdt.nodes"]
     myplugin = "myplugin"        # a module; a package has its modules imported too
 
-The first lookup of a node (``get``, ``registry``, ``ebdt nodes``, loading a graph)
-imports them, in the order of the entry points' names. The mesh app registers itself
+``registry()`` and ``ebdt nodes`` import them all, in the order of the entry points'
+names. Looking up one node (``get``: loading a graph) imports only the module that
+defines it: ``locate`` finds it in an index of the ``@node("name"`` decorators in the
+declared modules' sources (read as text, nothing imported), so a run imports the node
+modules (and their libraries) that its graph uses; a name the index does not know (a
+node registered some other way) falls back to importing everything. The mesh app registers itself
 the same way (see ``pyproject.toml``): the runner names no application.
 ``$EBDT_PLUGINS`` (comma-separated module names) adds modules without installing
 anything: a folder of nodes on ``PYTHONPATH``, a script's helper module, the runner's toy
@@ -22,8 +26,11 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata
+import importlib.util
 import os
 import pkgutil
+import re
+import sys
 import threading
 
 from ebdt.runner import node as node_api
@@ -38,6 +45,8 @@ _LOCK = threading.RLock()
 _DISCOVERED = False
 _BROKEN: dict[str, str] = {}
 _IMPORTED: list[str] = []
+_INDEX: dict[str, str] | None = None  # node name -> the module whose source registers it
+_DECORATOR = re.compile(r"@node\(\s*[\"']([A-Za-z_][\w]*\.[\w.]+)[\"']")
 
 
 def discover() -> dict[str, str]:
@@ -49,7 +58,65 @@ def discover() -> dict[str, str]:
             with node_api._REGISTRY.global_only():
                 for name in node_modules():
                     _import(name)
+                for name in dict.fromkeys(index().values()):  # modules a package loads lazily
+                    if name not in sys.modules and name not in _BROKEN:
+                        _import(name)
     return dict(_BROKEN)
+
+
+def locate(name: str) -> None:
+    """Import the module whose source registers node ``name`` (``index()``), if any."""
+    with _LOCK:
+        module = index().get(name)
+        if module is None or module in sys.modules:
+            return
+        with node_api._REGISTRY.global_only():
+            try:
+                importlib.import_module(module)
+            except Exception as error:
+                _BROKEN[module] = f"{type(error).__name__}: {error}"
+
+
+def index() -> dict[str, str]:
+    """``{node name: module}`` of the ``@node("name"...)`` decorators in the sources of
+    the declared node modules and the modules of their packages, at any depth (built
+    once per process from the files' text: nothing is imported)."""
+    global _INDEX
+    with _LOCK:
+        if _INDEX is None:
+            _INDEX = {}
+            for module in node_modules():
+                for path, name in _sources(module):
+                    try:
+                        text = open(path, encoding="utf-8").read()  # noqa: SIM115
+                    except (OSError, UnicodeDecodeError):
+                        continue
+                    for found in _DECORATOR.findall(text):
+                        _INDEX.setdefault(found, name)
+        return dict(_INDEX)
+
+
+def _sources(module: str) -> list[tuple[str, str]]:
+    """``(path, module name)`` of ``module``'s source and, for a package, of every module
+    below it (found on disk, not imported)."""
+    try:
+        spec = importlib.util.find_spec(module)
+    except (ImportError, ValueError):
+        return []
+    if spec is None:
+        return []
+    found = [(spec.origin, module)] if spec.origin and spec.origin.endswith(".py") else []
+    for folder in spec.submodule_search_locations or []:
+        for root, folders, files in os.walk(folder):
+            folders[:] = [f for f in folders if f.isidentifier()]
+            parts = os.path.relpath(root, folder).split(os.sep)
+            prefix = ".".join([module, *(p for p in parts if p != ".")])
+            for file in files:
+                stem, extension = os.path.splitext(file)
+                if extension == ".py" and stem.isidentifier():
+                    name = prefix if stem == "__init__" else f"{prefix}.{stem}"
+                    found.append((os.path.join(root, file), name))
+    return found
 
 
 def node_modules() -> list[str]:

@@ -32,6 +32,9 @@ class NodeSummary:
     cached: int = 0
     seconds: float = 0.0
     why: str = ""
+    setup_seconds: float = 0.0
+    """A per-frame node's one-time setup: the longest any process spent on it (included
+    in ``seconds``; with workers, their setups overlap the main process's frames)."""
 
 
 @dataclass

@@ -7,13 +7,18 @@ whole node is stored one entry per frame.
 
 A per-frame node runs on the frames common to its mapped inputs, intersected with the
 frame selection. Frames found in the cache are not recomputed; the others are cut into
-batches and run with joblib (``loky``, ``threading``, ``sequential`` or ``dask``). With
-the process backends the first frame is timed in-process first, and the rest go to the
-workers only if that saves more than their start-up (``adaptive``; results are the same
-function calls either way, so they are bit-identical). Workers write each frame's outputs
-to the cache as soon as it is computed and return only the manifest; downstream nodes see
-lazy ``Frames`` whose loaders read the entries, so memory does not grow with the number
-of frames. A failing frame stops the run with a ``FrameError`` naming the node, the frame
+batches of frames (``loky``, ``threading``, ``sequential`` or ``dask``). With the process
+backends the first frame is timed in-process first (its setup included), and the rest go
+to the workers only if that saves more than their start-up and setup (``adaptive``;
+results are the same function calls either way, so they are bit-identical). With
+``loky`` the main process then keeps taking batches itself next to ``jobs - 1`` workers,
+and a setup state it built and that pickles is dumped once to a memory-mapped file that
+the workers load instead of building it again (``batches.share_state``). The loky pool
+lives across consecutive per-frame nodes and is released before a whole node computes
+(idle workers would hold setup states) and when the run ends. Workers write each frame's
+outputs to the cache as soon as it is computed and return only the manifest; downstream
+nodes see lazy ``Frames`` whose loaders read the entries, so memory does not grow with
+the number of frames. A failing frame stops the run with a ``FrameError`` naming the node, the frame
 and the graph's input files; the frames finished before it stay cached, so the next run
 resumes where this one stopped.
 """
@@ -32,8 +37,6 @@ from functools import partial
 from pathlib import Path
 from typing import Any, get_origin
 
-import joblib
-
 from ebdt.runner import outputs as sink_files
 from ebdt.runner.backends import BACKENDS, STARTUP_SECONDS
 from ebdt.runner.batches import (
@@ -41,11 +44,15 @@ from ebdt.runner.batches import (
     InlineRef,
     Outcome,
     StoredRef,
+    WorkerPool,
     dask_backend,
     failure,
     manifest_of,
-    release_workers,
+    remove_scratch,
     run_batch,
+    scratch_folder,
+    share_state,
+    single_threaded,
 )
 from ebdt.runner.cache import (
     FORMAT,
@@ -77,6 +84,16 @@ from ebdt.runner.types import Frames, InputFile, InputGlob, path_kind
 
 # --------------------------------------------------------------------------------------
 # The run
+
+MIN_GAIN = 0.2
+"""Seconds that loky workers must save on a per-frame node (adaptive runs) to be used."""
+
+SHARE_SECONDS = 0.05
+"""A setup state that took longer to build is dumped for the workers to memory-map."""
+
+BATCH_SECONDS = 0.25
+"""About how long a batch of frames runs (shared runs): long enough that handing it to a
+worker costs little, short enough that no process waits long for the last ones."""
 
 
 def run(
@@ -146,7 +163,7 @@ def run(
         store,
         frames=list(frames) if frames is not None else graph.frames,
         backend=backend,
-        jobs=max(1, jobs or joblib.cpu_count()),
+        jobs=max(1, jobs) if jobs else None,
         scheduler=scheduler,
         progress=sys.stderr.isatty() if progress is None else progress,
         adaptive=adaptive,
@@ -202,7 +219,7 @@ class _Runner:
         *,
         frames: list[int] | None,
         backend: str,
-        jobs: int,
+        jobs: int | None,
         scheduler: str | None,
         progress: bool,
         adaptive: bool = True,
@@ -211,7 +228,10 @@ class _Runner:
     ) -> None:
         self.adaptive = adaptive
         self.graph, self.store, self.selection = graph, store, frames
-        self.backend, self.jobs, self.scheduler, self.progress = backend, jobs, scheduler, progress
+        self.backend, self.scheduler, self.progress = backend, scheduler, progress
+        self._jobs = jobs
+        self._pool: WorkerPool | None = None
+        self._scratch: str | None = None  # the shared setup states' folder
         self.values: dict[tuple[str, str], Value] = {}
         self.summary: dict[str, NodeSummary] = {}
         self.used: set[str] = set()
@@ -224,6 +244,15 @@ class _Runner:
         self.keep_all = keep_all
         self._dask_started = False
         self._stack: contextlib.ExitStack[Any] | None = None
+
+    @property
+    def jobs(self) -> int:
+        """The worker count (default: the CPUs; joblib is imported only when needed)."""
+        if self._jobs is None:
+            import joblib
+
+            self._jobs = max(1, joblib.cpu_count())
+        return self._jobs
 
     def run(self) -> RunResult:
         try:
@@ -245,6 +274,9 @@ class _Runner:
                     finally:
                         summary.seconds = time.perf_counter() - start
         finally:
+            self._release_pool()
+            remove_scratch(self._scratch)
+            self._scratch = None
             if isinstance(self.store, Cache) and self.used:
                 with contextlib.suppress(OSError):
                     self.store.record_run(self.used)
@@ -380,6 +412,7 @@ class _Runner:
             summary.why = explain_change(previous, ingredients) or miss_reason
             self._restore_inputs(graph_node)
             inputs = {p: v.get(self.store) for p, v in upstream.items()}
+            self._release_pool()  # idle workers would hold setup states meanwhile
             manifest = self._compute_whole(key, graph_node, inputs)
             summary.computed = 1
         (self.dropped if recompute else self.kept).update(_value_keys(manifest))
@@ -419,6 +452,7 @@ class _Runner:
         start = time.perf_counter()
         self._restore_inputs(graph_node)
         inputs = {p: v.get(self.store) for p, v in upstream.items()}
+        self._release_pool()
         manifest = self._compute_whole(key, graph_node, inputs)
         if graph_node.spec.sink:
             self.sinks[graph_node.name] = manifest.get("files", {})
@@ -653,8 +687,7 @@ class _Runner:
             }
         )
 
-        def batches_of(frames: list[int], workers: int) -> list[Batch]:
-            size = max(1, math.ceil(len(frames) / (workers * 4)))
+        def batches_of(frames: list[int], size: int, state_file: str | None = None) -> list[Batch]:
             return [
                 Batch(
                     node=graph_node.name,
@@ -669,6 +702,7 @@ class _Runner:
                         for f in frames[start : start + size]
                     ],
                     folder=folder,
+                    state_file=state_file,
                 )
                 for start in range(0, len(frames), size)
             ]
@@ -678,25 +712,101 @@ class _Runner:
             # joblib warns that it cancelled the other batches after a failure: intended
             warnings.filterwarnings("ignore", message=".*tasks which were still being processed")
             stack.callback(bar.close)
-            if not in_process and self.adaptive and self.backend in STARTUP_SECONDS:
-                # Time the first frame here: worker processes only pay off when the time
-                # they would save exceeds their start-up and their own setup.
-                first = batches_of(todo[:1], 1)
-                outcome = self._collect(
-                    graph_node, first, True, result_keys, manifests, summary, bar
+            # One BLAS thread for every frame computed in this process, set here in the main
+            # thread: a cap set by a worker thread does not reliably reach the others.
+            stack.enter_context(single_threaded())
+            if in_process:
+                self._collect(
+                    graph_node,
+                    batches_of(todo, len(todo)),
+                    "main",
+                    result_keys,
+                    manifests,
+                    summary,
+                    bar,
                 )
-                todo = todo[1:]
-                assert outcome is not None  # the first frame ran (or raised)
-                saved = outcome.seconds * len(todo) * (1 - 1 / self.jobs)
-                in_process = saved < STARTUP_SECONDS[self.backend] + outcome.setup_seconds
-            batches = batches_of(todo, 1 if in_process else self.jobs)
-            self._collect(graph_node, batches, in_process, result_keys, manifests, summary, bar)
+                return
+            if not self.adaptive or self.backend not in STARTUP_SECONDS:
+                # every frame on the workers (threads, or a cluster): a few batches each
+                size = max(1, math.ceil(len(todo) / (self.jobs * 4)))
+                mode = "pool" if self.backend == "loky" else "joblib"
+                self._collect(
+                    graph_node, batches_of(todo, size), mode, result_keys, manifests, summary, bar
+                )
+                return
+            # Time the first frame here: worker processes only pay off when the time they
+            # would save exceeds their start-up and their own setup.
+            first = self._collect(
+                graph_node, batches_of(todo[:1], 1), "main", result_keys, manifests, summary, bar
+            )
+            todo = todo[1:]
+            assert first is not None  # the first frame ran (or raised)
+            plan = self._plan(setup_key, first, len(todo))
+            if plan is None:
+                self._collect(
+                    graph_node,
+                    batches_of(todo, len(todo)),
+                    "main",
+                    result_keys,
+                    manifests,
+                    summary,
+                    bar,
+                )
+                return
+            mode, size, state_file = plan
+            self._collect(
+                graph_node,
+                batches_of(todo, size, state_file),
+                mode,
+                result_keys,
+                manifests,
+                summary,
+                bar,
+            )
+
+    def _plan(
+        self, setup_key: str, first: Outcome, count: int
+    ) -> tuple[str, int, str | None] | None:
+        """How to run the ``count`` frames left once the first one took ``first.seconds``
+        (its setup ``first.setup_seconds``): None (here, in one batch), or the mode
+        ("shared": the main process with ``jobs - 1`` loky workers; "joblib": the dask
+        cluster), the frames per batch and the shared setup state's file.
+
+        A worker joins after its start-up (none if the pool is alive) and its setup (the
+        load of the main process's dumped state when it pickles, else a build of its own);
+        from then on it shares the frames left. It pays when that saves ``MIN_GAIN``.
+        """
+        remaining = first.seconds * count  # (a frame's seconds exclude the setup)
+        if self.backend == "dask":
+            saved = remaining * (1 - 1 / self.jobs)
+            if saved < STARTUP_SECONDS["dask"] + first.setup_seconds:
+                return None
+            return "joblib", max(1, math.ceil(count / (self.jobs * 4))), None
+        startup = 0.0 if self._pool is not None and self._pool.alive else STARTUP_SECONDS["loky"]
+        helpers = self.jobs - 1
+
+        def gain(delay: float) -> float:  # time saved by helpers joining after `delay`
+            return 0.0 if remaining <= delay else (remaining - delay) * helpers / (1 + helpers)
+
+        state_file = None
+        setup = first.setup_seconds
+        if setup > SHARE_SECONDS and gain(startup) > MIN_GAIN:
+            if self._scratch is None:
+                self._scratch = scratch_folder()
+            state_file, dumped = share_state(setup_key, self._scratch)
+            if state_file is not None:
+                setup = dumped
+        if gain(startup + setup) < MIN_GAIN:
+            return None
+        per_frame = max(remaining / count, 1e-6)
+        size = max(1, min(math.ceil(BATCH_SECONDS / per_frame), math.ceil(count / (4 * self.jobs))))
+        return "shared", size, state_file
 
     def _collect(
         self,
         graph_node: GraphNode,
         batches: list[Batch],
-        in_process: bool,
+        mode: str,
         result_keys: Mapping[int, str],
         manifests: dict[int, dict[str, Any]],
         summary: NodeSummary,
@@ -704,7 +814,7 @@ class _Runner:
     ) -> Outcome | None:
         spec = graph_node.spec
         last = None
-        for outcomes in self._execute(batches, in_process):
+        for outcomes in self._execute(batches, mode):
             for outcome in outcomes:
                 if outcome.error is not None:
                     raise FrameError(
@@ -720,15 +830,26 @@ class _Runner:
                     self.store.store(result_keys[outcome.frame], manifest, node=spec.name)
                 manifests[outcome.frame] = manifest
                 summary.computed += 1
+                summary.setup_seconds = max(summary.setup_seconds, outcome.setup_seconds)
                 bar.update(1)
                 last = outcome
         return last
 
-    def _execute(self, batches: list[Batch], in_process: bool) -> Iterator[list[Outcome]]:
-        if in_process:
+    def _execute(self, batches: list[Batch], mode: str) -> Iterator[list[Outcome]]:
+        """Outcomes of ``batches`` by ``mode``: "main" (in this process), "shared" (this
+        process and loky workers), "pool" (loky workers only), "joblib" (threading or dask
+        through joblib)."""
+        if mode == "main":
             for batch in batches:
                 yield run_batch(batch)
             return
+        if mode in ("shared", "pool"):
+            if self._pool is None:
+                self._pool = WorkerPool(self.jobs)
+            yield from self._pool.share(batches, main=mode == "shared", run=run_batch)
+            return
+        import joblib
+
         if self.backend == "dask":
             self._start_dask()
         n_jobs = -1 if self.backend == "dask" else self.jobs
@@ -741,8 +862,11 @@ class _Runner:
             close = getattr(generator, "close", None)
             if close is not None:
                 close()
-            if self.backend == "loky":
-                release_workers()
+
+    def _release_pool(self) -> None:
+        """Kill the loky workers, if any (before a whole node computes; at the end)."""
+        if self._pool is not None:
+            self._pool.release()
 
     # Explanations --------------------------------------------------------------------
 

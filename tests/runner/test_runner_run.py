@@ -400,20 +400,6 @@ def test_nodes_defined_in_a_script_run_on_loky(tmp_path):
     assert done.stdout.strip() == "True"
 
 
-def test_adaptive_scheduling_uses_workers_only_when_they_pay_off(write_graph, tmp_path):
-    text = """
-    nodes:
-      seq: {{node: toy.sequence, params: {{count: 8}}}}
-      slow: {{node: toy.slow, params: {{seconds: {seconds}, pid: true}}, inputs: {{x: seq}}}}
-    """
-    fast = run(write_graph("f.yaml", text.format(seconds=0.0)), cache=None, jobs=2)
-    assert set(fast.value("slow").values()) == {float(os.getpid())}  # all in-process
-    slow = run(write_graph("s.yaml", text.format(seconds=0.4)), cache=None, jobs=2)
-    pids = list(slow.value("slow").values())
-    assert pids[0] == float(os.getpid())  # the timed first frame
-    assert float(os.getpid()) not in pids[1:]  # 7 x 0.4 s: worth two workers
-
-
 def test_lazy_whole_output_failing_names_the_frame(write_graph, tmp_path):
     from ebdt.runner import NodeError
 
