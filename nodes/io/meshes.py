@@ -178,8 +178,6 @@ def read_mesh(path: PathLike, prim: str | None = None) -> Mesh:
     MeshError : unreadable, no triangles, no vertices, or (OBJ) a bad line; the message
         names the file (and the line).
     """
-    import trimesh
-
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"mesh file not found: {path}")
@@ -193,6 +191,8 @@ def read_mesh(path: PathLike, prim: str | None = None) -> Mesh:
         raise MeshError(f"{path}: prim {prim!r} given, but only a USD stage has prims")
     if path.suffix.lower() == ".obj":  # ebdt's own reader: polygons, UVs, groups kept
         return read_obj(path)
+    import trimesh  # the other formats (0.5 s of imports an OBJ does not need)
+
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"trimesh\.")
