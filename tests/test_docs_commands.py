@@ -3,7 +3,7 @@
 The commands are read from the README's ```bash blocks and from the help's examples, then
 run in a fresh process in a folder holding the demo data under the file names they use
 (the synthetic creature written as `source/rest.obj`, `source/frame_*.obj`,
-`target/rest.obj`, `examples/`, `source/markers.txt`).
+`target/rest.obj`, `examples/`, `source/markers.txt`, and as the USD stage `walk.usd`).
 A command naming a Dask scheduler address is pointed at a real LocalCluster.
 """
 
@@ -60,6 +60,10 @@ def workspace(tmp_path_factory):
             io.write_obj(folder / f"{frames}{n:03d}.obj", creature.source[n], faces)
     io.write_mesh(folder / "target" / "rest.obj", creature.target)
     io.write_mesh(folder / "t0.obj", creature.target)
+    if "walk.usd" in README.read_text():  # a USD source animation (rest points: reference)
+        from ebdt.nodes.io.usd import write_usd
+
+        write_usd(folder / "source" / "walk.usd", creature.source, creature.source_ref)
     for n in creature.examples:
         io.write_obj(folder / "examples" / f"frame_{n:03d}.obj", creature.examples[n], faces)
     step = max(1, len(creature.target.vertices) // 12)
