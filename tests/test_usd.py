@@ -145,6 +145,37 @@ def test_write_usd_layout(tmp_path):
         assert not np.array_equal(sample, rest)
 
 
+def test_materials_and_groups_become_face_subsets(tmp_path):
+    grid = quad_grid()
+    P = len(grid.surface.counts)
+    materials = np.arange(P) % 3 - 1  # -1: no material, then two materials in turn
+    groups = (np.arange(P) >= P // 2).astype(np.int64)
+    surface = Surface(
+        grid.surface.counts,
+        grid.surface.corners,
+        uvs=grid.surface.uvs,
+        uv_corners=grid.surface.uv_corners,
+        materials=("Skin", "Eye.001"),
+        polygon_materials=materials,
+        groups=("body", "head"),
+        polygon_groups=groups,
+    )
+    mesh = Mesh.from_surface(grid.vertices, surface, grid.name)
+    path = io.write_usd(tmp_path / "anim.usd", animation(mesh, [1, 2]), mesh)
+    usd_mesh = stage_mesh(path, "/Root/lion_rest")
+    for family, names, values in (
+        ("materialBind", ["Skin", "Eye_001"], materials),
+        ("ebdtGroup", ["body", "head"], groups),
+    ):
+        subsets = UsdGeom.Subset.GetGeomSubsets(usd_mesh, UsdGeom.Tokens.face, family)
+        assert sorted(s.GetPrim().GetName() for s in subsets) == sorted(names)
+        for subset in subsets:
+            index = names.index(subset.GetPrim().GetName())
+            faces = np.array(subset.GetIndicesAttr().Get())
+            assert np.array_equal(faces, np.flatnonzero(values == index))
+        assert UsdGeom.Subset.GetFamilyType(usd_mesh, family) == UsdGeom.Tokens.nonOverlapping
+
+
 def test_usda_text_and_usdc_by_suffix(tmp_path):
     mesh = quad_grid(2)
     frames = animation(mesh, [0, 1])

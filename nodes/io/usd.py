@@ -134,7 +134,8 @@ def write_usd(
     Frame ``n`` is the time sample at time code ``n`` of ``points`` and ``extent``
     (float32, see the module's notes). The UVs are the ``st`` primvar (``texCoord2f[]``,
     faceVarying, indexed by the corners' UV indices); corners without a UV point at an
-    extra (0, 0) value named by ``unauthoredValuesIndex``. Written to a temporary file
+    extra (0, 0) value named by ``unauthoredValuesIndex``. The file's materials and groups
+    are face subsets (``_write_subsets``). Written to a temporary file
     in the destination folder (with the destination's suffix: it picks the format) and
     renamed over ``path``. A binary stage is saved every ``FLUSH_BYTES`` of samples, which
     bounds memory; a ``.usda`` text stage is held whole until written.
@@ -186,6 +187,7 @@ def write_usd(
         extent.Set(_extent(rest, Vt))
         if surface.has_uvs:
             _write_st(usd_mesh, surface, pxr)
+        _write_subsets(usd_mesh, surface, pxr)
         layer.Save()
         unsaved = 0
         for number in numbers:
@@ -230,6 +232,37 @@ def _write_st(usd_mesh: Any, surface: Surface, pxr: Any) -> None:
         primvar.SetUnauthoredValuesIndex(len(uvs) - 1)
     primvar.Set(Vt.Vec2fArray.FromNumpy(uvs.astype(np.float32)))
     primvar.SetIndices(Vt.IntArray.FromNumpy(indices.astype(np.int32)))
+
+
+SUBSET_FAMILIES = {"materials": "materialBind", "groups": "ebdtGroup"}
+"""The ``familyName`` of the face subsets written for the file's materials (the family
+``UsdShade`` binds materials to) and for its groups."""
+
+
+def _write_subsets(usd_mesh: Any, surface: Surface, pxr: Any) -> None:
+    """The file's materials and groups as ``UsdGeom.Subset`` prims of faces under the mesh
+    (one per name that some polygon uses, named after it; family ``SUBSET_FAMILIES``,
+    ``nonOverlapping``: a polygon has one material and one group), so that a DCC can bind
+    its materials to the same polygons."""
+    UsdGeom, Tf, Vt = pxr.UsdGeom, pxr.Tf, pxr.Vt
+    for kind, names, values in (
+        ("materials", surface.materials, surface.polygon_materials),
+        ("groups", surface.groups, surface.polygon_groups),
+    ):
+        if values.size == 0 or not (values >= 0).any():
+            continue
+        family = SUBSET_FAMILIES[kind]
+        taken: set[str] = set()
+        for index in np.unique(values[values >= 0]):
+            name = Tf.MakeValidIdentifier(names[index] or kind)
+            while name in taken:  # two names that make the same identifier
+                name += "_"
+            taken.add(name)
+            faces = np.flatnonzero(values == index).astype(np.int32)
+            UsdGeom.Subset.CreateGeomSubset(
+                usd_mesh, name, UsdGeom.Tokens.face, Vt.IntArray.FromNumpy(faces), family
+            )
+        UsdGeom.Subset.SetFamilyType(usd_mesh, family, UsdGeom.Tokens.nonOverlapping)
 
 
 def _output_prim(name: str) -> Any:
