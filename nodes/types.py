@@ -78,6 +78,8 @@ class Surface:
         the normals themselves are recomputed per frame (``normal_count`` of them)
     normal_count : how many normals the file had (``vn`` lines)
     groups : group (or object) names; ``polygon_groups`` (P,) int64 index into them, -1 none
+    group_keyword : the OBJ keyword of the group lines, "g", or "o" for a file that names
+        objects only (as Blender writes them)
     materials : material names; ``polygon_materials`` (P,) int64 index into them, -1 none
     libraries : material library files the mesh file names (OBJ ``mtllib``)
     uv_text : the UV lines exactly as the file wrote them (OBJ ``vt`` lines, one per UV),
@@ -92,6 +94,7 @@ class Surface:
     normal_count: int = 0
     groups: tuple[str, ...] = ()
     polygon_groups: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    group_keyword: str = "g"
     materials: tuple[str, ...] = ()
     polygon_materials: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
     libraries: tuple[str, ...] = ()
@@ -108,6 +111,8 @@ class Surface:
         object.__setattr__(self, "groups", tuple(self.groups))
         object.__setattr__(self, "materials", tuple(self.materials))
         object.__setattr__(self, "libraries", tuple(self.libraries))
+        if self.group_keyword not in ("g", "o"):
+            raise MeshError(f"group_keyword must be 'g' or 'o', got {self.group_keyword!r}")
         P, C = len(self.counts), len(self.corners)
         if P and self.counts.min() < 3:
             bad = int(np.flatnonzero(self.counts < 3)[0])

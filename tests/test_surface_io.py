@@ -206,6 +206,24 @@ def test_frames_written_on_the_target_have_its_lines(dcc, tmp_path):
     assert np.array_equal(io.read_frames(str(out / "*.obj"), faces=mesh.faces)[9], frames[9])
 
 
+def test_objects_only_file_keeps_its_o_lines(tmp_path):
+    # as Blender writes it: objects (o), no groups (g)
+    text = "o Sphere\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\ns 0\nf 1 2 3 4\no Cap\nf 1 3 4\n"
+    (tmp_path / "in").mkdir()
+    source = tmp_path / "in" / "blender.obj"
+    source.write_text(text)
+    mesh = io.read_mesh(source)
+    assert mesh.surface is not None and mesh.surface.group_keyword == "o"
+    written = io.write_frames(Frames({1: mesh.vertices * 2}), mesh.faces, tmp_path, mesh=mesh)
+    lines = written[0].read_text().splitlines()
+    assert [line for line in lines if line[:2] in ("o ", "g ", "f ")] == [
+        "o Sphere",
+        "f 1 2 3 4",
+        "o Cap",
+        "f 1 3 4",
+    ]
+
+
 def test_write_mesh_obj_and_ply_keep_the_surface(dcc, tmp_path):
     mesh = io.read_mesh(dcc)
     io.write_mesh(tmp_path / "again.obj", mesh)

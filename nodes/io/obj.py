@@ -320,7 +320,8 @@ def read_obj(path: PathLike) -> Mesh:
     Mesh: ``vertices`` (V, 3) float64, the ``v`` lines in file order, exactly;
     ``faces`` (F, 3) int64, the fan triangulation of the polygons; ``surface`` the
     polygons, UVs (and the ``vt`` lines verbatim), the corners' normal indices, the
-    ``g`` / ``o`` groups (an ``o`` is read as a group), ``usemtl`` materials and
+    ``g`` / ``o`` groups (an ``o`` is read as a group; a file of ``o`` lines only is
+    written back with ``o`` lines), ``usemtl`` materials and
     ``mtllib`` libraries; ``name`` the path. ``s`` (smoothing groups) is ignored: normals
     are recomputed from the normal indexing on writing.
 
@@ -344,6 +345,7 @@ def read_obj(path: PathLike) -> Mesh:
     uv_corners = _resolve(lines, index, counts, fields[:, 1], _VT, "texture")
     normal_corners = _resolve(lines, index, counts, fields[:, 2], _VN, "normal")
     groups: list[tuple[int, str]] = []
+    group_heads: set[bytes] = set()
     materials: list[tuple[int, str]] = []
     libraries: list[str] = []
     for k in np.flatnonzero(lines.kinds == _OTHER):  # groups, materials: few lines
@@ -352,6 +354,7 @@ def read_obj(path: PathLike) -> Mesh:
         head = head.split(b"\t")[0]
         if head in (b"g", b"o"):
             groups.append((int(k), name))
+            group_heads.add(head)
         elif head == b"usemtl":
             materials.append((int(k), name))
         elif head == b"mtllib" and name:
@@ -367,6 +370,7 @@ def read_obj(path: PathLike) -> Mesh:
         normal_count=int((lines.kinds == _VN).sum()),
         groups=group_names,
         polygon_groups=polygon_groups,
+        group_keyword="o" if group_heads == {b"o"} else "g",
         materials=material_names,
         polygon_materials=polygon_materials,
         libraries=tuple(libraries),
@@ -506,10 +510,11 @@ def _face_text(surface: Surface) -> bytes:
 
 
 def _state_lines(surface: Surface) -> list[tuple[int, bytes]]:
-    """(polygon, the ``g`` / ``usemtl`` lines to write before it), where they change."""
+    """(polygon, the ``g`` (or ``o``) / ``usemtl`` lines to write before it), where they
+    change."""
     lines: dict[int, bytes] = {}
     for head, names, values in (
-        ("g", surface.groups, surface.polygon_groups),
+        (surface.group_keyword, surface.groups, surface.polygon_groups),
         ("usemtl", surface.materials, surface.polygon_materials),
     ):
         if values.size == 0:
@@ -541,7 +546,13 @@ def _layout(surface: Surface) -> _Layout:
     ):
         digest.update(np.ascontiguousarray(array).tobytes())
         digest.update(str(array.shape).encode())
-    names = (surface.groups, surface.materials, surface.libraries, surface.uv_text)
+    names = (
+        surface.groups,
+        surface.group_keyword,
+        surface.materials,
+        surface.libraries,
+        surface.uv_text,
+    )
     digest.update(repr((names, surface.normal_count)).encode())
     key = digest.digest()
     layout = _LAYOUTS.get(key)
