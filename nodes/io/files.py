@@ -31,6 +31,26 @@ PathLike = str | os.PathLike[str]
 
 
 @contextmanager
+def atomic_path(path: PathLike) -> Iterator[Path]:
+    """A temporary path beside ``path`` (same folder, same suffix) for a writer that needs
+    a file name (a USD layer, whose suffix picks its format); on a clean exit it is
+    renamed over ``path`` (``os.replace``, atomic on one file system), on any exception
+    (including ``KeyboardInterrupt``) deleted. The folder is created if missing."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        yield Path(temporary)
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, path)
+    except BaseException:
+        with suppress(FileNotFoundError):
+            os.unlink(temporary)
+        raise
+
+
+@contextmanager
 def atomic_write(path: PathLike) -> Iterator[IO[bytes]]:
     """Open ``path`` for binary writing so that it appears whole or not at all.
 
@@ -40,22 +60,11 @@ def atomic_write(path: PathLike) -> Iterator[IO[bytes]]:
 
     Yields
     ------
-    A binary file object on a temporary file in the same folder; on a clean exit it
-    is renamed over ``path`` (``os.replace``, atomic on one file system), on any
-    exception (including ``KeyboardInterrupt``) it is deleted.
+    A binary file object on a temporary file in the same folder (``atomic_path``): on a
+    clean exit it is renamed over ``path``, on any exception it is deleted.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            yield handle
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        with suppress(FileNotFoundError):
-            os.unlink(temporary)
-        raise
+    with atomic_path(path) as temporary, open(temporary, "wb") as handle:
+        yield handle
 
 
 def as_frames(loaders: Mapping[int, Callable[[], np.ndarray]], lazy: bool) -> Frames[np.ndarray]:

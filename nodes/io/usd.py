@@ -37,16 +37,14 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 from collections.abc import Mapping, Sequence
-from contextlib import suppress
 from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ebdt.nodes.io.files import PathLike, as_frames, frame_access, frame_vertices
+from ebdt.nodes.io.files import PathLike, as_frames, atomic_path, frame_access, frame_vertices
 from ebdt.nodes.types import Mesh, MeshError, Surface, require_finite
 from ebdt.runner.types import Frames
 
@@ -152,10 +150,8 @@ def write_usd(
     surface = mesh.surface or Surface(np.full(len(mesh.faces), 3), mesh.faces.ravel())
     prim_path = _output_prim(mesh.name)
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
-    os.close(fd)
-    try:
+    with atomic_path(path) as temporary_path:  # the suffix picks the layer's format
+        temporary = str(temporary_path)
         # `.usd` is crate unless USD_DEFAULT_FILE_FORMAT says otherwise: say it here.
         arguments = {"format": "usdc"} if suffix == ".usd" else {}
         layer = Sdf.Layer.CreateNew(temporary, arguments)
@@ -202,12 +198,6 @@ def write_usd(
                 unsaved = 0
         layer.Save()
         del points, extent, usd_mesh, stage, layer  # release the layer before the rename
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        with suppress(FileNotFoundError):
-            os.unlink(temporary)
-        raise
     return path
 
 
@@ -321,6 +311,13 @@ def usd_meshes(path: PathLike) -> list[str]:
 def _listing(prims: list[str], limit: int = 8) -> str:
     shown = ", ".join(prims[:limit])
     return shown + (f", ... ({len(prims)} in all)" if len(prims) > limit else "")
+
+
+def _open_mesh(path: Path, prim: str | None) -> tuple[Any, Any, str]:
+    """(stage, its mesh ``prim`` (``_find_mesh``), "file:/prim/path" for messages)."""
+    stage = _open_stage(path)
+    usd_mesh = _find_mesh(stage, path, prim)
+    return stage, usd_mesh, f"{path}:{usd_mesh.GetPath()}"
 
 
 def _find_mesh(stage: Any, path: Path, prim: str | None) -> Any:
@@ -486,11 +483,8 @@ def read_usd_mesh(path: PathLike, prim: str | None = None, *, rest_only: bool = 
     """
     Usd = _pxr().Usd
     path = Path(path)
-    stage = _open_stage(path)  # kept: a prim does not keep its stage alive
-    usd_mesh = _find_mesh(stage, path, prim)
-    prim_path = str(usd_mesh.GetPath())
-    where = f"{path}:{prim_path}"
-    points = usd_mesh.GetPointsAttr()
+    stage, usd_mesh, where = _open_mesh(path, prim)  # the stage kept: a prim does not
+    points = usd_mesh.GetPointsAttr()  # keep its stage alive
     value = points.Get(Usd.TimeCode.Default())
     if value is None:
         samples = points.GetTimeSamples()
@@ -591,10 +585,8 @@ def read_usd_frames(
 
     Usd = _pxr().Usd
     path = Path(path)
-    stage = _open_stage(path)  # kept: a prim does not keep its stage alive
-    usd_mesh = _find_mesh(stage, path, prim)
-    prim_path = str(usd_mesh.GetPath())
-    where = f"{path}:{prim_path}"
+    stage, usd_mesh, where = _open_mesh(path, prim)  # the stage kept: a prim does not
+    prim_path = str(usd_mesh.GetPath())  # keep its stage alive
     points = usd_mesh.GetPointsAttr()
     samples = list(points.GetTimeSamples())
     if not samples:
