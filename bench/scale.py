@@ -30,6 +30,13 @@ line.
     python bench/scale.py --faces 56000 --long 0 --repeat 3     # jobs 1 vs 2, min / median
     python bench/scale.py --faces 231000 --long 500 --timeline rss.jsonl
 
+For every size it also times, in the same invocation (the parent process, between the
+runs), the yardstick of ``bench/chain.py``: a plain scipy deformation transfer of the same
+creature and frame count, its factorization included (it is part of a DT run), then per
+frame the gradients, the right-hand side and one back-substitution; and it prints the
+whole run (``--jobs 1`` and the last jobs count, fastest) against it (issue #10 item 4:
+<= 5x at 56k faces, goal 2x).
+
 Targets: memory ratio <= 1.3 (issue #5); segmentation linear in the faces (issue #10
 item 2: <= 4.5x from 14k to 56k faces, <= 3 s at 56k, <= 30 s at 231k); the per-frame chain
 >= 1.6x faster with 2 jobs at >= 56k faces (item 3, checked on the minima); per-frame
@@ -66,6 +73,7 @@ MEM_TARGET, TIME_TARGET = 1.3, 1.5
 SEGMENT_SCALING, SEGMENT_56K, SEGMENT_231K = 4.5, 3.0, 30.0  # issue #10 item 2
 SIZES, LARGE = [14_000, 56_000], 231_000
 PARALLEL_FACES, PARALLEL_TARGET = 56_000, 1.6  # issue #10 item 3: jobs 2 against jobs 1
+WHOLE_FACES, WHOLE_TARGET = 56_000, 5.0  # issue #10 item 4: whole run / yardstick
 
 
 def faces_of(resolution: int, split: str) -> int:
@@ -273,6 +281,29 @@ def compare(
     }
 
 
+def yardstick_seconds(resolution: int, split: str, frames: int) -> tuple[float, float]:
+    """Seconds of ``bench/chain.py``'s plain scipy DT on the creature for ``frames``
+    frames, one BLAS thread (as the runs' per-frame work): (total with its factorization,
+    the factorization alone). The creature is built outside the timing."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    import numpy as np
+    from chain import Yardstick
+    from threadpoolctl import threadpool_limits
+
+    c = synthetic.creature(frames=frames, resolution=resolution, split=split, lazy=True)
+    with threadpool_limits(limits=1):
+        start = time.perf_counter()
+        yardstick = Yardstick(c.source_ref, c.target)
+        factorized = time.perf_counter() - start
+        total = factorized
+        for number in c.source.numbers:
+            source = np.asarray(c.source[number])  # posed lazily: not timed
+            start = time.perf_counter()
+            yardstick.transfer(source)
+            total += time.perf_counter() - start
+    return total, factorized
+
+
 def verdict(ok: bool) -> str:
     return "PASS" if ok else "FAIL"
 
@@ -313,6 +344,7 @@ def main() -> None:
         print("# overrides: " + " ".join(args.set))
     runs: dict[tuple[int, int], dict[str, Any]] = {}  # (faces, jobs) -> fastest report
     speedups: dict[int, dict[str, tuple[float, float]]] = {}  # faces -> (min, median) ratios
+    yardsticks: dict[int, float] = {}  # faces -> the yardstick's seconds (factorization incl.)
     for faces in sizes:
         resolution, split = nearest_config(faces)
         print(f"faces={faces_of(resolution, split)} frames={args.frames}", flush=True)
@@ -326,6 +358,16 @@ def main() -> None:
                 print(describe(r), flush=True)
         for jobs, reports in repeats.items():
             runs[(faces, jobs)] = min(reports, key=lambda r: r["chain_ms"])
+        total, factorized = yardstick_seconds(resolution, split, args.frames)
+        yardsticks[faces] = total
+        whole = {j: min(r["seconds"] for r in repeats[j]) for j in args.jobs}
+        print(
+            f"  yardstick (plain scipy DT, bench/chain.py; its factorization of "
+            f"{factorized:.2f} s included) for {args.frames} frames: {total:.2f} s; whole run "
+            "(fastest) / yardstick: "
+            + ", ".join(f"jobs {j} {whole[j]:.1f} s = {whole[j] / total:.2f}x" for j in args.jobs),
+            flush=True,
+        )
         if len(args.jobs) > 1:
             speedups[faces] = compare(repeats[args.jobs[0]], repeats[args.jobs[-1]])
             print(
@@ -380,6 +422,21 @@ def main() -> None:
                         low >= PARALLEL_TARGET,
                     )
                 )
+    ratios = [runs[(f, jobs)]["seconds"] / yardsticks[f] for f in sizes]
+    summary.append(
+        "whole_x_yardstick="
+        + "/".join(f"{v:.2f}" for v in ratios)
+        + f"(jobs {jobs}, factorization incl.)"
+    )
+    for f, value in zip(sizes, ratios, strict=True):
+        if f == WHOLE_FACES:
+            checks.append(
+                (
+                    f"whole run at {f} faces x {args.frames} frames = {value:.2f}x the yardstick "
+                    f"(its factorization included; jobs {jobs}) <= {WHOLE_TARGET}",
+                    value <= WHOLE_TARGET,
+                )
+            )
     summary.append(
         "cache_x_frames="
         + "/".join(

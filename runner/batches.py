@@ -1,5 +1,6 @@
-"""Work shipped to workers: batches of frames of one per-frame node, run in a worker
-process (or in-process), each frame's outputs stored as soon as it is computed.
+"""Work shipped to workers: batches of frames of one per-frame node, run in threads of
+the main process (``run_threads``), in a worker process, or in-process, each frame's
+outputs stored as soon as it is computed.
 
 A worker builds a node's setup state once per run (``resources``: memoized under the
 setup's key), or, when the main process already built it and it pickles, memory-maps the
@@ -12,6 +13,7 @@ process can take batches too and no worker is left holding work that the others 
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import shutil
 import tempfile
@@ -42,7 +44,13 @@ class StoredRef:
     key: str
 
     def __call__(self) -> Any:
-        return Cache(self.folder).load(self.key)
+        return _cache_at(self.folder).load(self.key)
+
+
+@functools.lru_cache(maxsize=8)
+def _cache_at(folder: str) -> Cache:
+    """The ``Cache`` of a folder, made once per process (it resolves the path)."""
+    return Cache(folder)
 
 
 @dataclass(frozen=True)
@@ -161,7 +169,7 @@ def _run_batch(batch: Batch) -> list[Outcome]:
         }
     except Exception as error:
         return [failure(batch.frames[0][0], 0.0, error, "setup: ")]
-    cache = Cache(batch.folder) if batch.folder is not None else None
+    cache = _cache_at(batch.folder) if batch.folder is not None else None
     for frame, result_key, refs in batch.frames:
         start = time.perf_counter()
         try:
@@ -336,6 +344,30 @@ class WorkerPool:
         finally:
             for future in inflight:
                 future.cancel()
+
+
+def run_threads(batches: list[Batch], threads: int) -> Iterator[list[Outcome]]:
+    """The outcomes of ``batches``, run by ``threads`` threads of this process (in
+    completion order; the ``threading`` backend).
+
+    The threads share the process's setup states (``resources``: built once, by the
+    first thread that needs one, the others waiting for it) and nothing is pickled. They
+    overlap where the work releases the GIL: numpy's and the solvers' loops, and the
+    cache's reads, writes and checksums (``ebdt.runner.store``). The caller caps BLAS at
+    one thread (``single_threaded``, entered in the main thread), so that ``threads``
+    threads use ``threads`` cores and every frame gives the same bits as with one job.
+    On a failure (an ``Outcome`` with an error, or the caller stopping early) the batches
+    not started are cancelled and the running ones finish before this returns.
+    """
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    executor = ThreadPoolExecutor(max_workers=max(1, threads), thread_name_prefix="ebdt-frames")
+    try:
+        futures = [executor.submit(run_batch, batch) for batch in batches]
+        for future in as_completed(futures):
+            yield future.result()
+    finally:
+        executor.shutdown(wait=True, cancel_futures=True)
 
 
 _LIMIT_LOCK = threading.Lock()

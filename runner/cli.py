@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ebdt.runner import extensions
-from ebdt.runner.backends import BACKENDS
+from ebdt.runner.backends import BACKENDS, DEFAULT_BACKEND
 from ebdt.runner.errors import GraphError, RunError
 from ebdt.runner.types import Frames
 
@@ -198,8 +198,9 @@ def run_options(
     p.add_argument(
         "--backend",
         choices=BACKENDS,
-        default="loky",
-        help="where per-frame nodes run (default loky: worker processes)",
+        default=DEFAULT_BACKEND,
+        help="where per-frame nodes run (default threading: --jobs threads sharing each "
+        "node's setup; loky: worker processes, for nodes that hold the GIL)",
     )
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (--backend dask)")
     p.add_argument(

@@ -5,8 +5,9 @@ entry's bytes choose. So values are written as
 
 - a JSON document describing the value's structure (``encode``), in which every numeric
   array is replaced by a reference ``{"array": i}``;
-- the arrays themselves, each as ``.npy`` bytes (dtype, shape, data), read back with
-  ``numpy.lib.format.read_array(..., allow_pickle=False)``: object arrays are refused.
+- the arrays themselves, each as ``.npy`` bytes (dtype, shape, data), read back as views
+  of the entry's bytes after parsing their header with numpy's own (literal-only) parser:
+  object arrays are refused, nothing is unpickled.
 
 Plain values need nothing: None, booleans, numbers, strings, lists, tuples, dicts
 (any hashable JSON-able keys, e.g. frame numbers), numpy arrays and scalars, and
@@ -22,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import math
 import struct
 from collections.abc import Callable
 from typing import Annotated, Any, get_args, get_origin
@@ -123,15 +125,37 @@ def _runtime_type(annotation: Any) -> Any:
 
 def dumps(value: Any) -> bytes:
     """The bytes of ``value``: a length-prefixed JSON document, then each array's .npy."""
+    return b"".join(dump_chunks(value))
+
+
+def dump_chunks(value: Any) -> list[bytes | memoryview]:
+    """The bytes of ``dumps(value)`` as a list of chunks, the arrays' data as views of
+    the arrays themselves (no copy: a store writes and hashes them as they are)."""
     arrays: list[np.ndarray] = []
     document = json.dumps(_encode(value, arrays), separators=(",", ":"), allow_nan=True)
-    chunks = [struct.pack("<Q", len(document)), document.encode()]
+    encoded = document.encode()
+    chunks: list[bytes | memoryview] = [struct.pack("<Q", len(encoded)), encoded]
     for array in arrays:
+        header, data = _npy_chunks(np.ascontiguousarray(array))
+        chunks += [struct.pack("<Q", len(header) + data.nbytes), header, data]
+    return chunks
+
+
+def _npy_chunks(array: np.ndarray) -> tuple[bytes, memoryview]:
+    """The .npy header of a C-contiguous array (as ``numpy.lib.format.write_array``
+    writes it) and a byte view of its data."""
+    buffer = io.BytesIO()
+    fields = npy.header_data_from_array_1_0(array)
+    try:  # numpy's public writers: version 1.0 when the header fits, as write_array does
+        npy.write_array_header_1_0(buffer, fields)
+    except ValueError:
         buffer = io.BytesIO()
-        npy.write_array(buffer, np.ascontiguousarray(array), allow_pickle=False)
-        data = buffer.getvalue()
-        chunks += [struct.pack("<Q", len(data)), data]
-    return b"".join(chunks)
+        npy.write_array_header_2_0(buffer, fields)
+    try:
+        data = memoryview(array.reshape(-1).view(np.uint8))  # type: ignore[arg-type]
+    except (TypeError, ValueError):  # a dtype without a byte view (zero-sized items)
+        data = memoryview(array.tobytes())
+    return buffer.getvalue(), data
 
 
 def _encode(value: Any, arrays: list[np.ndarray]) -> Any:
@@ -174,23 +198,80 @@ def _codec_of(cls: type) -> _Codec | None:
 # Decoding
 
 
-def loads(data: bytes | memoryview) -> Any:
-    """The value ``dumps`` wrote; ``CodecError`` for bytes it did not write."""
-    view = memoryview(data)
+def loads(data: bytes | bytearray | memoryview) -> Any:
+    """The value ``dumps`` wrote; ``CodecError`` for bytes it did not write.
+
+    Arrays are views of ``data`` where they can be (no copy): writable when ``data`` is
+    (a ``bytearray``), else read-only; an array whose data is not aligned in ``data`` is
+    copied."""
+    view = memoryview(data).cast("B")
     try:
         (length,) = struct.unpack_from("<Q", view, 0)
         document = json.loads(bytes(view[8 : 8 + length]))
         offset, arrays = 8 + length, []
         while offset < len(view):
             (size,) = struct.unpack_from("<Q", view, offset)
-            buffer = io.BytesIO(view[offset + 8 : offset + 8 + size])
-            arrays.append(npy.read_array(buffer, allow_pickle=False))
+            if offset + 8 + size > len(view):
+                raise ValueError("an array runs past the end of the entry")
+            arrays.append(_read_npy(view, offset + 8, size))
             offset += 8 + size
         return _decode(document, arrays)
     except CodecError:
         raise
     except (ValueError, KeyError, IndexError, TypeError, struct.error) as error:
         raise CodecError(f"not a data-only value: {type(error).__name__}: {error}") from None
+
+
+def data_offset(prefix: bytes) -> int | None:
+    """Where the first array's data starts in bytes that ``dumps`` wrote, from their
+    first bytes (None: no array, or ``prefix`` too short to tell). A reader aligns its
+    buffer on it, so that the arrays need no copy."""
+    try:
+        (length,) = struct.unpack_from("<Q", prefix, 0)
+        start = 8 + length + 8  # the document, then the first array's size
+        if prefix[start : start + 6] != npy.MAGIC_PREFIX:
+            return None
+        if prefix[start + 6] == 1:
+            return start + 10 + struct.unpack_from("<H", prefix, start + 8)[0]
+        return start + 12 + struct.unpack_from("<I", prefix, start + 8)[0]
+    except (struct.error, IndexError):
+        return None
+
+
+def _read_npy(view: memoryview, start: int, size: int) -> np.ndarray:
+    """The array of the .npy bytes ``view[start : start + size]``, as a view of them."""
+    if bytes(view[start : start + 6]) != npy.MAGIC_PREFIX or size < 10:
+        raise ValueError("not .npy bytes")
+    major = view[start + 6]
+    if major == 1:
+        (header_length,) = struct.unpack_from("<H", view, start + 8)
+        data_start = start + 10 + header_length
+    elif major in (2, 3):
+        (header_length,) = struct.unpack_from("<I", view, start + 8)
+        data_start = start + 12 + header_length
+    else:
+        raise ValueError(f"unknown .npy version {major}")
+    if data_start > start + size:
+        raise ValueError("a .npy header runs past its array")
+    header = io.BytesIO(bytes(view[start:data_start]))
+    version = npy.read_magic(header)
+    if version == (1, 0):
+        shape, fortran_order, dtype = npy.read_array_header_1_0(header)
+    elif version == (2, 0):
+        shape, fortran_order, dtype = npy.read_array_header_2_0(header)
+    else:
+        raise ValueError(f"unsupported .npy version {version}")
+    if dtype.hasobject:
+        raise ValueError("object arrays are not data")
+    count = math.prod(shape)
+    if count * dtype.itemsize != start + size - data_start:
+        raise ValueError("a .npy array's size does not match its header")
+    if count == 0 or dtype.itemsize == 0:
+        return np.empty(shape, dtype, order="F" if fortran_order else "C")
+    array = np.frombuffer(view, dtype, count, offset=data_start)
+    if not array.flags.aligned:
+        array = array.copy()
+    return array.reshape(shape[::-1]).transpose() if fortran_order else array.reshape(shape)
 
 
 def _decode(node: Any, arrays: list[np.ndarray]) -> Any:

@@ -7,8 +7,11 @@ whole node is stored one entry per frame.
 
 A per-frame node runs on the frames common to its mapped inputs, intersected with the
 frame selection. Frames found in the cache are not recomputed; the others are cut into
-batches of frames (``loky``, ``threading``, ``sequential`` or ``dask``). With the process
-backends the first frame is timed in-process first (its setup included), and the rest go
+batches of frames (``threading``, the default, ``loky``, ``sequential`` or ``dask``).
+With ``threading`` and ``jobs`` > 1 the batches (a frame or two each) run on ``jobs``
+threads of this process, which share the node's setup state (``batches.run_threads``;
+why this is the default: ``ebdt.runner.backends``). With the process backends the first
+frame is timed in-process first (its setup included), and the rest go
 to the workers only if that saves more than their start-up and setup (``adaptive``;
 results are the same function calls either way, so they are bit-identical). With
 ``loky`` the main process then keeps taking batches itself next to ``jobs - 1`` workers,
@@ -38,7 +41,7 @@ from pathlib import Path
 from typing import Any, get_origin
 
 from ebdt.runner import outputs as sink_files
-from ebdt.runner.backends import BACKENDS, STARTUP_SECONDS
+from ebdt.runner.backends import BACKENDS, DEFAULT_BACKEND, STARTUP_SECONDS
 from ebdt.runner.batches import (
     Batch,
     InlineRef,
@@ -50,6 +53,7 @@ from ebdt.runner.batches import (
     manifest_of,
     remove_scratch,
     run_batch,
+    run_threads,
     scratch_folder,
     share_state,
     single_threaded,
@@ -91,6 +95,9 @@ MIN_GAIN = 0.2
 SHARE_SECONDS = 0.05
 """A setup state that took longer to build is dumped for the workers to memory-map."""
 
+THREAD_BATCH = 2
+"""At most this many frames per batch on threads (handing one over costs microseconds)."""
+
 BATCH_SECONDS = 0.25
 """About how long a batch of frames runs (shared runs): long enough that handing it to a
 worker costs little, short enough that no process waits long for the last ones."""
@@ -103,7 +110,7 @@ def run(
     cache: str | os.PathLike[str] | None = ".ebdt-cache",
     out: str | os.PathLike[str] | None = None,
     frames: Sequence[int] | None = None,
-    backend: str = "loky",
+    backend: str = DEFAULT_BACKEND,
     jobs: int | None = None,
     scheduler: str | None = None,
     progress: bool | None = None,
@@ -120,7 +127,8 @@ def run(
     cache : the cache folder, or None to keep results in memory (``--no-cache``)
     out : the output folder (``${OUT}``), when ``graph`` is a path
     frames : frame selection replacing the graph's ``frames:``
-    backend : "loky" (default), "threading", "sequential" or "dask"
+    backend : "threading" (default: threads of this process), "loky" (worker processes),
+        "sequential" or "dask" (``ebdt.runner.backends``)
     jobs : worker count (default: the number of CPUs)
     scheduler : a dask scheduler address (``backend="dask"``; default: a LocalCluster)
     progress : show progress bars (default: when stderr is a terminal)
@@ -726,8 +734,22 @@ class _Runner:
                     bar,
                 )
                 return
+            if self.backend == "threading":
+                # threads of this process: no start-up, the setup state shared; small
+                # batches, so that the threads finish together
+                size = max(1, min(THREAD_BATCH, math.ceil(len(todo) / (self.jobs * 8))))
+                self._collect(
+                    graph_node,
+                    batches_of(todo, size),
+                    "threads",
+                    result_keys,
+                    manifests,
+                    summary,
+                    bar,
+                )
+                return
             if not self.adaptive or self.backend not in STARTUP_SECONDS:
-                # every frame on the workers (threads, or a cluster): a few batches each
+                # every frame on the workers (a loky pool, or a cluster): a few batches each
                 size = max(1, math.ceil(len(todo) / (self.jobs * 4)))
                 mode = "pool" if self.backend == "loky" else "joblib"
                 self._collect(
@@ -836,12 +858,15 @@ class _Runner:
         return last
 
     def _execute(self, batches: list[Batch], mode: str) -> Iterator[list[Outcome]]:
-        """Outcomes of ``batches`` by ``mode``: "main" (in this process), "shared" (this
-        process and loky workers), "pool" (loky workers only), "joblib" (threading or dask
-        through joblib)."""
+        """Outcomes of ``batches`` by ``mode``: "main" (in this process), "threads" (``jobs``
+        threads of this process), "shared" (this process and loky workers), "pool" (loky
+        workers only), "joblib" (dask through joblib)."""
         if mode == "main":
             for batch in batches:
                 yield run_batch(batch)
+            return
+        if mode == "threads":
+            yield from run_threads(batches, self.jobs)
             return
         if mode in ("shared", "pool"):
             if self._pool is None:

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
 import xxhash
 
 from ebdt.runner import codec
@@ -132,7 +133,10 @@ class Cache:
     # Reading -------------------------------------------------------------------------
 
     def load(self, key: str) -> Any:
-        """The value stored under ``key``; ``CacheMissError`` if absent or not valid."""
+        """The value stored under ``key``; ``CacheMissError`` if absent or not valid.
+
+        Its arrays are views of the entry's bytes, read once into a buffer of their own
+        (writable; the read and the checksum run without holding the GIL for long)."""
         payload = self._payload(key, ("result", "value"))
         try:
             return codec.loads(payload)
@@ -166,15 +170,19 @@ class Cache:
         except OSError:
             return None
 
-    def _payload(self, key: str, kinds: tuple[str, ...]) -> bytes:
-        """The verified payload of ``key``'s entry; the entry is deleted if invalid."""
+    def _payload(self, key: str, kinds: tuple[str, ...]) -> memoryview:
+        """The verified payload of ``key``'s entry (a view of a ``bytearray`` holding the
+        whole entry: no copy); the entry is deleted if invalid."""
         path = self.path(key)
         try:
-            data = path.read_bytes()
+            data, end = _read_entry(path)
         except (FileNotFoundError, NotADirectoryError, IsADirectoryError):
             raise CacheMissError(key) from None
-        line, _, payload = data.partition(b"\n")
-        header = _parse_header(line)
+        if end < 0:
+            self._discard(path)
+            raise CacheMissError(key)
+        header = _parse_header(bytes(data[:end]))
+        payload = data[end + 1 :]
         valid = (
             header is not None
             and header.get("key") == key
@@ -198,7 +206,7 @@ class Cache:
 
     def store(self, key: str, value: Any, *, node: str = "", kind: str = "result") -> None:
         """Write ``value`` under ``key`` (data only; atomically)."""
-        self._write_entry(key, codec.dumps(value), node, kind)
+        self._write_entry(key, codec.dump_chunks(value), node, kind)
 
     def put(self, value: Any, *, node: str = "") -> str:
         """Store ``value`` under its content key (the hash of its encoded bytes).
@@ -206,8 +214,8 @@ class Cache:
         Identical values share one entry, and a recomputed result that comes out the same
         keeps its key, so what depends on it stays cached (early cutoff).
         """
-        payload = codec.dumps(value)
-        key = digest(payload)
+        payload = codec.dump_chunks(value)
+        key = _digest_chunks(payload)
         if not self.contains(key):
             self._write_entry(key, payload, node, "value")
         return key
@@ -217,10 +225,13 @@ class Cache:
         payload = Path(source).read_bytes()
         key = digest(payload)
         if not self.contains(key):
-            self._write_entry(key, payload, node, "file")
+            self._write_entry(key, [payload], node, "file")
         return key
 
-    def _write_entry(self, key: str, payload: bytes, node: str, kind: str) -> None:
+    def _write_entry(
+        self, key: str, payload: list[bytes | memoryview], node: str, kind: str
+    ) -> None:
+        """Write an entry whose payload is the concatenation of the chunks ``payload``."""
         header = {
             "format": MAGIC,
             "version": STORE_FORMAT,
@@ -229,9 +240,9 @@ class Cache:
             "node": node,
             "xxh3": _checksum(key, payload),
         }
-        self._write(self.path(key), (json.dumps(header) + "\n").encode(), payload)
+        self._write(self.path(key), (json.dumps(header) + "\n").encode(), *payload)
 
-    def _write(self, path: Path, *chunks: bytes) -> None:
+    def _write(self, path: Path, *chunks: bytes | memoryview) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         descriptor, temporary = tempfile.mkstemp(
             dir=path.parent, prefix=path.stem[:8] + "-", suffix=TEMP_SUFFIX
@@ -386,12 +397,45 @@ def _run_keys(path: Path) -> list[str]:
     return [line for line in text.split() if _KEY.match(line)]
 
 
-def _checksum(key: str, payload: bytes) -> str:
+def _checksum(key: str, payload: bytes | memoryview | list[bytes | memoryview]) -> str:
+    """The xxh3-128 of ``key``, a newline and the payload (bytes, or a list of chunks)."""
     h = xxhash.xxh3_128()
     h.update(key.encode())
     h.update(b"\n")
-    h.update(payload)
+    for chunk in payload if isinstance(payload, list) else [payload]:
+        h.update(chunk)
     return h.hexdigest()
+
+
+def _digest_chunks(chunks: list[bytes | memoryview]) -> str:
+    """``digest`` of the concatenation of ``chunks``."""
+    h = xxhash.xxh3_128()
+    for chunk in chunks:
+        h.update(chunk)
+    return h.hexdigest()
+
+
+def _read_entry(path: Path) -> tuple[memoryview, int]:
+    """An entry file's bytes, read straight into a new buffer (the GIL is released while
+    the system reads; no copy), and where its header line ends (-1: no header line).
+
+    The buffer is placed so that the first array of the payload starts on a 64-byte
+    boundary (``codec.data_offset``): the decoded arrays are then aligned views of it."""
+    with open(path, "rb", buffering=0) as handle:
+        size = os.fstat(handle.fileno()).st_size
+        head = os.pread(handle.fileno(), min(size, 8192), 0)
+        end = head.find(b"\n", 0, 4096)
+        first = codec.data_offset(head[end + 1 :]) if end >= 0 else None
+        buffer = np.empty(size + 64, np.uint8)
+        shift = 0 if first is None else -(buffer.ctypes.data + end + 1 + first) % 64
+        view = memoryview(buffer)[shift : shift + size]  # type: ignore[arg-type]
+        done = 0
+        while done < size:
+            count = handle.readinto(view[done:])
+            if not count:  # entries are replaced whole, never truncated: a bad file
+                break
+            done += count
+    return view[:done], end
 
 
 def _parse_header(line: bytes) -> dict[str, Any] | None:

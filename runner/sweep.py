@@ -13,7 +13,8 @@ and validated before any work, so a bad key or value is reported first, by its k
 All points share one cache: what they have in common upstream is computed once. The
 first point runs alone (with the chosen backend parallel over its frames), so that its
 results are there for the others; the other points then run in parallel on the chosen
-backend (loky worker processes, threads, or a Dask cluster), each sequentially inside,
+backend (worker processes, for loky and threading alike, or a Dask cluster), each
+sequentially inside,
 unless the first point was all cache hits (then they are read in this process).
 """
 
@@ -236,12 +237,16 @@ def sweep(
 def _points_backend(
     backend: str, scheduler: str | None, workers: int
 ) -> Iterator[tuple[str | None, int]]:
-    """(joblib backend name, n_jobs) to run points on; a Dask cluster while inside."""
+    """(joblib backend name, n_jobs) to run points on; a Dask cluster while inside.
+
+    Points are whole graph runs, mostly Python (scheduling, keys, the nodes' own code):
+    with the ``threading`` backend they run on worker processes (loky) all the same, as
+    threads would hold one GIL, and two points would compute a node they share twice."""
     if backend == "dask":
         with dask_backend(scheduler, workers):
             yield None, -1
     else:
-        yield backend, workers
+        yield ("loky" if backend == "threading" else backend), workers
 
 
 def columns(axes: Sequence[Axis], points: Sequence[Point]) -> list[str]:

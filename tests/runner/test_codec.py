@@ -130,3 +130,35 @@ def test_a_node_whose_output_cannot_be_stored_is_refused_at_registration():
         @node("toy.opaques")
         def opaques() -> list[Opaque]:
             return [Opaque()]
+
+
+def test_array_bytes_are_numpys_npy_and_load_as_aligned_writable_views(tmp_path):
+    """The chunked writer gives numpy's own .npy bytes (so content keys do not change),
+    and a cache read gives arrays that are aligned, writable views, Fortran order kept."""
+    import io
+
+    import numpy.lib.format as npy
+
+    from ebdt.runner import codec
+    from ebdt.runner.store import Cache
+
+    values = [
+        np.arange(12.0).reshape(3, 4),
+        np.asfortranarray(np.arange(6, dtype=np.int32).reshape(2, 3)),
+        np.zeros((0, 3)),
+        np.array([b"ab", b"c"]),
+    ]
+    for value in values:
+        buffer = io.BytesIO()
+        npy.write_array(buffer, np.ascontiguousarray(value), allow_pickle=False)
+        assert buffer.getvalue() in codec.dumps(value)
+    cache = Cache(tmp_path / "c")
+    cache.create()
+    key = cache.put({"a": values[0], "b": values[1], "rest": values[2:]})
+    loaded = cache.load(key)
+    assert loaded["a"].flags.aligned and loaded["a"].flags.writeable
+    loaded["a"][0, 0] = 7.0  # writable, and a view of nothing shared
+    for got, want in zip([loaded["a"], loaded["b"], *loaded["rest"]], values, strict=True):
+        assert got.dtype == want.dtype and got.shape == want.shape
+    np.testing.assert_array_equal(loaded["b"], values[1])
+    assert cache.load(key)["a"][0, 0] == 0.0

@@ -116,9 +116,16 @@ def test_adaptive_runs_share_the_frames_when_workers_pay_off(write_graph):
       seq: {{node: toy.sequence, params: {{count: {count}}}}}
       slow: {{node: toy.slow, params: {{seconds: {seconds}, pid: true}}, inputs: {{x: seq}}}}
     """
-    fast = run(write_graph("f.yaml", text.format(count=8, seconds=0.0)), cache=None, jobs=2)
+    fast = run(
+        write_graph("f.yaml", text.format(count=8, seconds=0.0)), cache=None, jobs=2, backend="loky"
+    )
     assert set(fast.value("slow").values()) == {float(os.getpid())}  # all in-process
-    slow = run(write_graph("s.yaml", text.format(count=16, seconds=0.3)), cache=None, jobs=2)
+    slow = run(
+        write_graph("s.yaml", text.format(count=16, seconds=0.3)),
+        cache=None,
+        jobs=2,
+        backend="loky",
+    )
     pids = list(slow.value("slow").values())
     assert pids[0] == float(os.getpid())  # the timed first frame
     assert set(pids[1:]) - {float(os.getpid())}  # 15 x 0.3 s: a worker took some
