@@ -716,6 +716,10 @@ class _Runner:
             ]
 
         bar = progress_bar(graph_node.name, len(todo), self.progress)
+
+        def collect(batches: list[Batch], mode: str) -> Outcome | None:
+            return self._collect(graph_node, batches, mode, result_keys, manifests, summary, bar)
+
         with warnings.catch_warnings(), contextlib.ExitStack() as stack:
             # joblib warns that it cancelled the other batches after a failure: intended
             warnings.filterwarnings("ignore", message=".*tasks which were still being processed")
@@ -724,67 +728,30 @@ class _Runner:
             # thread: a cap set by a worker thread does not reliably reach the others.
             stack.enter_context(single_threaded())
             if in_process:
-                self._collect(
-                    graph_node,
-                    batches_of(todo, len(todo)),
-                    "main",
-                    result_keys,
-                    manifests,
-                    summary,
-                    bar,
-                )
+                collect(batches_of(todo, len(todo)), "main")
                 return
             if self.backend == "threading":
                 # threads of this process: no start-up, the setup state shared; small
                 # batches, so that the threads finish together
                 size = max(1, min(THREAD_BATCH, math.ceil(len(todo) / (self.jobs * 8))))
-                self._collect(
-                    graph_node,
-                    batches_of(todo, size),
-                    "threads",
-                    result_keys,
-                    manifests,
-                    summary,
-                    bar,
-                )
+                collect(batches_of(todo, size), "threads")
                 return
             if not self.adaptive or self.backend not in STARTUP_SECONDS:
                 # every frame on the workers (a loky pool, or a cluster): a few batches each
                 size = max(1, math.ceil(len(todo) / (self.jobs * 4)))
-                mode = "pool" if self.backend == "loky" else "joblib"
-                self._collect(
-                    graph_node, batches_of(todo, size), mode, result_keys, manifests, summary, bar
-                )
+                collect(batches_of(todo, size), "pool" if self.backend == "loky" else "joblib")
                 return
             # Time the first frame here: worker processes only pay off when the time they
             # would save exceeds their start-up and their own setup.
-            first = self._collect(
-                graph_node, batches_of(todo[:1], 1), "main", result_keys, manifests, summary, bar
-            )
+            first = collect(batches_of(todo[:1], 1), "main")
             todo = todo[1:]
             assert first is not None  # the first frame ran (or raised)
             plan = self._plan(setup_key, first, len(todo))
             if plan is None:
-                self._collect(
-                    graph_node,
-                    batches_of(todo, len(todo)),
-                    "main",
-                    result_keys,
-                    manifests,
-                    summary,
-                    bar,
-                )
+                collect(batches_of(todo, len(todo)), "main")
                 return
             mode, size, state_file = plan
-            self._collect(
-                graph_node,
-                batches_of(todo, size, state_file),
-                mode,
-                result_keys,
-                manifests,
-                summary,
-                bar,
-            )
+            collect(batches_of(todo, size, state_file), mode)
 
     def _plan(
         self, setup_key: str, first: Outcome, count: int
