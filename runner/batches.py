@@ -28,6 +28,7 @@ from typing import Any
 
 from ebdt.runner import node as node_api
 from ebdt.runner import resources
+from ebdt.runner.allocator import keep_freed_memory
 from ebdt.runner.cache import (
     Cache,
 )
@@ -384,9 +385,12 @@ def single_threaded() -> Iterator[None]:
 
     The cap is process-wide, so blocks running at once on several threads share it: the
     first to enter sets it, the last to leave restores the previous limits (a thread
-    leaving early must not lift the cap under one still computing).
+    leaving early must not lift the cap under one still computing). Freed memory is kept
+    for the next frame from then on (``allocator.keep_freed_memory``).
     """
     from threadpoolctl import threadpool_limits
+
+    keep_freed_memory()
 
     with _LIMIT_LOCK:
         if _LIMIT["users"] == 0:
