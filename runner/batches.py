@@ -33,7 +33,6 @@ from ebdt.runner.cache import (
     Cache,
 )
 from ebdt.runner.errors import RunError
-from ebdt.runner.results import Store
 from ebdt.runner.types import Frames
 
 
@@ -183,7 +182,7 @@ def _run_batch(batch: Batch) -> list[Outcome]:
             outcomes.append(Outcome(frame, time.perf_counter() - start, values=values))
             continue
         try:
-            manifest = manifest_of(cache, values, batch.variant)
+            manifest = manifest_of(functools.partial(cache.put, node=batch.variant), values)
             cache.store(result_key, manifest, node=batch.variant)
         except Exception as error:
             outcomes.append(failure(frame, 0.0, error, "cannot store the result: "))
@@ -197,10 +196,10 @@ def _run_batch(batch: Batch) -> list[Outcome]:
     return outcomes
 
 
-def manifest_of(store: Store, values: Mapping[str, Any], node: str) -> dict[str, Any]:
-    """Store one result's output values by content; the manifest that names them."""
-    ports = {p: {"kind": "value", "key": store.put(v, node=node)} for p, v in values.items()}
-    return {"ports": ports}
+def manifest_of(put: Callable[[Any], str], values: Mapping[str, Any]) -> dict[str, Any]:
+    """Keep one result's output values by content (``put``: value -> its key); the
+    manifest that names them."""
+    return {"ports": {p: {"kind": "value", "key": put(v)} for p, v in values.items()}}
 
 
 def failure(frame: int, seconds: float, error: BaseException, prefix: str = "") -> Outcome:

@@ -53,9 +53,11 @@ from typing import Annotated, Any, get_args, get_origin
 from . import codec
 from .types import frames_of, per_frame_element, type_name
 
-CACHE_POLICIES = ("persist", "recompute")
-"""How a node's results are kept: ``persist`` (values in the cache folder) or
-``recompute`` (only manifests: values dropped at the end of a run, recomputed on demand)."""
+CACHE_POLICIES = ("persist", "recompute", "memory")
+"""How a node's results are kept: ``persist`` (values in the cache folder), ``recompute``
+(only manifests: values written, dropped at the end of a run, recomputed on demand) or
+``memory`` (only manifests: values held in the run's memory, never written, released once
+the nodes that read them have run, recomputed on demand by a later run)."""
 
 REQUIRED = inspect.Parameter.empty
 """Default of a parameter that the graph must set."""
@@ -121,7 +123,7 @@ class NodeSpec:
     params: dict[str, Param]
     setup: Callable[..., Any] | None = None
     sink: bool = False
-    cache: str = "persist"  # or "recompute": results kept as manifests, values recomputed
+    cache: str = "persist"  # or "recompute" / "memory": manifests kept, values recomputed
     doc: str = ""
     setup_inputs: tuple[str, ...] = ()
     setup_params: tuple[str, ...] = ()
@@ -243,7 +245,9 @@ def node(
 
     ``cache="recompute"`` keeps only the node's manifests in the cache folder: its values
     (or a sink's files) are dropped when the run ends and recomputed when a later run
-    needs them, for outputs cheaper to recompute than to store (``CACHE_POLICIES``).
+    needs them, for outputs cheaper to recompute than to store; ``cache="memory"`` never
+    writes them: they live in the run's memory until the nodes that read them have run
+    (``CACHE_POLICIES``).
     """
     if cache not in CACHE_POLICIES:
         raise NodeDefinitionError(f"{name}: cache must be one of {CACHE_POLICIES}, not {cache!r}")

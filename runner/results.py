@@ -47,7 +47,8 @@ class RunResult:
     store: Store
     _values: dict[tuple[str, str], Value] = field(repr=False, default_factory=dict)
     dropped: set[str] = field(default_factory=set)
-    """Keys of values not kept (``cache: recompute`` nodes): ``value`` cannot read them."""
+    """Keys of values not kept (``cache: recompute`` or ``memory`` nodes, unless still
+    held in memory): ``value`` cannot read them."""
     files: dict[str, list[str]] = field(default_factory=dict)
     """Sink node -> the files it wrote (their destinations), once the run has written them."""
 
@@ -61,13 +62,15 @@ class RunResult:
                 raise KeyError(f"{node} has several outputs {ports}: name one")
             port = ports[0]
         held = self._values[(node, port)]
-        if self.dropped and self.dropped & _keys(held):
+        graph_node = self.graph.nodes.get(node)
+        in_memory = getattr(self.store, "held", {})
+        if any(k not in in_memory for k in self.dropped & _keys(held)):
+            policy = graph_node.cache if graph_node is not None else "recompute"
             raise KeyError(
-                f"{node}'s values are not kept (cache: recompute): run with keep_all=True, "
+                f"{node}'s values are not kept (cache: {policy}): run with keep_all=True, "
                 "or without a cache folder, to read them"
             )
         value = held.get(self.store)
-        graph_node = self.graph.nodes.get(node)
         if graph_node is not None and graph_node.spec.sink:
             return sink_files.localize(
                 value, sink_files.output_params(graph_node.spec.params, graph_node.params)

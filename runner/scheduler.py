@@ -247,7 +247,9 @@ class _Runner:
         self.write = write
         self.inputs: list[Path] = []  # the graph's input files: never written over
         self.pending: dict[str, Callable[[], None]] = {}  # node -> recompute its values
-        self.dropped: set[str] = set()  # value keys of `cache: recompute` nodes
+        self.dropped: set[str] = set()  # value keys of `cache: recompute` / `memory` nodes
+        self._finished: set[str] = set()  # nodes that have run (for _release_held)
+        self._released: set[str] = set()  # `cache: memory` nodes whose values were released
         self.kept: set[str] = set()  # value keys of the other nodes
         self.keep_all = keep_all
         self._dask_started = False
@@ -281,6 +283,7 @@ class _Runner:
                         raise
                     finally:
                         summary.seconds = time.perf_counter() - start
+                    self._release_held(name)
         finally:
             self._release_pool()
             remove_scratch(self._scratch)
@@ -408,11 +411,11 @@ class _Runner:
         ingredients = self._ingredients(graph_node, {p: v.digest() for p, v in upstream.items()})
         key = key_of(ingredients)
         previous = self._previous(graph_node.name)
-        recompute = graph_node.cache == "recompute"
-        manifest, miss_reason = self._result_hit(key, values=not recompute)
+        transient = graph_node.cache != "persist"
+        manifest, miss_reason = self._result_hit(key, values=not transient)
         if manifest is not None:
             summary.cached, summary.why = 1, "cached"
-            if recompute and not self._values_present(manifest):
+            if transient and not self._values_present(manifest):
                 self.pending[graph_node.name] = partial(
                     self._restore_whole, key, graph_node, upstream, summary
                 )
@@ -423,7 +426,7 @@ class _Runner:
             self._release_pool()  # idle workers would hold setup states meanwhile
             manifest = self._compute_whole(key, graph_node, inputs)
             summary.computed = 1
-        (self.dropped if recompute else self.kept).update(_value_keys(manifest))
+        (self.dropped if transient else self.kept).update(_value_keys(manifest))
         if spec.sink:
             self.sinks[graph_node.name] = manifest.get("files", {})
         for port, entry in manifest["ports"].items():
@@ -465,7 +468,7 @@ class _Runner:
         if graph_node.spec.sink:
             self.sinks[graph_node.name] = manifest.get("files", {})
         summary.computed += 1
-        summary.why = "recomputed: its values are not kept (cache: recompute)"
+        summary.why = f"recomputed: its values are not kept (cache: {graph_node.cache})"
         summary.seconds += time.perf_counter() - start
 
     def _restore_frames(
@@ -481,7 +484,9 @@ class _Runner:
         start = time.perf_counter()
         self._restore_inputs(graph_node)
         self._compute_frames(graph_node, broadcast, mapped, frames, result_keys, manifests, summary)
-        summary.why = f"recomputed {len(frames)} frames: values not kept (cache: recompute)"
+        summary.why = (
+            f"recomputed {len(frames)} frames: values not kept (cache: {graph_node.cache})"
+        )
         summary.seconds += time.perf_counter() - start
 
     def _drop_recomputable(self) -> None:
@@ -578,10 +583,10 @@ class _Runner:
                             node=graph_node.name,
                             details=outcome.details,
                         ) from None
-                    keys[int(frame)] = self.store.put(item, node=spec.name)
+                    keys[int(frame)] = self._keep(graph_node, item)
                 ports[port] = {"kind": "frames", "keys": keys}
             else:
-                ports[port] = {"kind": "value", "key": self.store.put(value, node=spec.name)}
+                ports[port] = {"kind": "value", "key": self._keep(graph_node, value)}
         manifest = {"ports": ports, "files": dict(files)}
         self.store.store(key, manifest, node=spec.name)
         return manifest
@@ -612,13 +617,13 @@ class _Runner:
             per_port = {p: v.keys[frame] for p, v in mapped.items()}  # type: ignore[union-attr]
             result_keys[frame] = sub_key(base_key, "frame", frame, sorted(per_port.items()))
         manifests: dict[int, dict[str, Any]] = {}
-        recompute = graph_node.cache == "recompute"
+        transient = graph_node.cache != "persist"
         for frame in frames:
-            manifest, _ = self._result_hit(result_keys[frame], values=not recompute)
+            manifest, _ = self._result_hit(result_keys[frame], values=not transient)
             if manifest is not None:
                 manifests[frame] = manifest
         todo = [f for f in frames if f not in manifests]
-        dropped = [f for f in manifests if recompute and not self._values_present(manifests[f])]
+        dropped = [f for f in manifests if transient and not self._values_present(manifests[f])]
         summary.cached = len(frames) - len(todo)
         record = dict(ingredients)
         record["mapped"] = {p: v.digest() for p, v in mapped.items()}
@@ -651,11 +656,60 @@ class _Runner:
         self.used.update(result_keys.values())
         produced = {e["key"] for m in manifests.values() for e in m["ports"].values()}
         self.used.update(produced)
-        (self.dropped if recompute else self.kept).update(produced)
+        (self.dropped if transient else self.kept).update(produced)
         self._record(name, record)
+
+    def _keep(self, graph_node: GraphNode, value: Any) -> str:
+        """Store one output value by content (held in memory for ``cache: memory``)."""
+        if self._holds(graph_node):
+            assert isinstance(self.store, Cache)
+            return self.store.hold(value)
+        return self.store.put(value, node=graph_node.spec.name)
+
+    def _holds(self, graph_node: GraphNode) -> bool:
+        """Whether the node's values live in memory only (``cache: memory`` with a cache
+        folder; ``keep_all`` writes them as ``recompute`` would)."""
+        return graph_node.cache == "memory" and isinstance(self.store, Cache) and not self.keep_all
+
+    def _release_held(self, finished: str) -> None:
+        """Release the held values of ``cache: memory`` nodes every reader of which has
+        now run (none left to restore), unless they are graph outputs."""
+        self._finished.add(finished)
+        if not isinstance(self.store, Cache) or not self.store.held:
+            return
+        outputs = {w.node for w in self.graph.outputs.values()}
+        for name, graph_node in self.graph.nodes.items():
+            if name in self._released or name in outputs or not self._holds(graph_node):
+                continue
+            if name not in self._finished:
+                continue
+            readers = {
+                n for n, g in self.graph.nodes.items() for w in g.inputs.values() if w.node == name
+            }
+            if readers <= self._finished and not readers & set(self.pending):
+                self._released.add(name)
+                for key in self._keys_of(name) - self._still_held():
+                    self.store.release(key)
+
+    def _keys_of(self, name: str) -> set[str]:
+        keys: set[str] = set()
+        for (node, _), value in self.values.items():
+            if node == name:
+                keys.update(value.keys.values() if isinstance(value, FramesValue) else [value.key])
+        return keys
+
+    def _still_held(self) -> set[str]:
+        """Keys the memory nodes not yet released hold (identical values share a key)."""
+        keys: set[str] = set()
+        for name, graph_node in self.graph.nodes.items():
+            if name not in self._released and self._holds(graph_node):
+                keys |= self._keys_of(name)
+        return keys
 
     def _ref(self, key: str) -> Any:
         if isinstance(self.store, Cache):
+            if key in self.store.held:  # cache: memory, shipped with the task
+                return InlineRef(key, self.store.held[key])
             return StoredRef(str(self.store.folder), key)
         return InlineRef(key, self.store.load(key))
 
@@ -675,7 +729,10 @@ class _Runner:
         summary: NodeSummary,
     ) -> None:
         spec = graph_node.spec
-        folder = str(self.store.folder) if isinstance(self.store, Cache) else None
+        # values come back to this process when they are held in memory (cache: memory)
+        folder = None
+        if isinstance(self.store, Cache) and not self._holds(graph_node):
+            folder = str(self.store.folder)
         setup_inputs = {p: self._refs(v) for p, v in broadcast.items() if p in spec.setup_inputs}
         other_inputs = {
             p: self._refs(v) for p, v in broadcast.items() if p not in spec.setup_inputs
@@ -815,7 +872,7 @@ class _Runner:
                 manifest = outcome.manifest
                 if manifest is None:  # --no-cache: the values came back
                     assert outcome.values is not None
-                    manifest = manifest_of(self.store, outcome.values, spec.name)
+                    manifest = manifest_of(partial(self._keep, graph_node), outcome.values)
                     self.store.store(result_keys[outcome.frame], manifest, node=spec.name)
                 manifests[outcome.frame] = manifest
                 summary.computed += 1

@@ -85,6 +85,8 @@ class Cache:
 
     def __init__(self, folder: str | os.PathLike[str]) -> None:
         self.folder = Path(folder).resolve()
+        self.held: dict[str, Any] = {}
+        """Values kept in this process's memory only, by content key (``hold``)."""
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (Cache, (str(self.folder),))
@@ -137,6 +139,8 @@ class Cache:
 
         Its arrays are views of the entry's bytes, read once into a buffer of their own
         (writable; the read and the checksum run without holding the GIL for long)."""
+        if key in self.held:
+            return self.held[key]
         payload = self._payload(key, ("result", "value"))
         try:
             return codec.loads(payload)
@@ -145,7 +149,11 @@ class Cache:
             raise CacheMissError(key) from None
 
     def contains(self, key: str) -> bool:
-        """Whether a valid entry for ``key`` exists (a bad one is deleted)."""
+        """Whether ``key`` is held or a valid entry for it exists (a bad one is deleted)."""
+        return key in self.held or self._has_entry(key)
+
+    def _has_entry(self, key: str) -> bool:
+        """Whether a valid entry for ``key`` is in the folder (a bad one is deleted)."""
         try:
             self._payload(key, ("result", "value", "file"))
         except CacheMissError:
@@ -195,8 +203,12 @@ class Cache:
         return payload
 
     def discard(self, key: str) -> None:
-        """Remove the entry of ``key`` (if there is one)."""
+        """Remove the entry of ``key`` from the folder (if there is one; a held value stays)."""
         self._discard(self.path(key))
+
+    def release(self, key: str) -> None:
+        """Forget the held value of ``key`` (its entry in the folder, if any, stays)."""
+        self.held.pop(key, None)
 
     def _discard(self, path: Path) -> None:
         with contextlib.suppress(OSError):
@@ -216,15 +228,22 @@ class Cache:
         """
         payload = codec.dump_chunks(value)
         key = _digest_chunks(payload)
-        if not self.contains(key):
+        if not self._has_entry(key):  # held is not written: a persisted value must be
             self._write_entry(key, payload, node, "value")
+        return key
+
+    def hold(self, value: Any) -> str:
+        """Keep ``value`` in memory under its content key (the key ``put`` would give it),
+        writing nothing (``cache: memory``); ``load`` returns that very object."""
+        key = _digest_chunks(codec.dump_chunks(value))
+        self.held[key] = value
         return key
 
     def put_file(self, source: str | os.PathLike[str], *, node: str = "") -> str:
         """Store a file's bytes as they are under their content key; returns it."""
         payload = Path(source).read_bytes()
         key = digest(payload)
-        if not self.contains(key):
+        if not self._has_entry(key):
             self._write_entry(key, [payload], node, "file")
         return key
 

@@ -1,4 +1,5 @@
-"""`cache: recompute`: a node's manifests are kept, its values recomputed on demand."""
+"""`cache: recompute` and `cache: memory`: a node's manifests are kept, its values
+recomputed on demand (``memory``: never written to the folder at all)."""
 
 from __future__ import annotations
 
@@ -60,7 +61,74 @@ def test_a_sink_that_keeps_no_files_writes_them_again(write_graph, tmp_path):
 def test_a_bad_policy_is_a_graph_error(write_graph):
     from ebdt.runner import GraphError
 
-    with pytest.raises(GraphError, match="cache: must be one of persist, recompute"):
+    with pytest.raises(GraphError, match="cache: must be one of persist, recompute, memory"):
         load_graph(write_graph("g.yaml", CHAIN.replace("cache: recompute", "cache: never")))
     graph = load_graph(write_graph("h.yaml", CHAIN), ["add.cache=persist"])
     assert graph.nodes["add"].cache == "persist"
+
+
+MEMORY = CHAIN.replace("cache: recompute", "cache: memory")
+
+
+def _spy_writes(monkeypatch) -> list[str]:
+    """The nodes of the entries this process writes (a spy on ``Cache._write_entry``)."""
+    written: list[str] = []
+    original = Cache._write_entry
+
+    def spy(self, key, payload, node, kind):
+        written.append(node)
+        return original(self, key, payload, node, kind)
+
+    monkeypatch.setattr(Cache, "_write_entry", spy)
+    return written
+
+
+@pytest.mark.parametrize("backend, jobs", [("sequential", 1), ("threading", 2), ("loky", 2)])
+def test_memory_values_are_never_written(write_graph, tmp_path, monkeypatch, backend, jobs):
+    written = _spy_writes(monkeypatch)
+    path = write_graph("g.yaml", MEMORY)
+    cache = tmp_path / "c"
+    first = run(path, cache=cache, backend=backend, jobs=jobs)
+    assert first.value("total") == sum(f + 0.5 for f in range(1, 5))
+    assert "toy.add" not in {e.node for e in Cache(cache).entries() if e.kind == "value"}
+    if backend != "loky":  # (loky's workers write in their own processes)
+        assert [n for n in written if n == "toy.add"] == ["toy.add"] * 4  # manifests only
+    # the same results as a persisted run, the same keys
+    persisted = run(write_graph("p.yaml", CHAIN.replace("cache: recompute", "cache: persist")), cache=None)
+    assert persisted.value("total") == first.value("total")
+
+
+def test_memory_values_are_released_and_recomputed_when_needed(write_graph, tmp_path):
+    path = write_graph("g.yaml", MEMORY)
+    cache = tmp_path / "c"
+    first = run(path, cache=cache, backend="sequential")
+    assert not first.store.held  # released once `total`, add's only reader, had run
+    with pytest.raises(KeyError, match=r"not kept \(cache: memory\)"):
+        first.value("add")
+    again = run(path, cache=cache, backend="sequential")
+    assert computed(again) == {}  # the manifests keep everything downstream cached
+    more = "  more: {node: toy.add, inputs: {x: add, offset: offset}}\n"
+    third = run(write_graph("h.yaml", MEMORY + more), cache=cache, backend="threading", jobs=2)
+    assert computed(third) == {"add": 4, "more": 4}
+    assert dict(third.value("more")) == {f: f + 1.0 for f in range(1, 5)}
+    assert "cache: memory" in third.summary["add"].why
+
+
+def test_a_memory_graph_output_stays_readable(write_graph, tmp_path):
+    path = write_graph("g.yaml", MEMORY + "outputs: {added: add}\n")
+    result = run(path, cache=tmp_path / "c", backend="sequential")
+    assert dict(result.outputs["added"]) == {f: f + 0.5 for f in range(1, 5)}
+    assert dict(result.value("add")) == {f: f + 0.5 for f in range(1, 5)}
+
+
+def test_memory_of_a_whole_node(write_graph, tmp_path, monkeypatch):
+    written = _spy_writes(monkeypatch)
+    graph = MEMORY.replace("cache: memory", "cache: persist").replace(
+        "total: {node: toy.sum,", "total: {node: toy.sum, cache: memory,"
+    )
+    graph += "  twice: {node: toy.add, inputs: {x: add, offset: total}}\n"
+    result = run(write_graph("g.yaml", graph), cache=tmp_path / "c", backend="sequential")
+    total = sum(f + 0.5 for f in range(1, 5))
+    assert dict(result.value("twice")) == {f: f + 0.5 + total for f in range(1, 5)}
+    assert written.count("toy.sum") == 1  # its manifest
+    assert not result.store.held
