@@ -5,6 +5,9 @@
 # blend.node=blend.linear, blend.node=blend.displacement (pyun.yaml), blend.params.side=left.
 include: pose.yaml
 nodes:
+  transfer:
+    cache: recompute                   # the transferred frames are not kept once reconstruct's
+                                       # are: the cache holds one copy of the animation
   blend:
     node: blend.polar_exp
     cache: recompute                   # gradients (9 numbers a face) are not kept once
