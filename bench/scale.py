@@ -40,7 +40,8 @@ whole run (``--jobs 1`` and the last jobs count, fastest) against it (issue #10 
 Targets: memory ratio <= 1.3 (issue #5); segmentation linear in the faces (issue #10
 item 2: <= 4.5x from 14k to 56k faces, <= 3 s at 56k, <= 30 s at 231k); the per-frame chain
 >= 1.6x faster with 2 jobs at >= 56k faces (item 3, checked on the minima); per-frame
-time linear in the faces (<= 1.5x the smallest size's scaled by faces).
+time linear in the faces (<= 1.5x the smallest size's scaled by faces); the cache <= 3x
+the output frames' vertices, and <= 1.5 GB at 231k faces x 500 frames (item 5).
 
 The graph runs with its own defaults (``--set`` changes them). Segmentation's rigid steps
 fit at most ``segmentation.params.rigid_poses`` (24) evenly spaced poses, so their
@@ -74,6 +75,7 @@ SEGMENT_SCALING, SEGMENT_56K, SEGMENT_231K = 4.5, 3.0, 30.0  # issue #10 item 2
 SIZES, LARGE = [14_000, 56_000], 231_000
 PARALLEL_FACES, PARALLEL_TARGET = 56_000, 1.6  # issue #10 item 3: jobs 2 against jobs 1
 WHOLE_FACES, WHOLE_TARGET = 56_000, 5.0  # issue #10 item 4: whole run / yardstick
+CACHE_TARGET, CACHE_LARGE_BYTES = 3.0, 1.5e9  # item 5: x the frames; 231k x 500 frames
 
 
 def faces_of(resolution: int, split: str) -> int:
@@ -437,12 +439,24 @@ def main() -> None:
                     value <= WHOLE_TARGET,
                 )
             )
-    summary.append(
-        "cache_x_frames="
-        + "/".join(
-            f"{runs[(f, jobs)]['cache_bytes'] / runs[(f, jobs)]['frame_bytes']:.1f}" for f in sizes
+    cache_ratios = [runs[(f, jobs)]["cache_bytes"] / runs[(f, jobs)]["frame_bytes"] for f in sizes]
+    summary.append("cache_x_frames=" + "/".join(f"{v:.1f}" for v in cache_ratios))
+    for f, value in zip(sizes, cache_ratios, strict=True):
+        checks.append(
+            (
+                f"cache at {f} faces = {value:.2f}x the frames' vertices <= {CACHE_TARGET}",
+                value <= CACHE_TARGET,
+            )
         )
-    )
+        if f == LARGE and args.frames >= 500:
+            size = runs[(f, jobs)]["cache_bytes"]
+            checks.append(
+                (
+                    f"cache at {f} faces x {args.frames} frames {size / 1e9:.2f} GB "
+                    f"<= {CACHE_LARGE_BYTES / 1e9:.1f} GB",
+                    size <= CACHE_LARGE_BYTES,
+                )
+            )
     if len(sizes) > 1:
         expected = first["ms_per_frame"] * last["faces"] / first["faces"]
         time_ratio = last["ms_per_frame"] / expected
