@@ -51,6 +51,10 @@ class RunResult:
     held in memory): ``value`` cannot read them."""
     files: dict[str, list[str]] = field(default_factory=dict)
     """Sink node -> the files it wrote (their destinations), once the run has written them."""
+    transient: set[str] = field(default_factory=set)
+    """Keys of the values the graph's policies do not keep (dropped, unless ``keep_all``)."""
+    kept: set[str] = field(default_factory=set)
+    """Keys of the values ``cache: persist`` nodes keep."""
 
     def value(self, node: str, port: str | None = None) -> Any:
         """The output ``port`` (default: the only one) of graph node ``node``."""

@@ -298,7 +298,10 @@ class _Runner:
         if self.write:
             result.files = self._write_files()
         self._drop_recomputable()
-        result.dropped = set() if self.keep_all else self.dropped - self.kept
+        kept_all = self.keep_all or not isinstance(self.store, Cache)  # (in memory: all)
+        result.transient = self.dropped - self.kept
+        result.kept = set(self.kept)
+        result.dropped = set() if kept_all else result.transient
         return result
 
     def _write_files(self) -> dict[str, list[str]]:

@@ -305,9 +305,13 @@ def test_swapping_blend_recomputes_blend_and_descendants_only(data, tmp_path):
     assert all(s["computed"] > 0 for s in first.values())
     second = run("second", "--set", "blend.node=blend.linear")
     # graphs/ebdt.yaml: reconstruct reads blend, write reads reconstruct; nothing else does,
-    # but the examples, which are not kept (cache: recompute), are read again for blend.
+    # but what blend reads and the graph does not keep (cache: recompute) is computed again
+    # for it: the examples, and transfer's frames (from the source frames).
     recomputed = {n for n, s in second.items() if s["computed"] > 0}
-    assert recomputed == {"blend", "reconstruct", "write", "load_examples"}
+    assert recomputed == {"blend", "reconstruct", "write", "load_examples"} | {
+        "transfer",
+        "load_source",
+    }
     assert set(second) == set(first)
     # Same names, other bytes: the explicit files are hashed by content.
     number = max(examples)
@@ -315,7 +319,7 @@ def test_swapping_blend_recomputes_blend_and_descendants_only(data, tmp_path):
     io.write_obj(examples[number], V * 1.01, data["target"].faces)
     third = run("third", "--set", "blend.node=blend.linear")
     assert third["load_examples"]["computed"] == 1
-    assert third["transfer"]["computed"] == 0 and third["blend"]["computed"] > 0
+    assert third["segmentation"]["computed"] == 0 and third["blend"]["computed"] > 0
 
 
 def test_transfer_format_glb_plays_the_written_frames(data):

@@ -1,7 +1,8 @@
 """The framework's promises on the real pipeline (graphs/demo.yaml), not on toy nodes.
 
 - a second identical run computes nothing;
-- changing one parameter recomputes exactly that node and its descendants;
+- changing one parameter recomputes exactly that node and its descendants, and the values
+  they read that the graph does not keep (``cache: recompute``: transfer's frames);
 - the process pool gives bit-identical results to the sequential backend.
 """
 
@@ -62,7 +63,10 @@ def test_one_change_recomputes_exactly_the_node_and_its_descendants(warm, overri
         backend="sequential",
         progress=False,
     )
-    assert computed(changed) == BLEND_AND_DESCENDANTS
+    # blend reads transfer's frames, which ebdt.yaml does not keep (one copy of the
+    # animation in the cache: reconstruct's): they are recomputed for it, nothing else
+    assert computed(changed) == BLEND_AND_DESCENDANTS | {"transfer"}
+    assert "cache: recompute" in changed.summary["transfer"].why
 
 
 def test_process_pool_is_bit_identical_to_sequential(warm, tmp_path):
