@@ -34,6 +34,7 @@ from typing import Any
 
 import yaml
 
+from ebdt.runner.cache import Cache
 from ebdt.runner.graph import GraphError, load_graph
 from ebdt.runner.scheduler import RunResult, dask_backend, run
 from ebdt.runner.types import type_name
@@ -63,6 +64,8 @@ class Point:
     seconds: float = 0.0
     computed: int = 0
     cached: int = 0
+    transient: set[str] = field(default_factory=set, repr=False)  # see RunResult.transient
+    kept: set[str] = field(default_factory=set, repr=False)
 
     @property
     def overrides(self) -> list[str]:
@@ -180,8 +183,10 @@ def run_point(
         jobs=jobs,
         scheduler=scheduler,
         progress=False,
+        keep_all=True,  # values the graph does not keep may serve the other points
     )
     point.seconds = time.perf_counter() - start
+    point.transient, point.kept = result.transient, result.kept
     point.metrics = scalar_metrics(result)
     point.files = sorted(f for files in result.files.values() for f in files)
     point.computed = sum(s.computed for s in result.summary.values())
@@ -229,8 +234,22 @@ def sweep(
     else:
         rest = [run_point(graph, overrides, p, backend=backend, jobs=jobs, **options) for p in rest]
     done = [first, *rest]
+    if cache is not None:
+        drop_unkept(Cache(cache), done)
     write_table(folder / "sweep.csv", axes, done)
     return done
+
+
+def drop_unkept(cache: Cache, points: Sequence[Point]) -> None:
+    """Remove what no point's policies keep, once every point has run.
+
+    Points run with ``keep_all``: a value one point does not keep (``cache: recompute``,
+    ``memory``) and another reads, transfer's frames for every blend setting, is computed
+    once and stays there until the sweep ends, instead of a finished point deleting it
+    under one still reading it."""
+    kept = set().union(*(p.kept for p in points))
+    for key in set().union(*(p.transient for p in points)) - kept:
+        cache.discard(key)
 
 
 @contextlib.contextmanager

@@ -38,6 +38,14 @@ def counted(x: Number, *, log: Annotated[str, "file that gets a line per computa
     return x
 
 
+@node("sweeptoy.doubled")
+def doubled(x: Number, *, log: Annotated[str, "file that gets a line per computation"]) -> Number:
+    """2 x, noting each computation in the log."""
+    with open(log, "a") as handle:
+        handle.write(f"{x}\\n")
+    return 2 * x
+
+
 @node("sweeptoy.picture", sink=True)
 def picture(x: Number, *, path: Annotated[OutputPath, "PNG file"]) -> dict:
     """A 1x1 grey PNG whose shade is x."""
@@ -177,3 +185,34 @@ def test_sweep_points_on_a_dask_cluster(sweep_env, tmp_path, monkeypatch):
     assert result.returncode == 0, result.stderr
     table = read_table(tmp_path / "s" / "sweep.csv")
     assert [float(r["score.sum"]) for r in table] == [11.0, 21.0, 31.0]
+
+
+def test_a_value_no_point_keeps_is_computed_once_and_dropped_after_the_sweep(
+    sweep_env, tmp_path
+):
+    """A `cache: recompute` node every point reads (as transfer's frames for a sweep of
+    blend settings) is computed by the first point, read by the others while they run in
+    parallel, and dropped once the whole sweep is done: not deleted by a finished point
+    under one still reading it, nor computed again by each."""
+    graph = """
+    nodes:
+      c: {node: toy.constant, params: {value: 7}}
+      shared: {node: sweeptoy.doubled, cache: recompute, params: {log: "${LOG}"}, inputs: {x: c}}
+      a: {node: toy.constant, params: {value: 1}}
+      score: {node: sweeptoy.score, inputs: {x: shared, y: a}}
+    """
+    (tmp_path / "r.yaml").write_text(textwrap.dedent(graph))
+    grid = ["--grid", "a.params.value=1,2,3,4"]
+    args = ["sweep", "r.yaml", *grid, "--out", "s", "--cache", "c", "-j", "2"]
+    done = run_ebdt(*args, cwd=tmp_path, env=sweep_env)
+    assert done.returncode == 0, done.stderr
+    table = read_table(tmp_path / "s" / "sweep.csv")
+    assert [float(row["score.sum"]) for row in table] == [15.0, 16.0, 17.0, 18.0]
+    assert (tmp_path / "computed.log").read_text().split() == ["7.0"]
+    listing = run_ebdt("cache", "info", "--cache", "c", cwd=tmp_path, env=sweep_env)
+    assert listing.returncode == 0, listing.stderr
+    from ebdt.runner.cache import Cache
+
+    values = [e for e in Cache(tmp_path / "c").entries() if e.kind == "value"]
+    assert "sweeptoy.doubled" not in {e.node for e in values}  # dropped at the end
+    assert "sweeptoy.score" in {e.node for e in values}
