@@ -20,7 +20,6 @@ checked are in ``ebdt.runner.store``.
 
 from __future__ import annotations
 
-import ast
 import glob
 import importlib.metadata
 import importlib.util
@@ -115,39 +114,16 @@ def library_versions(code: Iterable[str]) -> dict[str, str]:
 
 
 def _third_party_imports(module: str) -> frozenset[str]:
-    """Top-level packages that ``module``'s source imports, less stdlib and ``ebdt``."""
-    if module in _IMPORTS:
-        return _IMPORTS[module]
-    found: set[str] = set()
-    origin = _module_file(module)
-    if origin and origin.endswith(".py") and os.path.isfile(origin):
-        try:
-            tree = ast.parse(Path(origin).read_bytes())
-        except SyntaxError:
-            tree = ast.Module(body=[], type_ignores=[])
-        for statement in ast.walk(tree):
-            if isinstance(statement, ast.Import):
-                found.update(alias.name.split(".")[0] for alias in statement.names)
-            elif isinstance(statement, ast.ImportFrom) and statement.module and not statement.level:
-                found.add(statement.module.split(".")[0])
-    result = frozenset(
-        name for name in found if name not in sys.stdlib_module_names and name != "ebdt"
-    )
-    _IMPORTS[module] = result
-    return result
+    """Top-level packages that ``module``'s source imports, less stdlib and ``ebdt``
+    (``codehash.module_imports``: parsed once, kept beside the module's ``.pyc``)."""
+    if module not in _IMPORTS:
+        from ebdt.runner.codehash import module_imports  # (codehash imports this module)
 
-
-def _module_file(name: str) -> str | None:
-    """The source file of module ``name`` (None when ``name`` is not a module), found
-    the same way whether or not the module has been imported in this process."""
-    loaded = sys.modules.get(name)
-    if loaded is not None:
-        return getattr(loaded, "__file__", None)
-    try:
-        spec = importlib.util.find_spec(name)
-    except (ImportError, ValueError, AttributeError):
-        return None
-    return spec.origin if spec is not None else None
+        found = module_imports(module) or []
+        _IMPORTS[module] = frozenset(
+            name for name in found if name not in sys.stdlib_module_names and name != "ebdt"
+        )
+    return _IMPORTS[module]
 
 
 _DISTRIBUTIONS: dict[str, list[str]] | None = None
@@ -155,15 +131,44 @@ _DISTRIBUTIONS: dict[str, list[str]] | None = None
 
 def _providers(package: str) -> list[str]:
     """The distributions that provide top-level ``package``: the one of the same name
-    when there is one (numpy, scipy, ...: no scan), else found in every installed
-    distribution's file list (``yaml`` -> PyYAML; a scan of 0.2 s, done once)."""
+    when there is one (numpy, scipy, ...), else the one beside it that lists it in its
+    ``top_level.txt`` (``yaml`` -> PyYAML), else found in every installed distribution's
+    file list (a scan of 0.2 s, done once)."""
     if package in _VERSIONS and _VERSIONS[package] != "absent":
         return [package]
     try:
         _VERSIONS[package] = importlib.metadata.version(package)
         return [package]
     except importlib.metadata.PackageNotFoundError:
-        return _distributions().get(package, [package])
+        pass
+    if package not in _NEIGHBOURS:
+        _NEIGHBOURS[package] = _provider_beside(package)
+    found = _NEIGHBOURS[package]
+    return [found] if found else _distributions().get(package, [package])
+
+
+_NEIGHBOURS: dict[str, str | None] = {}
+
+
+def _provider_beside(package: str) -> str | None:
+    """The distribution installed in the same folder as ``package`` whose
+    ``top_level.txt`` names it, or whose files hold it (None: not found that way)."""
+    try:
+        spec = importlib.util.find_spec(package)
+    except (ImportError, ValueError, AttributeError):
+        return None
+    locations = list(spec.submodule_search_locations or []) if spec is not None else []
+    if spec is not None and spec.origin and not locations:
+        locations = [spec.origin]  # a single-module distribution (six.py)
+    folders = [os.path.dirname(os.path.abspath(location)) for location in locations]
+    beside = [d for f in folders for d in importlib.metadata.distributions(path=[f])]
+    for distribution in beside:  # most distributions list their packages here
+        if package in (distribution.read_text("top_level.txt") or "").split():
+            return str(distribution.metadata["Name"])
+    for distribution in beside:  # else their files (RECORD) say it, until one does
+        if any(file.parts[:1] == (package,) for file in distribution.files or []):
+            return str(distribution.metadata["Name"])
+    return None
 
 
 def _distributions() -> dict[str, list[str]]:

@@ -100,6 +100,22 @@ def code_digests(*functions: Callable[..., Any] | None) -> dict[str, str]:
 _RESULTS: dict[tuple[Any, ...], tuple[dict[str, str], dict[str, tuple[int, int] | None]]] = {}
 
 
+def module_imports(name: str) -> list[str] | None:
+    """The top-level packages module ``name``'s source imports anywhere (relative imports
+    left out), from the analysis kept beside its ``.pyc``; None when it has no source."""
+    path = _source_path(name)
+    signature = _signature(path) if path is not None else None
+    if path is None or signature is None:
+        return None
+    module = _module(name, path, signature)
+    if module is None:
+        return None
+    if module.imports is None:
+        module.imported()
+        module.save()
+    return module.imports
+
+
 # --------------------------------------------------------------------------------------
 # What one definition uses, from its AST
 
@@ -268,7 +284,7 @@ def _child_references(node: ast.AST, enclosing: dict[str, Ref | None], package: 
 # Modules: one analysis per version of a file, kept beside its .pyc
 
 
-MEMO_FORMAT = 1
+MEMO_FORMAT = 2
 """Version of the analyses kept in ``__pycache__`` (``*.ebdt-code.json``)."""
 
 
@@ -300,6 +316,7 @@ class _Module:
         self.stars: list[str] = []
         self.units: dict[str, _Unit] = {}
         self.found: dict[str, str | None] = {}  # "qualname@first line" -> statement id
+        self.imports: list[str] | None = None  # top-level packages imported, anywhere
         self.dirty = False
         self._tree: ast.Module | None = None
         self._nodes: dict[str, ast.AST] = {}
@@ -340,6 +357,20 @@ class _Module:
             self.dirty = True
         return self.units[statement]
 
+    def imported(self) -> list[str]:
+        """The top-level packages the module imports anywhere (in functions too), sorted;
+        relative imports left out."""
+        if self.imports is None:
+            found: set[str] = set()
+            for node in ast.walk(self.tree()):
+                if isinstance(node, ast.Import):
+                    found.update(alias.name.split(".")[0] for alias in node.names)
+                elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                    found.add(node.module.split(".")[0])
+            self.imports = sorted(found)
+            self.dirty = True
+        return self.imports
+
     def find(self, qualname: str, first_line: int | None) -> str | None:
         """The id of the def or class of ``qualname`` (``f``, ``C.m``, ``f.<locals>.g``)."""
         memo_key = f"{qualname}@{first_line}"
@@ -367,6 +398,7 @@ class _Module:
             module.bindings = {n: [_Binding(*b) for b in bs] for n, bs in data["bindings"].items()}
             module.stars = data["stars"]
             module.found = data["found"]
+            module.imports = data["imports"]
             module.units = {
                 s: _Unit(d, [Ref(m, tuple(c)) for m, c in refs])
                 for s, (d, refs) in data["units"].items()
@@ -388,6 +420,7 @@ class _Module:
             "bindings": {n: [list(b) for b in bs] for n, bs in self.bindings.items()},
             "stars": self.stars,
             "found": self.found,
+            "imports": self.imports,
             "units": {s: [u.digest, [list(r) for r in u.refs]] for s, u in self.units.items()},
         }
         try:

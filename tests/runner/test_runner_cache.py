@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 
 import numpy as np
@@ -159,3 +160,27 @@ def test_clear_and_prune_remove_only_what_they_recognise(tmp_path):
         cache.prune(older_than_days=float("nan"))
     with pytest.raises(ValueError):
         cache.prune(older_than_days=-5)
+
+
+def test_library_versions_follow_imports_inside_functions_without_a_full_scan():
+    """A module that imports trimesh inside its functions is keyed by trimesh's version;
+    one importing yaml by PyYAML's, found beside the package (its top_level.txt), not by
+    scanning every installed distribution's files."""
+    import subprocess
+    import sys
+
+    script = """
+import importlib.metadata, json
+from ebdt.runner import cache
+from ebdt.runner.codehash import module_imports
+imports = module_imports("ebdt.nodes.io.meshes")
+versions = cache.library_versions(["ebdt.nodes.io.meshes.read_mesh", "ebdt.runner.graph_yaml.x"])
+print(json.dumps([imports, versions, cache._DISTRIBUTIONS is None,
+                  importlib.metadata.version("PyYAML"), importlib.metadata.version("trimesh")]))
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    imports, versions, no_scan, pyyaml, trimesh = json.loads(done.stdout.splitlines()[-1])
+    assert "trimesh" in imports
+    assert versions.get("trimesh") == trimesh and versions.get("PyYAML") == pyyaml
+    assert no_scan
