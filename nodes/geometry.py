@@ -11,10 +11,14 @@ plain arrays: ``V`` (V, 3) float64 vertex positions, ``F`` (F, 3) int64 vertex i
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import scipy.sparse as sp
 
 from ebdt.nodes.types import MeshError
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 DEGENERATE_AREA = 1e-14
 """Relative area (face area / bbox diagonal²) under which a triangle counts as degenerate."""
@@ -388,17 +392,36 @@ def polar_newton(M: np.ndarray, R: np.ndarray, S: np.ndarray, iterations: int = 
 
 
 def face_adjacency(F: np.ndarray) -> np.ndarray:
-    """Pairs of faces that share an edge, (E, 2) int64, each pair once (f < g).
+    """Pairs of faces that share an edge, (E, 2) int64 with f < g: the dual graph.
 
-    Edges shared by more than two faces (non-manifold) are ignored, as in trimesh.
+    The pairs and order of ``trimesh.graph.face_adjacency``: ordered by the shared edge
+    (larger vertex, smaller vertex); edges of more than two faces (non-manifold), or of
+    one, are left out, and so are a degenerate face's pairs with itself. One sort, and no
+    trimesh import (0.5 s at the first call).
+
+    Parameters
+    ----------
+    F : (F, 3) int
+        Triangles; vertex indices below 2³¹ − 1 (trimesh's packed edge keys).
+
+    Returns
+    -------
+    (E, 2) int64
     """
     F = np.asarray(F, dtype=np.int64)
     if len(F) == 0:
         return np.zeros((0, 2), dtype=np.int64)
-    import trimesh  # imported on use: keeps the CLI start fast
-
-    adjacency = np.asarray(trimesh.graph.face_adjacency(faces=F), dtype=np.int64).reshape(-1, 2)
-    return np.sort(adjacency, axis=1)
+    edges = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)  # edge k of face f: row 3 f + k
+    low, high = edges.min(axis=1), edges.max(axis=1)
+    order = np.argsort(high * (int(F.max()) + 1) + low, kind="stable")
+    high, low = high[order], low[order]
+    start = np.flatnonzero(
+        np.concatenate([[True], (high[1:] != high[:-1]) | (low[1:] != low[:-1]), [True]])
+    )
+    two = start[:-1][np.diff(start) == 2]  # edges with exactly two faces
+    pairs = np.stack([order[two] // 3, order[two + 1] // 3], axis=1)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    return np.sort(pairs, axis=1)
 
 
 def shared_edges(F: np.ndarray, adjacency: np.ndarray) -> np.ndarray:
@@ -421,6 +444,8 @@ def shared_edge_lengths(V: np.ndarray, F: np.ndarray, adjacency: np.ndarray) -> 
 
 def vertex_faces(F: np.ndarray, vertex_count: int) -> sp.csr_matrix:
     """Vertex–face incidence, a (V, F) sparse 0/1 matrix: row v marks the faces around v."""
+    import scipy.sparse as sp
+
     F = np.asarray(F, dtype=np.int64)
     rows = F.ravel()
     cols = np.repeat(np.arange(len(F)), 3)
@@ -436,6 +461,8 @@ def components(F: np.ndarray, vertex_count: int) -> tuple[int, np.ndarray]:
     labels : (V,) int64
         Component of each vertex; an isolated vertex (in no face) is its own component.
     """
+    import scipy.sparse as sp
+
     F = np.asarray(F, dtype=np.int64)
     rows = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
     cols = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])

@@ -314,3 +314,169 @@ def test_rigid_steps_use_a_bounded_evenly_spaced_subset_of_poses():
     assert gaps.max() - gaps.min() <= 1  # evenly spaced
     assert evenly_spaced(numbers[:7], 24) == numbers[:7]
     assert evenly_spaced(numbers, 0) == numbers
+
+
+# -- the fast paths against independent truths ----------------------------------------
+
+
+def test_face_adjacency_is_trimesh_face_adjacency():
+    # truth: trimesh's face adjacency, pairs and order, on
+    # closed meshes and on random triangle soups (open, non-manifold, degenerate faces)
+    import trimesh
+
+    from ebdt.nodes.synthetic import creature
+
+    meshes = [tube().faces, tube(rings=81, length=4.0).faces, creature().target.faces]
+    rng = np.random.default_rng(7)
+    meshes += [
+        rng.integers(0, rng.integers(3, 12), size=(rng.integers(0, 40), 3)) for _ in range(200)
+    ]
+    for F in meshes:
+        theirs = trimesh.graph.face_adjacency(faces=np.asarray(F, dtype=np.int64))
+        theirs = np.sort(np.asarray(theirs, dtype=np.int64).reshape(-1, 2), axis=1)
+        assert np.array_equal(face_adjacency(F), theirs)
+
+
+def reference_grow(labels: np.ndarray, pairs: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """``grow`` as specified: every round scans every dual edge (the unoptimized rule)."""
+    labels = labels.copy()
+    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    c = np.concatenate([cost, cost])
+    while True:
+        front = (labels[a] < 0) & (labels[b] >= 0)
+        if not front.any():
+            return labels
+        order = np.lexsort((c[front], a[front]))
+        faces, first = np.unique(a[front][order], return_index=True)
+        labels[faces] = labels[b[front][order][first]]
+
+
+def test_grow_matches_the_full_scan_rule_ties_included():
+    rng = np.random.default_rng(3)
+    mesh = tube(rings=41, segments=16)
+    mesh_pairs = face_adjacency(mesh.faces)
+    for trial in range(60):
+        if trial % 2:  # the tube: seeds grow over a closed surface, costs with ties
+            pairs, n = mesh_pairs, len(mesh.faces)
+        else:  # random graphs with isolated parts
+            n = int(rng.integers(1, 40))
+            pairs = np.sort(rng.integers(0, n, (int(rng.integers(0, 80)), 2)), axis=1)
+            pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+        labels = np.where(rng.random(n) < 0.1, rng.integers(0, 5, n), -1)
+        cost = np.round(rng.random(len(pairs)), 1)
+        assert np.array_equal(seg.grow(labels, pairs, cost), reference_grow(labels, pairs, cost))
+
+
+def test_renumber_orders_patches_by_their_first_face():
+    rng = np.random.default_rng(5)
+    for trial in range(200):
+        n = int(rng.integers(1, 50))
+        low = -3 if trial % 4 == 0 else 0
+        labels = rng.integers(low, int(rng.integers(1, 3 * n + 2)), n)
+        _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+        truth = np.argsort(np.argsort(first))[inverse.ravel()]
+        assert np.array_equal(seg.renumber(labels), truth)
+
+
+def test_keep_connected_keeps_the_largest_piece_of_each_patch():
+    # a strip of 7 faces: patch 0 = {0, 1, 2} and {5}, patch 1 = {3, 4}, patch 2 = {6}
+    pairs = np.array([[0, 1], [1, 2], [2, 3], [3, 4], [4, 5], [5, 6]])
+    labels = np.array([0, 0, 0, 1, 1, 0, 2])
+    # face 5 (cut off from patch 0) joins a neighbour, all dual edges costing alike: the
+    # first pair that has it first, (5, 6), so patch 2
+    assert seg.keep_connected(labels, pairs).tolist() == [0, 0, 0, 1, 1, 2, 2]
+    # with patch 0's pieces swapped in size, {0} is the one cut off and joins patch 1's
+    labels = np.array([0, 1, 1, 0, 0, 0, 2])
+    assert seg.keep_connected(labels, pairs).tolist() == [0, 0, 0, 1, 1, 1, 2]
+
+
+def test_face_moments_are_the_weighted_sums_over_the_corners(chain):
+    # truth: the sums written out face by face (weight = area / 3 per corner)
+    mesh, _ = chain
+    poses = [chain_pose(mesh.vertices, a, tw, own=0.5) for a, tw in CHAIN_POSES[:3]]
+    moments = seg.face_moments(mesh.vertices, poses, mesh.faces)
+    X = mesh.vertices[mesh.faces]  # (F, 3 corners, 3)
+    w = 0.5 * np.linalg.norm(np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]), axis=1) / 3
+    assert np.allclose(moments.n, 3 * w, rtol=1e-14)
+    assert np.allclose(moments.Sx, w[:, None] * X.sum(axis=1), rtol=1e-13)
+    assert np.allclose(moments.Sxx, w * (X**2).sum(axis=(1, 2)), rtol=1e-13)
+    for k, V in enumerate(poses):
+        Y = V[mesh.faces]
+        assert np.allclose(moments.Sy[k], w[:, None] * Y.sum(axis=1), rtol=1e-13)
+        assert np.allclose(moments.Syy[k], w * (Y**2).sum(axis=(1, 2)), rtol=1e-13)
+        Syx = np.einsum("f,fci,fcj->fij", w, Y, X)
+        assert np.allclose(moments.Syx[k], Syx, rtol=1e-12, atol=1e-15)
+
+
+def test_deformation_distances_are_the_largest_gradient_differences(chain):
+    # truth: Q per pose from geometry.gradients (seed Eq. 1), max ||Q_f − Q_g||_F
+    from ebdt.nodes.geometry import gradients
+
+    mesh, _ = chain
+    poses = [chain_pose(mesh.vertices, a, tw, own=0.5) for a, tw in CHAIN_POSES]
+    pairs = face_adjacency(mesh.faces)
+    truth = np.zeros(len(pairs))
+    for V in poses:
+        Q = gradients(mesh.vertices, V, mesh.faces)
+        difference = np.linalg.norm(Q[pairs[:, 0]] - Q[pairs[:, 1]], axis=(1, 2))
+        truth = np.maximum(truth, difference)
+    distance = seg.deformation_distances(mesh.vertices, iter(poses), mesh.faces, pairs)
+    assert np.allclose(distance, truth, rtol=1e-12, atol=1e-14)
+
+
+def test_split_rigid_cuts_several_patches_at_once(chain):
+    # the four-segment chain given as two patches, each spanning one joint: both are cut
+    # in the same pass, and cut again where needed, into the four true segments
+    mesh, truth = chain
+    poses = chain_frames(mesh, own=0.0)
+    pairs = face_adjacency(mesh.faces)
+    moments = seg.face_moments(mesh.vertices, [poses[k] for k in poses.numbers], mesh.faces)
+    two = (truth >= 2).astype(np.int64)  # segments 0-1 and 2-3
+    split = seg.split_rigid(two, pairs, moments)
+    assert split.max() == 3
+    assert adjusted_rand_score(truth, split) >= 0.95
+    # from one patch, pass after pass: every joint is cut (each piece lies in one segment;
+    # a segment may be cut once more, which merge_rigid then undoes)
+    one = seg.split_rigid(np.zeros(len(mesh.faces), dtype=np.int64), pairs, moments)
+    assert 4 <= one.max() + 1 <= 6
+    majority = [np.bincount(truth[one == p]).max() for p in range(one.max() + 1)]
+    assert sum(majority) >= 0.97 * len(truth)
+    assert adjusted_rand_score(truth, seg.merge_rigid(one, pairs, moments)) >= 0.95
+
+
+@pytest.mark.parametrize("method", [seg.deformation_distance, seg.rotation_clusters])
+def test_segmentation_does_not_depend_on_the_thread_count(chain, monkeypatch, method):
+    # the per-frame loop, the moments' chunks and the rigid steps' candidate moves run on
+    # threads; every figure is computed row by row, so one thread gives the same labels
+    # and the same deformation distances, bit for bit
+    from ebdt.nodes.segmentation import patches, rigid
+
+    mesh, _ = chain
+    poses = chain_frames(mesh, own=0.5)
+    pairs = face_adjacency(mesh.faces)
+    monkeypatch.setattr(rigid, "RESIDUAL_CHUNK", 8)  # small meshes share out too
+    runs = {}
+    for threads in (1, 2, 3):
+        monkeypatch.setattr(patches, "MAX_THREADS", threads)
+        monkeypatch.setattr(patches, "worker_threads", lambda t=threads: t)
+        distances = seg.deformation_distances(
+            mesh.vertices, (poses[k] for k in poses.numbers), mesh.faces, pairs
+        )
+        runs[threads] = (method(mesh, poses).labels, distances)
+    for threads in (2, 3):
+        assert np.array_equal(runs[threads][0], runs[1][0])
+        assert np.array_equal(runs[threads][1], runs[1][1])
+
+
+def test_helpers_map_slices_in_order_whatever_the_thread_count():
+    from ebdt.nodes.segmentation.patches import Helpers
+
+    values = np.arange(1000) ** 2
+    for threads in (1, 2, 4):
+        with Helpers(threads) as helpers:
+            parts = helpers.map(lambda piece: values[piece].copy(), len(values), 100)
+        assert np.array_equal(np.concatenate(parts), values)
+        assert len(parts) == min(threads, 10)
+    with Helpers(4) as helpers:  # too small to share: one slice, in this thread
+        assert len(helpers.map(lambda piece: piece, 150, 100)) == 1

@@ -15,12 +15,13 @@ from collections.abc import Iterable
 from typing import Annotated
 
 import numpy as np
-import scipy.sparse as sp
 
 from ebdt.nodes.geometry import (
     face_adjacency,
-    frames,
-    inverse_frames,
+    frame_columns,
+    inverse_columns,
+    product3,
+    require_nondegenerate,
 )
 from ebdt.nodes.segmentation.patches import (
     automatic_min_faces,
@@ -75,20 +76,18 @@ def deformation_distances(
     (E,) float64
         Dimensionless (gradients are unit-free); 0 when there is no pose.
     """
-    inverse = inverse_frames(V_ref, F, "reference")  # once: Q = V_f(pose) V_f(ref)^-1
-    count = len(pairs)
-    across = sp.csr_matrix(  # row e: Q_f − Q_g of dual edge e = (f, g)
-        (
-            np.concatenate([np.ones(count), -np.ones(count)]),
-            (np.tile(np.arange(count), 2), np.concatenate([pairs[:, 0], pairs[:, 1]])),
-        ),
-        shape=(count, len(F)),
-    )
+    require_nondegenerate(V_ref, F, "reference")
+    inverse = inverse_columns(frame_columns(V_ref, F))  # once: V_f(ref)^-1, (3, 3, F)
+    first, second = pairs[:, 0], pairs[:, 1]
 
-    def squared(V: np.ndarray) -> np.ndarray:  # ||Q_f − Q_g||² of one pose
-        Q = np.matmul(frames(V, F), inverse)  # seed Eq. 1, target reference → pose
-        difference = across @ Q.reshape(len(F), 9)
-        return np.einsum("ei,ei->e", difference, difference)
+    def squared(V: np.ndarray) -> np.ndarray:  # ||Q_f − Q_g||² of one pose, (E,)
+        Q = product3(frame_columns(V, F), inverse).reshape(9, -1)  # seed Eq. 1, (9, F)
+        total, term = np.zeros(len(pairs)), np.empty(len(pairs))
+        for entry in Q:  # the 9 entries of Q_f − Q_g, one (E,) array at a time
+            np.subtract(entry[first], entry[second], out=term)
+            term *= term
+            total += term
+        return total
 
     largest = np.zeros(len(pairs))
     for value in threaded(squared, poses):  # the poses' gradients on all cores

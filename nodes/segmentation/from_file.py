@@ -7,10 +7,12 @@ from typing import Annotated
 
 import numpy as np
 
-from ebdt.nodes.geometry import (
-    face_adjacency,
+from ebdt.nodes.geometry import face_adjacency
+from ebdt.nodes.segmentation.patches import (
+    SegmentationError,
+    patch_graph,
+    renumber,
 )
-from ebdt.nodes.segmentation.patches import SegmentationError, patch_graph, renumber
 from ebdt.nodes.types import Mesh, Segmentation, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frames, InputFile

@@ -1,8 +1,10 @@
 """Patches as face labels over the dual graph: what every segmentation variant shares.
 
 Labels are (F,) int64 patch numbers; the dual graph's edges are the pairs of faces that
-share an edge (``geometry.face_adjacency``). Everything is vectorized over faces and dual
-edges; loops run over rounds (merges: tens), never over faces.
+share an edge (``geometry.face_adjacency``). Everything is
+vectorized over faces and dual edges; loops run over rounds (merges: tens) or patches,
+never over faces; numpy work over many rows is shared out to threads (``threaded``,
+``Helpers``) so that its figures do not depend on the thread count.
 """
 
 from __future__ import annotations
@@ -12,12 +14,9 @@ import os
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
-import networkx as nx
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse import csgraph
 
 from ebdt.nodes.geometry import (
     require_vertices,
@@ -25,6 +24,9 @@ from ebdt.nodes.geometry import (
 )
 from ebdt.nodes.types import Vertices
 from ebdt.runner.types import Frames
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 Item = TypeVar("Item")
 Result = TypeVar("Result")
@@ -50,6 +52,9 @@ def mask_components(mask: np.ndarray, pairs: np.ndarray, face_count: int) -> np.
 
     Returns (F,) int64 labels 0..C-1 for faces in the mask, −1 elsewhere.
     """
+    import scipy.sparse as sp
+    from scipy.sparse import csgraph
+
     inside = mask[pairs[:, 0]] & mask[pairs[:, 1]]
     a, b = pairs[inside, 0], pairs[inside, 1]
     graph = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(face_count, face_count))
@@ -74,21 +79,31 @@ def grow(labels: np.ndarray, pairs: np.ndarray, cost: np.ndarray) -> np.ndarray:
     """Give every unlabelled face (−1) the label of its most similar labelled neighbour.
 
     Front propagation: in each round, every unlabelled face next to a labelled one takes
-    the label across its cheapest such dual edge (``cost``); rounds repeat until no face
-    changes. Faces in components without any label stay −1.
+    the label across its cheapest such dual edge (``cost``; ties: the first pair); rounds
+    repeat until no face changes. Faces in components without any label stay −1.
+
+    A round looks only at the dual edges of the faces labelled in the round before (the
+    others' unlabelled neighbours were all labelled then): the rounds cost the band they
+    fill, not the mesh, however wide the band is.
     """
     labels = labels.copy()
-    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    a = np.concatenate([pairs[:, 0], pairs[:, 1]])  # directed dual edges a <- b
     b = np.concatenate([pairs[:, 1], pairs[:, 0]])
     c = np.concatenate([cost, cost])
-    while True:
-        front = (labels[a] < 0) & (labels[b] >= 0)
-        if not front.any():
-            return labels
+    by_source = np.argsort(b, kind="stable")  # the edges out of every face, in edge order
+    degree = np.bincount(b, minlength=len(labels))
+    start = np.cumsum(degree) - degree
+    front = np.flatnonzero((labels[a] < 0) & (labels[b] >= 0))
+    while front.size:
         fa, fb, fc = a[front], b[front], c[front]
         order = np.lexsort((fc, fa))  # per face, cheapest edge first
         faces, first = np.unique(fa[order], return_index=True)
         labels[faces] = labels[fb[order][first]]
+        count = degree[faces]  # next front: the edges out of the faces just labelled
+        offset = np.repeat(start[faces] - (np.cumsum(count) - count), count)
+        front = np.sort(by_source[offset + np.arange(count.sum())])
+        front = front[labels[a[front]] < 0]
+    return labels
 
 
 def patch_sums(
@@ -116,6 +131,9 @@ def merge_small(
     (groups formed by these links merge at once); rounds repeat until no small patch has
     a neighbour. Returns labels renumbered 0..P-1.
     """
+    import scipy.sparse as sp
+    from scipy.sparse import csgraph
+
     labels = renumber(labels)
     while True:
         sizes = np.bincount(labels)
@@ -144,11 +162,24 @@ def merge_small(
 
 
 def renumber(labels: np.ndarray) -> np.ndarray:
-    """Labels renumbered 0..P-1 in the order of each patch's first face."""
-    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    """Labels renumbered 0..P-1 in the order of each patch's first face.
+
+    Labels in 0..F−1 (the usual case: patch numbers) take a linear pass (the first face
+    of every label by ``np.minimum.at``), other values a sort; the same result.
+    """
+    labels = np.asarray(labels)
+    count = len(labels)
+    if count == 0 or labels.min() < 0 or labels.max() >= count:
+        _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+        rank = np.empty(len(first), dtype=np.int64)
+        rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+        return rank[inverse.ravel()]
+    first = np.full(int(labels.max()) + 1, count)
+    np.minimum.at(first, labels, np.arange(count))  # first face of every label
+    present = np.flatnonzero(first < count)
     rank = np.empty(len(first), dtype=np.int64)
-    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
-    return rank[inverse.ravel()]
+    rank[present[np.argsort(first[present], kind="stable")]] = np.arange(present.size)
+    return rank[labels]
 
 
 def patch_graph(labels: np.ndarray, V: np.ndarray, F: np.ndarray, pairs: np.ndarray) -> nx.Graph:
@@ -161,6 +192,8 @@ def patch_graph(labels: np.ndarray, V: np.ndarray, F: np.ndarray, pairs: np.ndar
     F : (F, 3) int64
     pairs : (E, 2) int64, adjacent face pairs
     """
+    import networkx as nx
+
     graph = nx.Graph()
     graph.add_nodes_from(range(int(labels.max()) + 1 if labels.size else 0))
     lengths = shared_edge_lengths(V, F, pairs)
@@ -211,6 +244,46 @@ def threaded(
             yield pending.popleft().result()
 
 
+class Helpers:
+    """Threads that help the calling thread through numpy work on slices (``map``).
+
+    A context manager: ``threads`` in all, the caller included (0 = ``worker_threads``),
+    so a pool of ``threads`` − 1 that lives as long as the block (pools do not survive a
+    fork, so none is kept between calls).
+    """
+
+    def __init__(self, threads: int = 0) -> None:
+        self.threads = threads if threads > 0 else worker_threads()
+        self._pool: ThreadPoolExecutor | None = None
+
+    def __enter__(self) -> Helpers:
+        if self.threads > 1:
+            self._pool = ThreadPoolExecutor(self.threads - 1)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def map(self, function: Callable[[slice], Result], size: int, smallest: int) -> list[Result]:
+        """``function`` on consecutive slices of range(``size``), as many as there are
+        threads but none shorter than ``smallest`` (all of it in this thread when small);
+        the results in the slices' order.
+
+        ``function`` must compute every item on its own (row-wise numpy), so that the
+        figures do not depend on the slices, hence not on the thread count.
+        """
+        count = max(1, min(self.threads if self._pool else 1, size // max(smallest, 1)))
+        bounds = np.linspace(0, size, count + 1).round().astype(int)
+        pieces = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        if self._pool is None or count == 1:
+            return [function(piece) for piece in pieces]
+        futures = [self._pool.submit(function, piece) for piece in pieces[1:]]
+        first = function(pieces[0])  # the calling thread takes the first slice
+        return [first] + [future.result() for future in futures]
+
+
 def evenly_spaced(numbers: list[int], count: int) -> list[int]:
     """At most ``count`` of the frame ``numbers``, evenly spaced, first and last included.
 
@@ -226,17 +299,22 @@ def evenly_spaced(numbers: list[int], count: int) -> list[int]:
 
 def keep_connected(labels: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     """Keep each patch's largest connected piece; the other pieces join a neighbour."""
+    import scipy.sparse as sp
+    from scipy.sparse import csgraph
+
     count = len(labels)
     inside = labels[pairs[:, 0]] == labels[pairs[:, 1]]
     a, b = pairs[inside, 0], pairs[inside, 1]
     graph = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(count, count))
     _, piece = csgraph.connected_components(graph, directed=False)
     size = np.bincount(piece)
+    owner = np.empty(len(size), dtype=np.int64)
+    owner[piece] = labels  # the label of every piece (one per piece)
     # per label, the piece with most faces (ties: lowest piece number)
-    order = np.lexsort((piece, -size[piece], labels))
-    _, first = np.unique(labels[order], return_index=True)
+    order = np.lexsort((np.arange(len(size)), -size, owner))
+    _, first = np.unique(owner[order], return_index=True)
     keep = np.zeros(len(size), dtype=bool)
-    keep[piece[order][first]] = True
+    keep[order[first]] = True
     out = np.where(keep[piece], labels, -1)
     if (out < 0).any():
         out = grow(out, pairs, np.ones(len(pairs)))

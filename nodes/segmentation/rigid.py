@@ -14,16 +14,16 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import numpy as np
-import scipy.sparse as sp
 
 from ebdt.nodes.geometry import (
     face_areas,
     polar,
 )
 from ebdt.nodes.segmentation.patches import (
+    Helpers,
     checked_poses,
     evenly_spaced,
     keep_connected,
@@ -35,11 +35,19 @@ from ebdt.nodes.segmentation.patches import (
 from ebdt.nodes.types import Mesh, Vertices
 from ebdt.runner.types import Frames
 
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
 REFINE_ITERATIONS = 100
 """Most rounds of ``refine_rigid`` (it stops earlier once no face moves)."""
 
-MOMENT_CHUNK = 4096
-"""``face_moments`` fills the moments of this many faces at a time (one thread's task)."""
+MOMENT_CHUNK = 1024
+"""``face_moments`` fills the moments of this many faces at a time (one thread's task;
+their corners in every pose: 1024 · 9 N floats, 1.8 MB at N = 24)."""
+
+RESIDUAL_CHUNK = 256
+"""``_refine`` shares a round's candidate moves out to threads in slices of at least this
+many (smaller rounds stay in the calling thread: handing over costs tens of µs)."""
 
 RIGID_POSES = 24
 """Default number of poses the rigid steps fit (``evenly_spaced``): bounded memory."""
@@ -155,8 +163,8 @@ def face_moments(V_ref: np.ndarray, poses: Iterable[np.ndarray], F: np.ndarray) 
     Parameters
     ----------
     V_ref : (V, 3) float64, reference vertices
-    poses : iterable of (V, 3) float64 posed vertices (all read first: they take 3 V
-        floats each, the moments 13 F)
+    poses : iterable of (V, 3) float64 posed vertices (all read first and held side by
+        side: they take 3 V floats each, the moments 13 F)
     F : (F, 3) int64
 
     Returns
@@ -164,29 +172,43 @@ def face_moments(V_ref: np.ndarray, poses: Iterable[np.ndarray], F: np.ndarray) 
     RigidMoments with N = number of poses.
     """
     w = face_areas(V_ref, F) / 3.0
-    posed = [np.asarray(V) for V in poses]
-    count = len(F)
-    data = np.empty((count, 5 + 13 * len(posed)))
-    block = data[:, 5:].reshape(count, len(posed), 13)
+    # every pose's vertices side by side, (V, N, 3): a corner's positions in all poses
+    # are one contiguous row, and a face's Syx in all poses one small product
+    stacked = _side_by_side(poses, len(V_ref))
+    count, N = len(F), stacked.shape[1]
+    data = np.empty((count, 5 + 13 * N))
+    block = data[:, 5:].reshape(count, N, 13)
 
     def fill(start: int) -> None:  # the rows of a chunk of faces, every pose
         rows = slice(start, min(start + MOMENT_CHUNK, count))
         corners, weight = F[rows], w[rows]
-        X = V_ref[corners]  # (faces, 3 corners, 3)
+        m = len(corners)
+        X = V_ref[corners]  # (m, 3 corners, 3)
         wX = weight[:, None, None] * X
         data[rows, 0] = 3.0 * weight
-        data[rows, 1:4] = wX.sum(axis=1)
-        data[rows, 4] = np.einsum("fcj,fcj->f", wX, X)
-        out = block[rows]
-        for k, V in enumerate(posed):
-            Y = V[corners]
-            out[:, k, 0:3] = weight[:, None] * Y.sum(axis=1)
-            out[:, k, 3] = np.einsum("fcj,fcj->f", Y, Y) * weight
-            out[:, k, 4:] = np.matmul(Y.transpose(0, 2, 1), wX).reshape(len(corners), 9)
+        data[rows, 1:4] = wX[:, 0] + wX[:, 1] + wX[:, 2]  # Sx
+        data[rows, 4] = np.einsum("fcj,fcj->f", wX, X)  # Sxx
+        Y = stacked[corners]  # (m, 3 corners, N, 3)
+        out = block[rows]  # (m, N, 13)
+        out[..., 0:3] = (Y[:, 0] + Y[:, 1] + Y[:, 2]) * weight[:, None, None]  # Sy
+        Z = np.square(Y)
+        Z = Z[:, 0] + Z[:, 1] + Z[:, 2]  # (m, N, 3): Σ over the corners
+        out[..., 3] = (Z[..., 0] + Z[..., 1] + Z[..., 2]) * weight[:, None]  # Syy
+        # Syx = Σ_c y_c (w x_c)ᵀ: per face, (3 N × 3 corners) @ (3 corners × 3)
+        Yt = Y.reshape(m, 3, 3 * N).transpose(0, 2, 1)
+        out[..., 4:] = np.matmul(Yt, wX).reshape(m, N, 9)
 
     for _ in threaded(fill, range(0, count, MOMENT_CHUNK)):  # chunks of faces, all cores
         pass
     return RigidMoments(data)
+
+
+def _side_by_side(poses: Iterable[np.ndarray], vertex_count: int) -> np.ndarray:
+    """The poses' vertices as one (V, N, 3) float64 array (the poses themselves freed)."""
+    posed = [np.asarray(V, dtype=np.float64) for V in poses]
+    if not posed:
+        return np.zeros((vertex_count, 0, 3))
+    return np.stack(posed, axis=1)
 
 
 def patch_moments(moments: RigidMoments, labels: np.ndarray, count: int) -> RigidMoments:
@@ -210,6 +232,8 @@ def _sums(
 ) -> np.ndarray:
     """``patch_moments``' packed rows, (count, 5 + 13 N); with ``rows``, ``labels`` are
     those of the faces ``rows`` of ``moments`` (a part of the mesh, not copied)."""
+    import scipy.sparse as sp
+
     inside = labels >= 0
     faces = np.flatnonzero(inside) if rows is None else rows[inside]
     M = sp.csr_matrix(
@@ -363,47 +387,75 @@ def _refine(
     tt = np.zeros((count, moments.poses))
     fit = sizes > 0  # the patches whose motions are to be fitted
     dirty = np.ones(count, dtype=bool) if changed is None else changed.copy()
-    for _ in range(iterations):
-        if fit.any():
-            index = np.flatnonzero(fit)
-            motions = rigid_motions(RigidMoments(patch[index]))
-            c[index], u[index], tt[index] = _coefficients(*motions)
-        boundary = np.flatnonzero(on_boundary)
-        other = labels[table[boundary]]
-        active = dirty[labels[boundary]] | dirty[other].any(axis=1)
-        boundary, other = boundary[active], other[active]
-        row, column = np.nonzero(other != labels[boundary, None])
-        if row.size == 0:
-            return labels, True, patch
-        # (face, neighbouring patch) candidates, each once, sorted by face then patch
-        key = np.unique(boundary[row] * count + other[row, column])
-        face, other_patch = key // count, key % count
-        sub = moments.take(face if rows is None else rows[face])
-        cost = _residuals((c[other_patch], u[other_patch], tt[other_patch]), sub)
-        mine = labels[face]
-        own = _residuals((c[mine], u[mine], tt[mine]), sub)
-        order = np.lexsort((cost, face))  # per face, best neighbouring patch first
-        faces, first = np.unique(face[order], return_index=True)
-        best = order[first]
-        move = cost[best] < own[best]
-        if not move.any():
-            return labels, True, patch
-        moved, to, source = faces[move], other_patch[best][move], labels[faces[move]]
-        following = moments.data[moved if rows is None else rows[moved]]
-        patch += _transfers(to, source, count) @ following  # the moments follow the faces
-        sizes += np.bincount(to, minlength=count) - np.bincount(source, minlength=count)
-        labels[moved] = to
-        dirty[:] = False
-        dirty[to] = dirty[source] = True
-        fit = dirty & (sizes > 0)
-        touched = np.unique(np.concatenate([moved, table[moved].ravel()]))
-        on_boundary[touched] = (labels[table[touched]] != labels[touched, None]).any(axis=1)
+    with Helpers() as helpers:  # threads for the candidates' misfits
+        for _ in range(iterations):
+            if fit.any():
+                index = np.flatnonzero(fit)
+                motions = rigid_motions(RigidMoments(patch[index]))
+                c[index], u[index], tt[index] = _coefficients(*motions)
+            boundary = np.flatnonzero(on_boundary)
+            other = labels[table[boundary]]
+            active = dirty[labels[boundary]] | dirty[other].any(axis=1)
+            boundary, other = boundary[active], other[active]
+            row, column = np.nonzero(other != labels[boundary, None])
+            if row.size == 0:
+                return labels, True, patch
+            # (face, neighbouring patch) candidates, each once, sorted by face then patch
+            key = np.unique(boundary[row] * count + other[row, column])
+            face, other_patch = key // count, key % count
+            where = face if rows is None else rows[face]
+            cost, own = _misfits((c, u, tt), moments, where, other_patch, labels[face], helpers)
+            order = np.lexsort((cost, face))  # per face, best neighbouring patch first
+            faces, first = np.unique(face[order], return_index=True)
+            best = order[first]
+            move = cost[best] < own[best]
+            if not move.any():
+                return labels, True, patch
+            moved, to, source = faces[move], other_patch[best][move], labels[faces[move]]
+            following = moments.data[moved if rows is None else rows[moved]]
+            patch += _transfers(to, source, count) @ following  # the moments follow the faces
+            sizes += np.bincount(to, minlength=count) - np.bincount(source, minlength=count)
+            labels[moved] = to
+            dirty[:] = False
+            dirty[to] = dirty[source] = True
+            fit = dirty & (sizes > 0)
+            touched = np.unique(np.concatenate([moved, table[moved].ravel()]))
+            on_boundary[touched] = (labels[table[touched]] != labels[touched, None]).any(axis=1)
     return labels, False, patch
+
+
+def _misfits(
+    coefficients: Coefficients,
+    moments: RigidMoments,
+    faces: np.ndarray,
+    other: np.ndarray,
+    own: np.ndarray,
+    helpers: Helpers,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``_refine``'s candidate moves: the misfit (``_residuals``) of the moments' rows
+    ``faces`` under the motions of the patches ``other`` and of the patches ``own``
+    (each (K,); ``coefficients`` of every patch), both (K,) float64, in slices of at
+    least ``RESIDUAL_CHUNK`` rows on ``helpers``' threads (row by row: the same figures
+    whatever the slices)."""
+    c, u, tt = coefficients
+
+    def part(piece: slice) -> tuple[np.ndarray, np.ndarray]:
+        sub = moments.take(faces[piece])
+        there, here = other[piece], own[piece]
+        return (
+            _residuals((c[there], u[there], tt[there]), sub),
+            _residuals((c[here], u[here], tt[here]), sub),
+        )
+
+    parts = helpers.map(part, len(faces), RESIDUAL_CHUNK)
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
 
 def _transfers(to: np.ndarray, source: np.ndarray, count: int) -> np.ndarray | sp.csr_matrix:
     """(count, M) matrix: +1 at (to[j], j), −1 at (source[j], j) (to[j] ≠ source[j]);
     dense while small (a product with it is then one BLAS call)."""
+    import scipy.sparse as sp
+
     column = np.arange(to.size)
     if count * to.size > 2**22:
         values = np.concatenate([np.ones(to.size), -np.ones(to.size)])
@@ -456,10 +508,18 @@ def split_rigid(
     """Split every patch that spans a joint: the converse of ``merge_rigid``.
 
     Each patch is cut in two across its longest principal axis (reference face centroids
-    Sx / n, area-weighted), the cut is moved by ``refine_rigid`` inside the patch to where the two
-    pieces' rigid motions hand over, and the split is kept if ``merge_rigid`` would not
-    join the pieces again (E(P) > ``ratio`` · (E(P1) + E(P2)), or the side test fails).
+    Sx / n, area-weighted), the cut is moved by ``refine_rigid`` inside the patch to where
+    the two pieces' rigid motions hand over, and the split is kept if ``merge_rigid`` would
+    not join the pieces again (E(P) > ``ratio`` · (E(P1) + E(P2)), or the side test fails).
     Pieces are split again until none splits.
+
+    The patches waiting for a cut are cut together: one refinement moves the cuts of all
+    of them at once (``_refine`` over their faces without the dual edges from one patch
+    to another, so that each patch's faces see only its own two halves and each cut moves
+    as it would on its own), in the rounds of the slowest patch instead of the sum over
+    the patches; the merge test of all the cut patches is one batch too. (``polar`` picks
+    its method by the size of a batch, so the motions' last bits may differ from those
+    of one patch at a time; on the tests and benchmarks the labels are the same.)
 
     Parameters
     ----------
@@ -473,34 +533,81 @@ def split_rigid(
     (F,) int64 labels 0..P'-1 (P' ≥ P), each patch connected.
     """
     labels = renumber(labels)
-    centroid = moments.Sx / moments.n[:, None]  # reference face centroids
-    pending = list(range(int(labels.max()) + 1))
-    while pending:  # loops over patches, never over faces
-        patch = pending.pop()
-        faces = np.flatnonzero(labels == patch)
-        if len(faces) < 2:
-            continue
-        local = np.full(len(labels), -1)
-        local[faces] = np.arange(len(faces))
-        inside = (local[pairs[:, 0]] >= 0) & (local[pairs[:, 1]] >= 0)
-        sub_pairs = local[pairs[inside]]
-        weight = moments.n[faces] / moments.n[faces].sum()
-        x = centroid[faces] - weight @ centroid[faces]
-        _, _, axes = np.linalg.svd(x * np.sqrt(weight)[:, None], full_matrices=False)
-        along = x @ axes[0]
-        halves = renumber((along > np.median(along)).astype(np.int64))
-        table = neighbour_table(sub_pairs, len(faces))  # refine_rigid on the patch's faces
+    pending = np.arange(int(labels.max()) + 1 if labels.size else 0)
+    while pending.size:  # one pass per generation of pieces (a few), never per face
+        pending = pending[np.bincount(labels)[pending] >= 2]
+        if pending.size == 0:
+            break
+        faces, starts, sub_pairs = _pieces(labels, pending, pairs)
+        group = np.repeat(np.arange(len(pending)), np.diff(starts))  # patch of each face
+        halves = 2 * group + _cuts(moments, faces, starts)  # patch k: halves 2 k, 2 k + 1
+        table = neighbour_table(sub_pairs, len(faces))  # refine_rigid on the patches' faces
         halves, _, _ = _refine(halves, table, moments, REFINE_ITERATIONS, rows=faces)
         halves = keep_connected(halves, sub_pairs)
-        if halves.max() != 1:
-            continue
-        two = RigidMoments(_sums(moments, halves, 2, faces))
-        if _merge_growth(two, np.array([0]), np.array([1]), ratio)[0] <= ratio:
-            continue  # the pieces would merge again: no joint inside
-        new = int(labels.max()) + 1
-        labels[faces[halves == 1]] = new
-        pending += [patch, new]
+        # per patch: 0 = the half of its first face, 1 = the other one if it survived
+        second = (halves != halves[starts[:-1]][group]).astype(np.int64)
+        pieces = np.bincount(group, weights=second, minlength=len(pending)) > 0
+        split = _separate(moments, faces, group, second, pieces, ratio)
+        new = int(labels.max()) + 1 + np.arange(split.size)
+        moving = np.isin(group, split) & (second == 1)
+        labels[faces[moving]] = new[np.searchsorted(split, group[moving])]
+        pending = np.concatenate([pending[split], new])
     return renumber(labels)
+
+
+def _pieces(
+    labels: np.ndarray, patches: np.ndarray, pairs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The faces of ``patches`` (sorted, (K,)) patch after patch, each patch's ascending,
+    (M,); where each patch's faces start, (K + 1,); and the dual edges inside each patch
+    in the numbering of that list, (E', 2), in the order of ``pairs``."""
+    chosen = np.zeros(int(labels.max()) + 1, dtype=bool)
+    chosen[patches] = True
+    order = np.argsort(labels, kind="stable")  # faces patch after patch, each ascending
+    faces = order[chosen[labels[order]]]
+    starts = np.concatenate([[0], np.cumsum(np.bincount(labels[faces])[patches])])
+    local = np.full(len(labels), -1)
+    local[faces] = np.arange(len(faces))
+    la, lb = labels[pairs[:, 0]], labels[pairs[:, 1]]
+    inside = (la == lb) & chosen[la]
+    return faces, starts, local[pairs[inside]]
+
+
+def _cuts(moments: RigidMoments, faces: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """``split_rigid``'s first cut of each patch (``_pieces``' ``faces`` and ``starts``):
+    0 / 1 for the faces below / above the median along the longest principal axis of the
+    reference face centroids (area-weighted), 0 on the patch's first face, (M,) int64."""
+    centroid = moments.Sx[faces] / moments.n[faces, None]  # reference face centroids
+    halves = np.empty(len(faces), dtype=np.int64)
+    for start, end in zip(starts[:-1], starts[1:], strict=True):  # loops over patches
+        x, weight = centroid[start:end], moments.n[faces[start:end]]
+        weight = weight / weight.sum()
+        x = x - weight @ x
+        _, _, axes = np.linalg.svd(x * np.sqrt(weight)[:, None], full_matrices=False)
+        along = x @ axes[0]
+        halves[start:end] = renumber((along > np.median(along)).astype(np.int64))
+    return halves
+
+
+def _separate(
+    moments: RigidMoments,
+    faces: np.ndarray,
+    group: np.ndarray,
+    second: np.ndarray,
+    pieces: np.ndarray,
+    ratio: float,
+) -> np.ndarray:
+    """The patches (indices into ``pieces``, (K,) bool: cut in two) whose two pieces
+    ``merge_rigid`` would not join again, ascending; ``faces``, ``group``: the patches'
+    faces and the patch of each, ``second``: 0 / 1 the piece of each."""
+    cut = np.flatnonzero(pieces)
+    rank = np.full(len(pieces), -1)
+    rank[cut] = np.arange(cut.size)
+    halves = np.where(pieces[group], 2 * rank[group] + second, -1)
+    two = RigidMoments(_sums(moments, halves, 2 * cut.size, faces))
+    first = 2 * np.arange(cut.size)
+    growth = _merge_growth(two, first, first + 1, ratio)
+    return cut[~(growth <= ratio)]  # otherwise the pieces would merge again: no joint
 
 
 def merge_rigid(
