@@ -9,14 +9,16 @@ from __future__ import annotations
 import argparse
 import json
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ebdt.app import suggest
 from ebdt.runner import cli
-from ebdt.runner.graph import load_graph
 from ebdt.runner.types import Frames
+
+if TYPE_CHECKING:  # the graph machinery is imported on use: `ebdt --help` stays quick
+    from ebdt.runner.graph import Graph
 
 # How `ebdt transfer` options become `--set` overrides of the packaged graph
 # `<method>.yaml`. `{}` is replaced by the option's value as YAML (JSON-quoted).
@@ -125,7 +127,15 @@ def register(commands: Any) -> list[tuple[str, str]]:
     ]
 
 
+def load_graph(name: str, overrides: Iterable[str], out: str | None = None) -> Graph:
+    """``ebdt.runner.graph.load_graph`` of a packaged graph, imported on first use."""
+    from ebdt.runner.graph import load_graph as load
+
+    return load(name, overrides, out=out)
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
+    """``ebdt demo``: the packaged demo graph, then its report and the files it wrote."""
     graph = load_graph("demo", args.set, out=args.out)
     result = cli.execute(graph, args)
     report = args.report or str(Path(args.out) / "report")

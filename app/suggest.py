@@ -17,11 +17,12 @@ import dataclasses
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ebdt.runner import cli
-from ebdt.runner.graph import Graph, load_graph
-from ebdt.runner.scheduler import run
+
+if TYPE_CHECKING:  # the graph and the scheduler are imported on use: `ebdt --help` is quick
+    from ebdt.runner.graph import Graph
 
 GRAPH = "ebdt"
 """The packaged graph whose pose features are sampled."""
@@ -96,12 +97,14 @@ def _front(graph: Graph) -> Graph:
     """``graph`` restricted to the suggest node and what it depends on, writing nothing."""
     names = {NODE, *graph.upstream(NODE)}
     nodes = {n: v for n, v in graph.nodes.items() if n in names}
-    return dataclasses.replace(graph, nodes=nodes, dag=graph.dag.subgraph(names).copy(), outputs={})
+    return dataclasses.replace(graph, nodes=nodes, outputs={})
 
 
 def _cmd_suggest(args: argparse.Namespace) -> int:
     """``ebdt suggest-examples``: the explanation on stderr, the frames on the last line."""
     from ebdt.nodes.examples import suggest_frames
+    from ebdt.runner.graph import load_graph
+    from ebdt.runner.scheduler import run
 
     count = _check(args)
     graph = _front(load_graph(GRAPH, [*_overrides(args), *args.set], missing_ok=True))

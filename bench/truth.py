@@ -192,7 +192,7 @@ def _only(graph: Graph, keep: list[str]) -> Graph:
     """``graph`` restricted to ``keep`` and what they depend on (no pictures or files)."""
     names = set(keep).union(*(graph.upstream(n) for n in keep))
     nodes = {n: v for n, v in graph.nodes.items() if n in names}
-    return dataclasses.replace(graph, nodes=nodes, dag=graph.dag.subgraph(names).copy(), outputs={})
+    return dataclasses.replace(graph, nodes=nodes, outputs={})
 
 
 def _evaluators(graph: Graph) -> dict[str, tuple[str, list[str]]]:

@@ -7,12 +7,13 @@ cache entry can only ever build one of these.
 
 from __future__ import annotations
 
-from typing import Any
-
-import networkx as nx
+from typing import TYPE_CHECKING, Any
 
 from ebdt.nodes.types import Correspondence, Mesh, Segmentation, Surface
 from ebdt.runner import codec
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 
 def _graph_to_plain(graph: nx.Graph) -> dict[str, Any]:
@@ -24,6 +25,8 @@ def _graph_to_plain(graph: nx.Graph) -> dict[str, Any]:
 
 
 def _graph_from_plain(plain: dict[str, Any]) -> nx.Graph:
+    import networkx as nx
+
     graph = nx.Graph()
     graph.add_nodes_from(plain["nodes"])
     graph.add_edges_from((u, v, data) for u, v, data in plain["edges"])
@@ -34,4 +37,7 @@ codec.register(Mesh, name="ebdt.Mesh")
 codec.register(Surface, name="ebdt.Surface")
 codec.register(Correspondence, name="ebdt.Correspondence")
 codec.register(Segmentation, name="ebdt.Segmentation")
-codec.register(nx.Graph, _graph_to_plain, _graph_from_plain, name="networkx.Graph")
+# by path: a run that reads no segmentation does not import networkx
+codec.register(
+    "networkx.classes.graph.Graph", _graph_to_plain, _graph_from_plain, name="networkx.Graph"
+)

@@ -8,12 +8,14 @@ docs, and a type checker sees the array (or dict) itself.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Annotated, Any, TypeAlias
+from typing import TYPE_CHECKING, Annotated, Any, TypeAlias
 
-import networkx as nx
 import numpy as np
 
 from ebdt.runner.types import PortName
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 Vertices: TypeAlias = Annotated[np.ndarray, PortName("Vertices", "vertex positions, [V,3] float64")]
 Gradients: TypeAlias = Annotated[

@@ -36,8 +36,6 @@ class UsageError(Exception):
 
 def main(argv: Sequence[str] | None = None) -> None:
     """Entry point of the ``ebdt`` console script."""
-    from ebdt.runner.summary import format_summary
-
     parser = _parser()
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
@@ -53,6 +51,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         status = 2
     except RunError as error:
         if error.summary and not getattr(args, "quiet", False):
+            from ebdt.runner.summary import format_summary
+
             print(
                 format_summary(error.summary, explain=getattr(args, "explain", False)),
                 file=sys.stderr,

@@ -41,13 +41,14 @@ class CodecError(TypeError):
 @dataclasses.dataclass(frozen=True)
 class _Codec:
     name: str
-    type: type
+    type: type | str  # the class, or its import path ("package.module.QualName")
     to_plain: Callable[[Any], Any]
     from_plain: Callable[[Any], Any]
 
 
 _BY_NAME: dict[str, _Codec] = {}
 _BY_TYPE: dict[type, _Codec] = {}
+_BY_PATH: dict[str, _Codec] = {}  # classes named by import path, their library not imported
 
 PLAIN_TYPES: tuple[type, ...] = (
     type(None),
@@ -66,7 +67,7 @@ PLAIN_TYPES: tuple[type, ...] = (
 
 
 def register(
-    cls: type,
+    cls: type | str,
     to_plain: Callable[[Any], Any] | None = None,
     from_plain: Callable[[Any], Any] | None = None,
     *,
@@ -74,7 +75,16 @@ def register(
 ) -> None:
     """Let values of ``cls`` be stored: ``to_plain(value)`` gives plain values (dicts,
     lists, arrays, numbers, strings, or other registered types) and ``from_plain`` builds
-    the value back. For a dataclass both default to its fields (``cls(**fields)``)."""
+    the value back. For a dataclass both default to its fields (``cls(**fields)``).
+
+    ``cls`` may be the class's import path, ``"package.module.QualName"`` (its
+    ``__module__`` and ``__qualname__``): registering then does not import its library,
+    and values are matched by the path of their class (and of its bases)."""
+    if isinstance(cls, str):
+        if to_plain is None or from_plain is None:
+            raise CodecError(f"{cls}: give to_plain and from_plain for a class named by path")
+        _BY_PATH[cls] = _BY_NAME[name or cls] = _Codec(name or cls, cls, to_plain, from_plain)
+        return
     if to_plain is None or from_plain is None:
         if not dataclasses.is_dataclass(cls):
             raise CodecError(f"{cls.__qualname__}: give to_plain and from_plain (not a dataclass)")
@@ -96,7 +106,7 @@ def check_encodable(annotation: Any) -> str | None:
         return next((r for r in map(check_encodable, inner) if r is not None), None)
     if runtime is None or isinstance(runtime, type) and issubclass(runtime, PLAIN_TYPES):
         return None
-    if isinstance(runtime, type) and any(issubclass(runtime, t) for t in _BY_TYPE):
+    if isinstance(runtime, type) and _codec_of(runtime) is not None:
         return None
     name = getattr(runtime, "__qualname__", repr(runtime))
     return f"values of type {name} have no data-only codec (ebdt.runner.codec.register)"
@@ -191,6 +201,9 @@ def _codec_of(cls: type) -> _Codec | None:
     for klass in cls.__mro__:
         if klass in _BY_TYPE:
             return _BY_TYPE[klass]
+        by_path = _BY_PATH.get(f"{klass.__module__}.{klass.__qualname__}") if _BY_PATH else None
+        if by_path is not None:
+            return by_path
     return None
 
 

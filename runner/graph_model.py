@@ -5,13 +5,14 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
-
-import networkx as nx
+from typing import TYPE_CHECKING, Any
 
 from ebdt.runner import node as node_api
 from ebdt.runner.errors import GraphError as GraphError  # re-exported
 from ebdt.runner.errors import Where as Where
+
+if TYPE_CHECKING:  # networkx is imported when ``Graph.dag`` is read: a quick start
+    import networkx as nx
 
 TOP_KEYS = ("include", "description", "frames", "nodes", "outputs")
 NODE_KEYS = ("node", "params", "inputs", "cache")
@@ -48,6 +49,18 @@ class GraphNode:
         return self.spec.name
 
 
+def networkx_dag(nodes: dict[str, GraphNode]) -> nx.DiGraph:
+    """The ``DiGraph`` of ``nodes``' wiring: ``wire.node -> name``, attribute ``port``."""
+    import networkx as nx
+
+    dag = nx.DiGraph()
+    dag.add_nodes_from(nodes)
+    for name, graph_node in nodes.items():
+        for port, wire in graph_node.inputs.items():
+            dag.add_edge(wire.node, name, port=port)
+    return dag
+
+
 @dataclass
 class Graph:
     """A validated graph: nodes in topological order, ready to run."""
@@ -56,7 +69,6 @@ class Graph:
     nodes: dict[str, GraphNode]
     frames: list[int] | None
     outputs: dict[str, Wire]
-    dag: nx.DiGraph
     out: Path
     files: list[Path] = field(default_factory=list)  # the YAML files read (includes first)
     description: str = ""
@@ -66,7 +78,20 @@ class Graph:
     """Required parameters left unset (only with ``load_graph(..., missing_ok=True)``):
     such a graph can be shown but not run."""
 
+    @property
+    def dag(self) -> nx.DiGraph:
+        """The wiring as a networkx ``DiGraph`` (``networkx_dag``), built when read: the
+        runner itself reads ``nodes`` and their ``inputs``, and networkx is imported only
+        by what draws or analyses the graph."""
+        return networkx_dag(self.nodes)
+
     def upstream(self, name: str) -> list[str]:
         """The graph nodes ``name`` depends on, transitively, in topological order."""
-        ancestors = nx.ancestors(self.dag, name)
+        ancestors: set[str] = set()
+        stack = [name]
+        while stack:
+            for wire in self.nodes[stack.pop()].inputs.values():
+                if wire.node not in ancestors:
+                    ancestors.add(wire.node)
+                    stack.append(wire.node)
         return [n for n in self.nodes if n in ancestors]

@@ -4,12 +4,12 @@ aliases, in-memory values, outputs, frames and cycles; every problem by file and
 from __future__ import annotations
 
 import contextlib
+import graphlib
+import heapq
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-import networkx as nx
 
 from ebdt.runner import node as node_api
 from ebdt.runner import plugins
@@ -90,7 +90,7 @@ def validate(
         problems.add(("nodes",), "nodes: must be a mapping of node names")
         raw_nodes = {}
     parts = _read_nodes(raw_nodes, values, problems, out)
-    dag = _wire(parts, problems)
+    upstream = _wire(parts, problems)
     outputs = _read_outputs(data.get("outputs"), parts, problems)
     frames = None
     if data.get("frames") is not None:
@@ -98,17 +98,14 @@ def validate(
             frames = parse_frames(data["frames"])
         except ValueError as error:
             problems.add(("frames",), str(error))
-    if not problems.items:
-        _check_cycles(dag, problems)
-    if problems.items:
+    order = [] if problems.items else _order(list(parts.nodes), upstream, problems)
+    if problems.items:  # (cycles are looked for once everything else is valid)
         raise GraphError.collect(problems.items)
-    order = list(nx.lexicographical_topological_sort(dag, key=list(parts.nodes).index))
     return Graph(
         path=file,
         nodes={n: parts.nodes[n] for n in order},
         frames=frames,
         outputs=outputs,
-        dag=dag,
         out=out,
         description=str(data.get("description") or ""),
         missing=problems.missing,
@@ -178,10 +175,13 @@ def _read_node(
     parts.nodes[name] = GraphNode(name, spec, params, {}, problems.where(*here), cache)
 
 
-def _wire(parts: _Parts, problems: _Problems) -> nx.DiGraph:
+Upstream = dict[str, dict[str, str]]
+"""The wiring: graph node -> {a node one of its inputs is wired to: that input's port}."""
+
+
+def _wire(parts: _Parts, problems: _Problems) -> Upstream:
     """Step 2: every port known, wired, pointing at an existing output of the right type."""
-    dag = nx.DiGraph()
-    dag.add_nodes_from(parts.nodes)
+    upstream: Upstream = {name: {} for name in parts.nodes}
     for name, graph_node in parts.nodes.items():
         spec = graph_node.spec
         for port, source in parts.inputs[name].items():
@@ -206,7 +206,7 @@ def _wire(parts: _Parts, problems: _Problems) -> nx.DiGraph:
                 )
                 continue
             graph_node.inputs[port] = wire
-            dag.add_edge(wire.node, name, port=port)
+            upstream[name][wire.node] = port
         optional = _optional_ports(spec)
         for port in spec.inputs:
             if port not in parts.inputs[name] and port not in optional:
@@ -215,7 +215,7 @@ def _wire(parts: _Parts, problems: _Problems) -> nx.DiGraph:
                     f"{name}: input {port!r} ({spec.inputs[port].type_name}) of {spec.name} "
                     "is not wired",
                 )
-    return dag
+    return upstream
 
 
 def _read_outputs(raw: Any, parts: _Parts, problems: _Problems) -> dict[str, Wire]:
@@ -234,17 +234,27 @@ def _read_outputs(raw: Any, parts: _Parts, problems: _Problems) -> dict[str, Wir
     return outputs
 
 
-def _check_cycles(dag: nx.DiGraph, problems: _Problems) -> None:
-    """Step 4: a cycle is reported at the input that closes it."""
-    if nx.is_directed_acyclic_graph(dag):
-        return
-    cycle = nx.find_cycle(dag)
-    names = [edge[0] for edge in cycle] + [cycle[0][0]]
-    first = cycle[-1]
-    problems.add(
-        ("nodes", first[1], "inputs", dag.edges[first]["port"]),
-        f"cycle: {' -> '.join(names)}",
-    )
+def _order(names: list[str], upstream: Upstream, problems: _Problems) -> list[str]:
+    """Step 4: the nodes in topological order, ties in the order of ``names`` (the
+    document's); a cycle is reported at the input that closes it (and ``[]`` returned)."""
+    sorter = graphlib.TopologicalSorter(upstream)
+    try:
+        sorter.prepare()
+    except graphlib.CycleError as error:
+        cycle = error.args[1]  # [a, b, ..., a]: each node feeds the next
+        port = upstream[cycle[-1]][cycle[-2]]
+        problems.add(("nodes", cycle[-1], "inputs", port), f"cycle: {' -> '.join(cycle)}")
+        return []
+    index = {name: i for i, name in enumerate(names)}
+    ready: list[int] = []
+    order = []
+    while sorter.is_active():
+        for name in sorter.get_ready():
+            heapq.heappush(ready, index[name])
+        name = names[heapq.heappop(ready)]
+        order.append(name)
+        sorter.done(name)
+    return order
 
 
 VALUE_NODE = "value"

@@ -17,10 +17,9 @@ examples.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Annotated, Literal, TypeGuard
+from typing import TYPE_CHECKING, Annotated, Literal, TypeGuard
 
 import numpy as np
-import scipy.sparse as sp
 
 from ebdt.nodes.geometry import (
     bbox_diagonal,
@@ -35,6 +34,9 @@ from ebdt.nodes.geometry import (
 from ebdt.nodes.parameterize import quaternions
 from ebdt.nodes.types import Mesh, Segmentation, Vertices
 from ebdt.runner.types import Frames
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 Side = Literal["right", "left"]
 SIDES = ("right", "left")
@@ -234,6 +236,7 @@ def patch_coefficients(
     -------
     (F, P) sparse csr float64, rows summing to 1.
     """
+    import scipy.sparse as sp
     from scipy.sparse.csgraph import dijkstra  # imported on use: keeps the CLI start fast
 
     labels = np.asarray(labels, dtype=np.int64)

@@ -14,7 +14,6 @@ result's centroid at the transferred frame's), and any blend swaps for any other
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 from ebdt.nodes.blend.corrections import (
     KeyCorrections,
@@ -43,6 +42,8 @@ def prepare_displacement(
     vectors). With ``smooth`` > 0 a vertex takes the mean of its faces' smooth per-face
     coefficients (``corrections.patch_coefficients``) instead of their patches'.
     """
+    import scipy.sparse as sp
+
     check_inputs(target, segmentation, "right", smooth)
     keys, T, E = key_models(target, transferred, examples)
     labels = segmentation.labels

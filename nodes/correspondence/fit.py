@@ -21,10 +21,9 @@ published weights (tuned on meshes whose diagonal is about 1) mean the same on a
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from ebdt.nodes.correspondence.marker_files import require_markers
 from ebdt.nodes.correspondence.surface import CANDIDATES, TargetSurface, vertex_normals
@@ -36,6 +35,9 @@ from ebdt.nodes.geometry import (
 )
 from ebdt.nodes.transfer.system import factorize, gradient_operator
 from ebdt.nodes.types import Mesh
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 W_SMOOTH = 1.0
 """Default w_S (Sumner & Popović 2004 §5)."""
@@ -305,6 +307,8 @@ class _FitSystem:
 
     def solve(self, weight: np.ndarray | None, closest: np.ndarray | None) -> np.ndarray:
         """All unknowns (n, 3) for E_C weights (V,) and closest points (V, 3), or none."""
+        import scipy.sparse as sp
+
         K, rhs = self.K_ff, self.rhs
         if weight is not None and closest is not None:
             surface = self.free[: len(weight)]  # free unknowns that are surface vertices

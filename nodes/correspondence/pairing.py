@@ -7,10 +7,9 @@ paired. ``fit_report`` is what the fitting nodes report about a fit and its pair
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ebdt.nodes.correspondence.surface import TargetSurface, vertex_normals
 from ebdt.nodes.geometry import (
@@ -19,6 +18,9 @@ from ebdt.nodes.geometry import (
     face_normals,
 )
 from ebdt.nodes.types import Mesh
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 THRESHOLD = 1.5
 """Default triangle-pairing radius, in mean edge lengths of the target. On cat → lion
@@ -65,6 +67,8 @@ def triangle_correspondence(fitted: Mesh, target: Mesh, threshold: float = THRES
     (K, 2) int64
         Rows (source face, target face), sorted.
     """
+    from scipy.spatial import cKDTree
+
     if threshold < 0:
         raise ValueError(f"threshold must be ≥ 0 (mean target edge lengths), got {threshold}")
     source_c = fitted.vertices[fitted.faces].mean(axis=1)

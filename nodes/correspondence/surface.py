@@ -7,7 +7,6 @@ normal makes an angle below 90° with the point's normal.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ebdt.nodes.geometry import (
     face_areas,
@@ -77,6 +76,8 @@ class TargetSurface:
     """
 
     def __init__(self, target: Mesh, candidates: int = CANDIDATES) -> None:
+        from scipy.spatial import cKDTree
+
         self.corners = target.vertices[target.faces]  # (F, 3 corners, 3)
         self.normals = face_normals(target.vertices, target.faces)
         self.tree = cKDTree(self.corners.mean(axis=1))

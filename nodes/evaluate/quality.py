@@ -8,9 +8,9 @@ reference bounding-box diagonal, angles in degrees.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from ebdt.nodes.evaluate.truth import UNITS, errors_over_frames
 from ebdt.nodes.geometry import (
@@ -25,6 +25,9 @@ from ebdt.nodes.geometry import frames as triangle_frames
 from ebdt.nodes.types import Mesh, Metrics, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frames
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,8 @@ class QualityReference:
     @classmethod
     def of(cls, mesh: Mesh) -> QualityReference:
         """Precompute the reference quantities of ``mesh`` (no degenerate face)."""
+        import scipy.sparse as sp
+
         V, F = mesh.vertices, mesh.faces
         edges = np.unique(np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
         incidence = sp.csr_matrix(

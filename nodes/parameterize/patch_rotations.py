@@ -10,14 +10,17 @@ neighbouring patches', zero-padded (seed §5.1, n_pn = 4).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from ebdt.nodes.geometry import require_vertices
 from ebdt.nodes.types import Features, Mesh, Segmentation, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frame
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 NEIGHBOURS = 4
 """n_pn of the seed: neighbouring patches in a feature (seed §5.1)."""
@@ -69,6 +72,8 @@ def patch_membership(labels: np.ndarray, F: np.ndarray, vertex_count: int) -> sp
     A vertex belongs to every patch that has a face around it (boundary vertices belong
     to several), each counted once.
     """
+    import scipy.sparse as sp
+
     P = int(labels.max()) + 1
     rows = np.repeat(labels, 3)
     member = sp.csr_matrix((np.ones(rows.size), (rows, F.ravel())), shape=(P, vertex_count)).astype(

@@ -11,7 +11,6 @@ from functools import partial
 from typing import Annotated, Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from ebdt.nodes.synthetic.character import LimbCoordinates, limb_coordinates, own_deformation
 from ebdt.nodes.synthetic.motion import (
@@ -91,6 +90,8 @@ def _template(
     proportions: tuple[Proportions, Proportions] = (SOURCE_PROPORTIONS, TARGET_PROPORTIONS),
 ) -> dict[str, Any]:
     """Both characters' cages (source, target ``proportions``) refined to the shared mesh."""
+    import scipy.sparse as sp
+
     cages = {"source": cage(proportions[0]), "target": cage(proportions[1])}
     quads = cages["source"].quads
     if not np.array_equal(quads, cages["target"].quads):  # pragma: no cover - a bug

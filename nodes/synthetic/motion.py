@@ -7,8 +7,9 @@ a rigid core.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ebdt.nodes.synthetic.shape import (
     _BEND_MAX_DEG,
@@ -24,6 +25,9 @@ from ebdt.nodes.synthetic.shape import (
     TWIST_MAX_DEG,
     Cage,
 )
+
+if TYPE_CHECKING:
+    from scipy.spatial.transform import Rotation
 
 
 def smoothstep(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
@@ -156,6 +160,8 @@ def _local_rotations(angles: dict[str, np.ndarray], i: int) -> dict[str, Rotatio
     swing carries it forward (+y), its raise towards its ``side``, its bend folds the
     lower segment towards ``bend``.
     """
+    from scipy.spatial.transform import Rotation
+
     a = {k: np.radians(v[i]) for k, v in angles.items()}
 
     def about(axis: np.ndarray, name: str) -> Rotation:

@@ -6,8 +6,12 @@ both characters' cages go through the same S.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import scipy.sparse as sp
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 
 def _edges(polygons: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -32,6 +36,8 @@ def catmull_clark(quads: np.ndarray, n_vertices: int) -> tuple[sp.csr_matrix, np
         points, then face points), rows sum to 1
     quads : (4Q, 4) int64, the refined quads, same orientation
     """
+    import scipy.sparse as sp
+
     Q = len(quads)
     edges, side = _edges(quads)
     E = len(edges)
@@ -77,6 +83,8 @@ def midpoint(faces: np.ndarray, n_vertices: int) -> tuple[sp.csr_matrix, np.ndar
     M : (V + E, V) sparse; new vertices = M @ old vertices (old ones, then edge midpoints)
     faces : (4F, 3) int64
     """
+    import scipy.sparse as sp
+
     edges, side = _edges(faces)
     E = len(edges)
     mid = sp.csr_matrix(
@@ -132,6 +140,8 @@ def quad_centers(quads: np.ndarray, n_vertices: int) -> tuple[sp.csr_matrix, np.
     faces : (4Q, 3) int64 triangles, same orientation as the quads (twice the triangles
         of ``triangulate``, with no diagonal to choose)
     """
+    import scipy.sparse as sp
+
     Q = len(quads)
     centers = sp.csr_matrix(
         (np.full(4 * Q, 0.25), (np.repeat(np.arange(Q), 4), quads.ravel())), shape=(Q, n_vertices)

@@ -11,7 +11,6 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 import numpy as np
-import scipy.sparse as sp
 
 from ebdt.nodes.correspondence.pairs import check_pairs
 from ebdt.nodes.geometry import (
@@ -110,6 +109,8 @@ class DeformationTransfer:
         weighting: str = "area",
         solver: str = "auto",
     ) -> None:
+        import scipy.sparse as sp
+
         self.source_ref, self.target = source_ref, target
         self.anchor, self._anchor_vertex = _parse_anchor(anchor, len(target.vertices))
         pairs = check_pairs(pairs, len(source_ref.faces), len(target.faces))

@@ -13,10 +13,9 @@ import importlib.util
 import threading
 from collections import OrderedDict
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 import xxhash
 
 from ebdt.nodes.geometry import (
@@ -28,6 +27,9 @@ from ebdt.nodes.geometry import (
     relative_areas,
 )
 from ebdt.nodes.types import Mesh, MeshError
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 Solve = Callable[[np.ndarray], np.ndarray]
 
@@ -61,6 +63,9 @@ def factorize(A: sp.spmatrix, solver: str = "auto") -> Solve:
     callable (N,) or (N, k) float64 -> same shape
         One back-substitution per call.
     """
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}; choose one of {SOLVERS}")
     if solver == "auto":
@@ -125,6 +130,8 @@ def gradient_operator(
     -------
     (3F, V + F) scipy.sparse.csr_matrix, units 1 / vertex unit.
     """
+    import scipy.sparse as sp
+
     inverse = inverse_frames(V_ref, F, where, face_ids)  # (F, 3, 3) V_f(ref)^-1
     count, vertex_count = len(F), len(V_ref)
     # T[r, c] = sum_k (x_{k+1} - x_1)[r] inv[k, c]: coefficient of x_{k+1} is inv[k, c],
@@ -169,6 +176,8 @@ class GradientSystem:
     def __init__(
         self, mesh: Mesh, weights: np.ndarray | None = None, *, solver: str = "auto"
     ) -> None:
+        import scipy.sparse as sp
+
         V_ref, F = mesh.vertices, mesh.faces
         weights = np.ones(len(F)) if weights is None else np.asarray(weights, dtype=np.float64)
         if weights.shape != (len(F),) or (weights < 0).any() or not np.isfinite(weights).all():
@@ -266,6 +275,8 @@ class GradientSystem:
         ``solve_reduced(right_hand_side(M) @ y)`` equals ``solve(T)`` when
         ``stack_columns(T) = M @ y``, M (3C, k): a caller folds its own linear steps in.
         """
+        import scipy.sparse as sp
+
         return (self._operator @ sp.csr_matrix(M)).tocsr()
 
     def solve_reduced(self, rhs: np.ndarray, placement: np.ndarray | None = None) -> np.ndarray:

@@ -162,3 +162,25 @@ def test_array_bytes_are_numpys_npy_and_load_as_aligned_writable_views(tmp_path)
         assert got.dtype == want.dtype and got.shape == want.shape
     np.testing.assert_array_equal(loaded["b"], values[1])
     assert cache.load(key)["a"][0, 0] == 0.0
+
+
+class Pathed:
+    """A class registered by its import path (as ``nodes/codecs.py`` does networkx.Graph)."""
+
+    def __init__(self, items: list[int]) -> None:
+        self.items = items
+
+
+class PathedChild(Pathed):
+    pass
+
+
+def test_a_class_registered_by_path_round_trips_and_its_subclasses_too():
+    path = f"{Pathed.__module__}.{Pathed.__qualname__}"
+    codec.register(path, lambda v: {"items": v.items}, lambda p: Pathed(p["items"]), name="t.P")
+    for value in (Pathed([1, 2]), PathedChild([3])):
+        back = codec.loads(codec.dumps(value))
+        assert type(back) is Pathed and back.items == value.items
+    assert codec.check_encodable(PathedChild) is None
+    with pytest.raises(codec.CodecError, match="give to_plain and from_plain"):
+        codec.register("some.module.Class")
