@@ -86,6 +86,21 @@ def test_npz_written_by_others_compressed_and_without_frame_numbers(tmp_path):
     assert np.array_equal(back[2], stack[2])
 
 
+def test_npz_with_a_damaged_array_header_is_a_mesh_error(tmp_path):
+    """numpy parses a .npy header as a Python literal: an unbalanced one raises
+    tokenize's TokenError, which must come out as an error naming the file."""
+    frames, _ = _animation(2)
+    path = tmp_path / "frames.npz"
+    np.savez(path, vertices=np.stack(list(frames.values())))
+    data = bytearray(path.read_bytes())
+    start = data.index(b"{'descr'")
+    end = data.index(b"}", start)
+    data[end] = ord("(")  # {'descr': ... ( : the literal never closes
+    path.write_bytes(bytes(data))
+    with pytest.raises(MeshError, match="frames.npz"):
+        io.read_frames(path)
+
+
 def test_pc2_matches_the_standard_layout_and_round_trips_float32(tmp_path):
     frames, F = _animation()
     [path] = io.write_frames(frames, F, tmp_path, "pc2")

@@ -6,6 +6,7 @@ Both are read lazily, one frame per access (an uncompressed NPZ member is read i
 from __future__ import annotations
 
 import struct
+import tokenize
 import zipfile
 import zlib
 from collections.abc import Mapping, Sequence
@@ -164,6 +165,8 @@ _UNREADABLE = (
     zipfile.BadZipFile,
     zlib.error,
     struct.error,
+    SyntaxError,  # a damaged .npy header: numpy parses it as a Python literal
+    tokenize.TokenError,
 )
 """What reading a damaged NPZ file raises (numpy, zipfile, zlib)."""
 
