@@ -93,8 +93,9 @@ def test_memory_values_are_never_written(write_graph, tmp_path, monkeypatch, bac
     assert "toy.add" not in {e.node for e in Cache(cache).entries() if e.kind == "value"}
     if backend != "loky":  # (loky's workers write in their own processes)
         assert [n for n in written if n == "toy.add"] == ["toy.add"] * 4  # manifests only
-    # the same results as a persisted run, the same keys
-    persisted = run(write_graph("p.yaml", CHAIN.replace("cache: recompute", "cache: persist")), cache=None)
+    # the same results as a persisted run
+    persist = CHAIN.replace("cache: recompute", "cache: persist")
+    persisted = run(write_graph("p.yaml", persist), cache=None)
     assert persisted.value("total") == first.value("total")
 
 

@@ -187,9 +187,7 @@ def test_sweep_points_on_a_dask_cluster(sweep_env, tmp_path, monkeypatch):
     assert [float(r["score.sum"]) for r in table] == [11.0, 21.0, 31.0]
 
 
-def test_a_value_no_point_keeps_is_computed_once_and_dropped_after_the_sweep(
-    sweep_env, tmp_path
-):
+def test_a_value_no_point_keeps_is_computed_once_and_dropped_after_the_sweep(sweep_env, tmp_path):
     """A `cache: recompute` node every point reads (as transfer's frames for a sweep of
     blend settings) is computed by the first point, read by the others while they run in
     parallel, and dropped once the whole sweep is done: not deleted by a finished point
