@@ -1,23 +1,30 @@
-"""Where per-frame work runs: the backends' names and rough start-up costs (no imports,
-so the command line can offer them before it loads anything).
+"""Where per-frame work runs: the backends' names and rough start-up costs (no imports
+but ``sys``, so the command line can offer them before it loads anything).
 
-The default is ``threading``: with ``jobs`` > 1, the frames of a per-frame node run on
-``jobs`` threads of the main process. They share the node's setup state (a factorization:
-built once, never pickled; the C solvers' states do not pickle at all) and start at no
-cost, and they run in parallel where the work releases the GIL, which per frame is most
-of it (numpy's loops, the sparse solves, the cache's reads and writes). On 2 cores at 56k
-faces that makes the per-frame chain about 1.4x faster with 2 jobs, where worker processes
-(``loky``) gave 1.0-1.1x: each worker builds its own setup state, and a node's frames
-are too short to repay that and the workers' start-up. ``loky`` remains the choice for
-per-frame work that holds the GIL (pure-Python nodes); ``dask`` runs on a cluster.
+The default on Linux is ``fork`` (``runner/forks.py``): with ``jobs`` > 1, the main
+process computes a node's first frame, which builds its setup state (a factorization:
+never pickled; the C solvers' states do not pickle at all), then forks ``jobs - 1``
+processes that inherit it and share the frames left. Each has a GIL of its own, so the
+sparse solves and the Python between numpy's loops run in parallel too: on 2 cores at
+56k faces the per-frame functions run 1.9x faster with 2 processes, where ``threading``
+(``jobs`` threads of the main process, sharing the state and one GIL) gives 1.5x and
+worker processes started afresh (``loky``) 1.0-1.1x (each imports everything and
+builds its own setup state, which a node's frames are too short to repay). ``threading``
+is the default elsewhere, and what a run without a cache folder uses; ``loky`` suits
+long per-frame work; ``dask`` runs on a cluster.
 """
 
-BACKENDS = ("threading", "loky", "sequential", "dask")
-"""threading: threads of the main process (default); loky: worker processes;
-sequential: in-process, one frame after the other; dask: a cluster."""
+import sys
 
-DEFAULT_BACKEND = "threading"
-"""The backend of ``run`` and of ``ebdt run`` when none is given."""
+BACKENDS = ("fork", "threading", "loky", "sequential", "dask")
+"""fork: processes forked from the main one once a node's setup is built (default on
+Linux); threading: threads of the main process (default elsewhere); loky: worker
+processes started afresh; sequential: in-process, one frame after the other; dask: a
+cluster."""
+
+DEFAULT_BACKEND = "fork" if sys.platform.startswith("linux") else "threading"
+"""The backend of ``run`` and of ``ebdt run`` when none is given. (macOS can fork, but its
+system libraries are not safe to use in a forked child: threads there.)"""
 
 STARTUP_SECONDS = {"loky": 1.0, "dask": 2.0}
 """Rough start-up cost of the process backends: with ``adaptive`` runs, frames go to

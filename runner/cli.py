@@ -199,8 +199,9 @@ def run_options(
         "--backend",
         choices=BACKENDS,
         default=DEFAULT_BACKEND,
-        help="where per-frame nodes run (default threading: --jobs threads sharing each "
-        "node's setup; loky: worker processes, for nodes that hold the GIL)",
+        help=f"where per-frame nodes run (default {DEFAULT_BACKEND}; fork: --jobs processes "
+        "forked once a node's setup is built, sharing it; threading: --jobs threads; loky: "
+        "worker processes started afresh)",
     )
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler (--backend dask)")
     p.add_argument(

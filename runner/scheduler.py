@@ -40,6 +40,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any, get_origin
 
+from ebdt.runner import forks
 from ebdt.runner import outputs as sink_files
 from ebdt.runner.backends import BACKENDS, DEFAULT_BACKEND, STARTUP_SECONDS
 from ebdt.runner.batches import (
@@ -127,8 +128,9 @@ def run(
     cache : the cache folder, or None to keep results in memory (``--no-cache``)
     out : the output folder (``${OUT}``), when ``graph`` is a path
     frames : frame selection replacing the graph's ``frames:``
-    backend : "threading" (default: threads of this process), "loky" (worker processes),
-        "sequential" or "dask" (``ebdt.runner.backends``)
+    backend : "fork" (the default on Linux: processes forked once a node's setup is
+        built), "threading" (threads of this process; the default elsewhere), "loky"
+        (worker processes), "sequential" or "dask" (``ebdt.runner.backends``)
     jobs : worker count (default: the number of CPUs)
     scheduler : a dask scheduler address (``backend="dask"``; default: a LocalCluster)
     progress : show progress bars (default: when stderr is a terminal)
@@ -790,10 +792,15 @@ class _Runner:
             if in_process:
                 collect(batches_of(todo, len(todo)), "main")
                 return
-            if self.backend == "threading":
-                # threads of this process: no start-up, the setup state shared; small
-                # batches, so that the threads finish together
-                size = max(1, min(THREAD_BATCH, math.ceil(len(todo) / (self.jobs * 8))))
+            # small batches, so that the threads or processes finish together
+            size = max(1, min(THREAD_BATCH, math.ceil(len(todo) / (self.jobs * 8))))
+            if self.backend == "fork" and forks.AVAILABLE and folder is not None:
+                # forked once the first frame has built the setup state here; values go
+                # through the cache folder (without one, or held in memory: threads)
+                collect(batches_of(todo[:1], 1) + batches_of(todo[1:], size), "fork")
+                return
+            if self.backend in ("threading", "fork"):
+                # threads of this process: no start-up, the setup state shared
                 collect(batches_of(todo, size), "threads")
                 return
             if not self.adaptive or self.backend not in STARTUP_SECONDS:
@@ -886,14 +893,18 @@ class _Runner:
 
     def _execute(self, batches: list[Batch], mode: str) -> Iterator[list[Outcome]]:
         """Outcomes of ``batches`` by ``mode``: "main" (in this process), "threads" (``jobs``
-        threads of this process), "shared" (this process and loky workers), "pool" (loky
-        workers only), "joblib" (dask through joblib)."""
+        threads of this process), "fork" (this process and ``jobs - 1`` forked ones),
+        "shared" (this process and loky workers), "pool" (loky workers only), "joblib"
+        (dask through joblib)."""
         if mode == "main":
             for batch in batches:
                 yield run_batch(batch)
             return
         if mode == "threads":
             yield from run_threads(batches, self.jobs)
+            return
+        if mode == "fork":
+            yield from forks.run_forked(batches, self.jobs, run_batch)
             return
         if mode in ("shared", "pool"):
             if self._pool is None:

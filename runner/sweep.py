@@ -259,13 +259,14 @@ def _points_backend(
     """(joblib backend name, n_jobs) to run points on; a Dask cluster while inside.
 
     Points are whole graph runs, mostly Python (scheduling, keys, the nodes' own code):
-    with the ``threading`` backend they run on worker processes (loky) all the same, as
-    threads would hold one GIL, and two points would compute a node they share twice."""
+    with the ``threading`` and ``fork`` backends they run on worker processes (loky) all
+    the same: threads would hold one GIL, two points would compute a node they share
+    twice, and a whole point is long enough to repay a worker's start-up."""
     if backend == "dask":
         with dask_backend(scheduler, workers):
             yield None, -1
     else:
-        yield ("loky" if backend == "threading" else backend), workers
+        yield ("loky" if backend in ("threading", "fork") else backend), workers
 
 
 def columns(axes: Sequence[Axis], points: Sequence[Point]) -> list[str]:

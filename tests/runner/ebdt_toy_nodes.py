@@ -163,3 +163,17 @@ def lazy(
         return float(f)
 
     return Frames(loaders={f: (lambda f=f: load(f)) for f in range(count)})
+
+
+@node("toy.fragile")
+def fragile(
+    x: Frame[Number],
+    *,
+    die_at: Annotated[int, "frame at which a forked worker process dies"] = -1,
+    main: Annotated[int, "the main process's id (it does not die)"] = 0,
+    frame: int,
+) -> Number:
+    """x; a process other than ``main`` exits abruptly at frame ``die_at``."""
+    if frame == die_at and os.getpid() != main:
+        os._exit(3)
+    return x

@@ -1,0 +1,162 @@
+"""The ``fork`` backend: a node's frames on processes forked once its setup is built.
+
+Threads of one process share a node's setup state but also its GIL: the sparse solvers
+(CHOLMOD, SuperLU) and the Python between numpy's loops hold it, so on 2 cores the
+per-frame chain ran about 1.45x faster with 2 threads. Worker processes that start
+fresh (``loky``) have a GIL each but must import everything and build the state again.
+Forked processes have both: the main process builds the setup state (a factorization)
+and reads the broadcast inputs, then forks ``jobs - 1`` children that inherit them,
+copy-on-write, in a few milliseconds; nothing is pickled.
+
+Every process takes its share of the batches (batch k goes to process k mod jobs; the
+frames of a node cost about the same). A child stores each frame's values and manifest
+in the cache folder as it finishes it, exactly as a loky worker does, and reports the
+frame's outcome to the main process as one JSON line on a pipe; the main process reads
+them between its own batches, so progress and failures surface as they happen. A frame
+that fails stops its process's share and the run (the frames finished are kept); a
+child that dies is reported with the frames it left undone. The children end with
+``os._exit``: no exit handlers, nothing of the main process flushed twice.
+
+Only with a cache folder (values travel through it) and where ``os.fork`` exists; the
+scheduler runs threads otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import select
+import signal
+import warnings
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import IO
+
+from ebdt.runner.batches import Batch, Outcome
+from ebdt.runner.errors import RunError
+
+AVAILABLE = hasattr(os, "fork")
+"""Whether this platform can fork (not Windows)."""
+
+MIN_SECONDS = 0.05
+"""Forking pays when the frames left would take longer than this in one process."""
+
+
+@dataclass
+class _Child:
+    pid: int
+    pipe: IO[str]
+    frames: set[int] = field(default_factory=set)  # the frames it still owes
+
+
+def run_forked(
+    batches: list[Batch], processes: int, run: Callable[[Batch], list[Outcome]]
+) -> Iterator[list[Outcome]]:
+    """The outcomes of ``batches``, run by this process and ``processes - 1`` forked
+    children (``run``: a batch -> its outcomes, ``batches.run_batch``).
+
+    The first batch runs here first: it builds the setup state the children inherit, and
+    its time says whether forking pays (``MIN_SECONDS``). On a failure, or when the
+    caller stops early, the children are terminated and reaped before this returns.
+    """
+    if not batches:
+        return
+    first = run(batches[0])
+    yield first
+    rest = batches[1:]
+    per_frame = sum(o.seconds for o in first) / max(1, len(first))
+    left = sum(len(b.frames) for b in rest) * per_frame
+    if processes <= 1 or len(rest) < 2 or left < MIN_SECONDS or any(o.error for o in first):
+        for batch in rest:
+            yield run(batch)
+        return
+    shares = [rest[k::processes] for k in range(processes)]
+    children: list[_Child] = []
+    try:
+        for share in shares[1:]:
+            if share:
+                children.append(_fork(share, run))
+        for batch in shares[0]:
+            yield run(batch)
+            yield from _ready(children, wait=False)
+        while any(not c.pipe.closed for c in children):
+            yield from _ready(children, wait=True)
+        for child in children:
+            _reap(child)
+    finally:
+        for child in children:
+            _stop(child)
+
+
+def _fork(share: list[Batch], run: Callable[[Batch], list[Outcome]]) -> _Child:
+    """Fork a child that runs ``share`` and reports each batch's outcomes as a JSON line."""
+    read, write = os.pipe()
+    with warnings.catch_warnings():  # (Python 3.12 warns about forking with threads)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        pid = os.fork()
+    if pid == 0:  # the child
+        status = 1
+        try:
+            os.close(read)
+            signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C: stop, no traceback
+            with os.fdopen(write, "w") as out:
+                for batch in share:
+                    outcomes = run(batch)
+                    out.write(json.dumps([dataclasses.asdict(o) for o in outcomes]) + "\n")
+                    out.flush()
+                    if any(o.error is not None for o in outcomes):
+                        break
+            status = 0
+        finally:
+            os._exit(status)
+    os.close(write)
+    owed = {frame for batch in share for frame, _, _ in batch.frames}
+    return _Child(pid, os.fdopen(read, "r"), owed)
+
+
+def _ready(children: list[_Child], wait: bool) -> Iterator[list[Outcome]]:
+    """The outcomes the children have reported (``wait``: block until one reports)."""
+    open_pipes = [c for c in children if not c.pipe.closed]
+    if not open_pipes:
+        return
+    readable, _, _ = select.select([c.pipe for c in open_pipes], [], [], None if wait else 0)
+    for child in open_pipes:
+        if child.pipe not in readable:
+            continue
+        line = child.pipe.readline()
+        if not line:  # the child is done (or died): its pipe closed
+            child.pipe.close()
+            continue
+        outcomes = [Outcome(**item) for item in json.loads(line)]
+        child.frames.difference_update(o.frame for o in outcomes if o.error is None)
+        yield outcomes
+
+
+def _reap(child: _Child) -> None:
+    """Wait for a child that closed its pipe; a child that died owing frames is an error."""
+    _, status = os.waitpid(child.pid, 0)
+    child.pid = 0
+    if child.frames:
+        code = os.waitstatus_to_exitcode(status)
+        how = f"killed by signal {-code}" if code < 0 else f"exited with status {code}"
+        missing = ", ".join(map(str, sorted(child.frames)[:10]))
+        raise RunError(
+            f"a forked worker process {how} before computing frames {missing}"
+            + (" ..." if len(child.frames) > 10 else "")
+            + "; the frames finished are cached: run again to resume",
+            node="-",
+        )
+
+
+def _stop(child: _Child) -> None:
+    """Terminate and reap a child still running (after a failure or an interruption)."""
+    if child.pid:
+        try:
+            os.kill(child.pid, signal.SIGTERM)
+            os.waitpid(child.pid, 0)
+        except (ProcessLookupError, ChildProcessError):
+            pass
+        child.pid = 0
+    if not child.pipe.closed:
+        child.pipe.close()

@@ -1,0 +1,90 @@
+"""The ``fork`` backend: frames on processes forked once a node's setup is built."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from ebdt.runner import forks, run
+from ebdt.runner.errors import FrameError, RunError
+
+pytestmark = pytest.mark.skipif(not forks.AVAILABLE, reason="no os.fork on this platform")
+
+GRAPH = """
+nodes:
+  seq: {node: toy.sequence, params: {count: 12}}
+  offset: {node: toy.constant, params: {value: 0.5}}
+  scaled: {node: toy.setup_scale, params: {log: "LOG"}, inputs: {x: seq, offset: offset}}
+  who: {node: toy.slow, params: {seconds: 0.01, pid: true}, inputs: {x: seq}}
+"""
+
+
+@pytest.fixture(autouse=True)
+def always_fork(monkeypatch):
+    monkeypatch.setattr(forks, "MIN_SECONDS", 0.0)  # fork even for the toy nodes' frames
+
+
+def test_frames_are_shared_with_forked_processes_that_inherit_the_setup(write_graph, tmp_path):
+    log = tmp_path / "setup.log"
+    path = write_graph("g.yaml", GRAPH.replace("LOG", str(log)))
+    forked = run(path, cache=tmp_path / "c", backend="fork", jobs=2, progress=False)
+    alone = run(path, cache=None, backend="sequential", progress=False)
+    assert dict(forked.value("scaled")) == dict(alone.value("scaled"))  # the same bits
+    # the setup ran once per run, in each run's main process: the children inherited it
+    assert log.read_text().split() == [str(os.getpid())] * 2
+    pids = set(forked.value("who").values())
+    assert float(os.getpid()) in pids and len(pids) == 2  # frames from two processes
+    again = run(path, cache=tmp_path / "c", backend="fork", jobs=2, progress=False)
+    assert sum(s.computed for s in again.summary.values()) == 0
+
+
+def test_a_frame_failing_in_a_child_names_it_and_the_finished_frames_are_kept(
+    write_graph, tmp_path
+):
+    marker = tmp_path / "fail"
+    marker.touch()
+    graph = f"""
+    nodes:
+      seq: {{node: toy.sequence, params: {{count: 12}}}}
+      offset: {{node: toy.constant, params: {{value: 0.5}}}}
+      add:
+        node: toy.add
+        params: {{fail_at: 7, fail_marker: "{marker}"}}
+        inputs: {{x: seq, offset: offset}}
+    """
+    path = write_graph("g.yaml", graph)
+    cache = tmp_path / "c"
+    with pytest.raises(FrameError, match="at frame 7") as raised:
+        run(path, cache=cache, backend="fork", jobs=2, progress=False)
+    assert raised.value.frame == 7  # computed by the child (the odd frames after the first)
+    marker.unlink()
+    resumed = run(path, cache=cache, backend="fork", jobs=2, progress=False)
+    assert resumed.summary["add"].cached > 0  # frames finished before the failure
+    assert dict(resumed.value("add")) == {f: f + 0.5 for f in range(1, 13)}
+
+
+def test_a_child_that_dies_is_reported_with_its_frames_and_nothing_hangs(write_graph, tmp_path):
+    graph = f"""
+    nodes:
+      seq: {{node: toy.sequence, params: {{count: 12}}}}
+      f: {{node: toy.fragile, params: {{die_at: 5, main: {os.getpid()}}}, inputs: {{x: seq}}}}
+    """
+    path = write_graph("g.yaml", graph)
+    cache = tmp_path / "c"
+    with pytest.raises(RunError, match="exited with status 3 before computing frames 5"):
+        run(path, cache=cache, backend="fork", jobs=2, progress=False)
+    healthy = run(
+        write_graph("h.yaml", graph.replace("die_at: 5", "die_at: -1")),
+        cache=cache,
+        backend="fork",
+        jobs=2,
+        progress=False,
+    )
+    assert dict(healthy.value("f")) == {f: float(f) for f in range(1, 13)}
+
+
+def test_without_a_cache_folder_the_frames_run_on_threads(write_graph, tmp_path):
+    path = write_graph("g.yaml", GRAPH.replace("LOG", str(tmp_path / "setup.log")))
+    result = run(path, cache=None, backend="fork", jobs=2, progress=False)
+    assert set(result.value("who").values()) == {float(os.getpid())}
