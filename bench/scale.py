@@ -14,8 +14,10 @@ For every size (14k and 56k faces; 231k with ``--large``) it runs the graph with
 ``--jobs 1`` and ``--jobs 2`` (``--repeat`` times, interleaved: the machine's other work
 slows runs unevenly) and prints the segmentation's seconds, every per-frame node's
 milliseconds per frame (one-time setup included) and their sum (the chain), the chain's
-per-frame part alone (setup excluded: what parallelism can divide; the setups of
-transfer, blend and reconstruct run once per process, serially), the whole run, peak
+per-frame part alone (setup excluded: what parallelism over frames can divide; the
+setups of transfer, blend and reconstruct run once, in the main process, serially: with
+the default ``fork`` backend the processes that share the frames inherit them), the
+whole run, peak
 memory and the cache's bytes per node (against the bytes of the output frames' vertices,
 float64); then the jobs 2 against 1 speed-up of the chain, of its per-frame part and of
 the whole run, from the fastest (min) and the median runs. Then, at the largest size, two
@@ -39,7 +41,9 @@ whole run (``--jobs 1`` and the last jobs count, fastest) against it (issue #10 
 
 Targets: memory ratio <= 1.3 (issue #5); segmentation linear in the faces (issue #10
 item 2: <= 4.5x from 14k to 56k faces, <= 3 s at 56k, <= 30 s at 231k); the per-frame chain
->= 1.6x faster with 2 jobs at >= 56k faces (item 3, checked on the minima); per-frame
+>= 1.6x faster with 2 jobs at >= 56k faces (item 3, checked on the minima of its
+per-frame part, the factorizations and other one-time setups excluded; the figure with
+them is printed beside it); per-frame
 time linear in the faces (<= 1.5x the smallest size's scaled by faces); the cache <= 3x
 the output frames' vertices, and <= 1.5 GB at 231k faces x 500 frames (item 5).
 
@@ -416,11 +420,13 @@ def main() -> None:
             )
         for f in sizes:
             if f >= PARALLEL_FACES:
-                low = speedups[f]["chain"][0]
+                low = speedups[f]["chain without setups"][0]
+                whole = speedups[f]["chain"][0]
                 checks.append(
                     (
-                        f"per-frame chain at {f} faces x {args.frames} frames {low:.2f}x faster "
-                        f"with jobs {jobs} (min of {args.repeat}) >= {PARALLEL_TARGET}",
+                        f"per-frame chain (its frames; {whole:.2f}x with its one-time setups) at "
+                        f"{f} faces x {args.frames} frames {low:.2f}x faster with jobs {jobs} "
+                        f"(min of {args.repeat}) >= {PARALLEL_TARGET}",
                         low >= PARALLEL_TARGET,
                     )
                 )

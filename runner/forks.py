@@ -31,7 +31,6 @@ import signal
 import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import IO
 
 from ebdt.runner.batches import Batch, Outcome
 from ebdt.runner.errors import RunError
@@ -46,8 +45,9 @@ MIN_SECONDS = 0.05
 @dataclass
 class _Child:
     pid: int
-    pipe: IO[str]
+    pipe: int  # the read end of its pipe (-1 once it closed)
     frames: set[int] = field(default_factory=set)  # the frames it still owes
+    pending: bytes = b""  # the start of a line not complete yet
 
 
 def run_forked(
@@ -80,7 +80,7 @@ def run_forked(
         for batch in shares[0]:
             yield run(batch)
             yield from _ready(children, wait=False)
-        while any(not c.pipe.closed for c in children):
+        while any(c.pipe >= 0 for c in children):
             yield from _ready(children, wait=True)
         for child in children:
             _reap(child)
@@ -112,25 +112,29 @@ def _fork(share: list[Batch], run: Callable[[Batch], list[Outcome]]) -> _Child:
             os._exit(status)
     os.close(write)
     owed = {frame for batch in share for frame, _, _ in batch.frames}
-    return _Child(pid, os.fdopen(read, "r"), owed)
+    return _Child(pid, read, owed)
 
 
 def _ready(children: list[_Child], wait: bool) -> Iterator[list[Outcome]]:
-    """The outcomes the children have reported (``wait``: block until one reports)."""
-    open_pipes = [c for c in children if not c.pipe.closed]
+    """The outcomes the children have reported, every complete line of every pipe that
+    has data (``wait``: block until one has)."""
+    open_pipes = [c for c in children if c.pipe >= 0]
     if not open_pipes:
         return
     readable, _, _ = select.select([c.pipe for c in open_pipes], [], [], None if wait else 0)
     for child in open_pipes:
         if child.pipe not in readable:
             continue
-        line = child.pipe.readline()
-        if not line:  # the child is done (or died): its pipe closed
-            child.pipe.close()
+        data = os.read(child.pipe, 1 << 16)
+        if not data:  # the child is done (or died): its pipe closed
+            os.close(child.pipe)
+            child.pipe = -1
             continue
-        outcomes = [Outcome(**item) for item in json.loads(line)]
-        child.frames.difference_update(o.frame for o in outcomes if o.error is None)
-        yield outcomes
+        *lines, child.pending = (child.pending + data).split(b"\n")
+        for line in lines:
+            outcomes = [Outcome(**item) for item in json.loads(line)]
+            child.frames.difference_update(o.frame for o in outcomes if o.error is None)
+            yield outcomes
 
 
 def _reap(child: _Child) -> None:
@@ -158,5 +162,6 @@ def _stop(child: _Child) -> None:
         except (ProcessLookupError, ChildProcessError):
             pass
         child.pid = 0
-    if not child.pipe.closed:
-        child.pipe.close()
+    if child.pipe >= 0:
+        os.close(child.pipe)
+        child.pipe = -1

@@ -88,3 +88,16 @@ def test_without_a_cache_folder_the_frames_run_on_threads(write_graph, tmp_path)
     path = write_graph("g.yaml", GRAPH.replace("LOG", str(tmp_path / "setup.log")))
     result = run(path, cache=None, backend="fork", jobs=2, progress=False)
     assert set(result.value("who").values()) == {float(os.getpid())}
+
+
+def test_hundreds_of_frames_on_three_processes_arrive_whole(write_graph, tmp_path):
+    """Hundreds of outcomes through the pipes, more than a pipe buffer holds."""
+    graph = """
+    nodes:
+      seq: {node: toy.sequence, params: {count: 600}}
+      offset: {node: toy.constant, params: {value: 0.25}}
+      add: {node: toy.add, inputs: {x: seq, offset: offset}}
+    """
+    result = run(write_graph("g.yaml", graph), cache=tmp_path / "c", backend="fork", jobs=3)
+    assert dict(result.value("add")) == {f: f + 0.25 for f in range(1, 601)}
+    assert result.summary["add"].computed == 600
