@@ -62,6 +62,7 @@ def run_forked(
     """
     if not batches:
         return
+    reap()  # the previous node's children, if they have exited
     first = run(batches[0])
     yield first
     rest = batches[1:]
@@ -137,8 +138,29 @@ def _ready(children: list[_Child], wait: bool) -> Iterator[list[Outcome]]:
             yield outcomes
 
 
+_EXITING: list[int] = []
+"""Children that reported every frame and are exiting: reaped later (``reap``), not
+waited for (freeing a forked process's pages takes a while)."""
+
+
+def reap(block: bool = False) -> None:
+    """Reap the children that have exited (``block``: wait for all of them)."""
+    for pid in list(_EXITING):
+        try:
+            done, _ = os.waitpid(pid, 0 if block else os.WNOHANG)
+        except ChildProcessError:
+            done = pid
+        if done:
+            _EXITING.remove(pid)
+
+
 def _reap(child: _Child) -> None:
-    """Wait for a child that closed its pipe; a child that died owing frames is an error."""
+    """Done with a child that closed its pipe: if it reported every frame, it is reaped
+    later; if it died owing frames, that is an error naming them."""
+    if not child.frames:
+        _EXITING.append(child.pid)
+        child.pid = 0
+        return
     _, status = os.waitpid(child.pid, 0)
     child.pid = 0
     if child.frames:

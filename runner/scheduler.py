@@ -288,6 +288,7 @@ class _Runner:
                     self._release_held(name)
         finally:
             self._release_pool()
+            forks.reap(block=True)
             remove_scratch(self._scratch)
             self._scratch = None
             if isinstance(self.store, Cache) and self.used:
