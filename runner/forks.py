@@ -8,8 +8,8 @@ Forked processes have both: the main process builds the setup state (a factoriza
 and reads the broadcast inputs, then forks ``jobs - 1`` children that inherit them,
 copy-on-write, in a few milliseconds; nothing is pickled.
 
-Every process takes its share of the batches (batch k goes to process k mod jobs; the
-frames of a node cost about the same). A child stores each frame's values and manifest
+Every process takes its share of the batches, dealt so that each gets as many frames
+(a node's frames cost about the same). A child stores each frame's values and manifest
 in the cache folder as it finishes it, exactly as a loky worker does, and reports the
 frame's outcome to the main process as one JSON line on a pipe; the main process reads
 them between its own batches, so progress and failures surface as they happen. A frame
@@ -72,7 +72,7 @@ def run_forked(
         for batch in rest:
             yield run(batch)
         return
-    shares = [rest[k::processes] for k in range(processes)]
+    shares = _shares(rest, processes, already=len(batches[0].frames))
     children: list[_Child] = []
     try:
         for share in shares[1:]:
@@ -88,6 +88,19 @@ def run_forked(
     finally:
         for child in children:
             _stop(child)
+
+
+def _shares(batches: list[Batch], processes: int, already: int) -> list[list[Batch]]:
+    """``batches`` dealt to ``processes`` processes (this one first, which has computed
+    ``already`` frames), in order, each to the one with the fewest frames so far: they
+    finish together, within a batch."""
+    shares: list[list[Batch]] = [[] for _ in range(processes)]
+    loads = [already] + [0] * (processes - 1)
+    for batch in batches:
+        k = loads.index(min(loads))
+        shares[k].append(batch)
+        loads[k] += len(batch.frames)
+    return shares
 
 
 def _fork(share: list[Batch], run: Callable[[Batch], list[Outcome]]) -> _Child:

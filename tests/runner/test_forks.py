@@ -50,14 +50,14 @@ def test_a_frame_failing_in_a_child_names_it_and_the_finished_frames_are_kept(
       offset: {{node: toy.constant, params: {{value: 0.5}}}}
       add:
         node: toy.add
-        params: {{fail_at: 7, fail_marker: "{marker}"}}
+        params: {{fail_at: 8, fail_marker: "{marker}"}}
         inputs: {{x: seq, offset: offset}}
     """
     path = write_graph("g.yaml", graph)
     cache = tmp_path / "c"
-    with pytest.raises(FrameError, match="at frame 7") as raised:
+    with pytest.raises(FrameError, match="at frame 8") as raised:
         run(path, cache=cache, backend="fork", jobs=2, progress=False)
-    assert raised.value.frame == 7  # computed by the child (the odd frames after the first)
+    assert raised.value.frame == 8  # computed by the child (2, 4, ...: the first is here)
     marker.unlink()
     resumed = run(path, cache=cache, backend="fork", jobs=2, progress=False)
     assert resumed.summary["add"].cached > 0  # frames finished before the failure
@@ -68,14 +68,14 @@ def test_a_child_that_dies_is_reported_with_its_frames_and_nothing_hangs(write_g
     graph = f"""
     nodes:
       seq: {{node: toy.sequence, params: {{count: 12}}}}
-      f: {{node: toy.fragile, params: {{die_at: 5, main: {os.getpid()}}}, inputs: {{x: seq}}}}
+      f: {{node: toy.fragile, params: {{die_at: 6, main: {os.getpid()}}}, inputs: {{x: seq}}}}
     """
     path = write_graph("g.yaml", graph)
     cache = tmp_path / "c"
-    with pytest.raises(RunError, match="exited with status 3 before computing frames 5"):
+    with pytest.raises(RunError, match="exited with status 3 before computing frames 6, 8"):
         run(path, cache=cache, backend="fork", jobs=2, progress=False)
     healthy = run(
-        write_graph("h.yaml", graph.replace("die_at: 5", "die_at: -1")),
+        write_graph("h.yaml", graph.replace("die_at: 6", "die_at: -1")),
         cache=cache,
         backend="fork",
         jobs=2,
