@@ -10,9 +10,9 @@
 include: base.yaml
 nodes:
   load_examples:
-    node: io.load_frames
-    cache: recompute               # files named by the frame they match: frame_012.obj
-    inputs: {reference: load_target}   # and with the target's faces
+    node: io.load_frames               # files named by the frame they match: frame_012.obj,
+    cache: memory                      # with the target's faces; a few frames, read again
+    inputs: {reference: load_target}   # from the files rather than copied into the cache
   segmentation:
     node: segmentation.deformation_distance
     inputs: {target: load_target, transferred: transfer}
