@@ -113,7 +113,11 @@ def _fork(share: list[Batch], run: Callable[[Batch], list[Outcome]]) -> _Child:
         status = 1
         try:
             os.close(read)
-            signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C: stop, no traceback
+            # Ctrl-C (the terminal signals the whole group) and _stop's SIGTERM unwind the
+            # child like an exception: a cache entry being written removes its temporary
+            # file; the ``finally`` below then exits, printing nothing
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            signal.signal(signal.SIGTERM, _exit_on_signal)
             with os.fdopen(write, "w") as out:
                 for batch in share:
                     outcomes = run(batch)
@@ -127,6 +131,10 @@ def _fork(share: list[Batch], run: Callable[[Batch], list[Outcome]]) -> _Child:
     os.close(write)
     owed = {frame for batch in share for frame, _, _ in batch.frames}
     return _Child(pid, read, owed)
+
+
+def _exit_on_signal(number: int, frame: object) -> None:
+    raise SystemExit(128 + number)
 
 
 def _ready(children: list[_Child], wait: bool) -> Iterator[list[Outcome]]:

@@ -10,6 +10,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import pytest
 from ebdt_runner_helpers import run_ebdt, toy_environment
 
 from ebdt.runner import run
@@ -152,7 +153,8 @@ def test_two_runs_sharing_a_cache_folder(write_graph, tmp_path):
     assert all(computed == 0 for computed, _ in summary_of(tmp_path / "s.json").values())
 
 
-def test_interrupt_keeps_finished_frames_and_no_partial_files(write_graph, tmp_path):
+@pytest.mark.parametrize("backend, jobs", [("sequential", "1"), ("fork", "2")])
+def test_interrupt_keeps_finished_frames_and_no_partial_files(write_graph, tmp_path, backend, jobs):
     graph = write_graph(
         "g.yaml",
         """
@@ -169,7 +171,9 @@ def test_interrupt_keeps_finished_frames_and_no_partial_files(write_graph, tmp_p
         str(graph),
         "-q",
         "--backend",
-        "sequential",
+        backend,
+        "--jobs",
+        jobs,
     ]
     process = start(command, tmp_path)
     cache = Cache(tmp_path / ".ebdt-cache")
