@@ -8,13 +8,13 @@ Forked processes have both: the main process builds the setup state (a factoriza
 and reads the broadcast inputs, then forks ``jobs - 1`` children that inherit them,
 copy-on-write, in a few milliseconds; nothing is pickled.
 
-Every process takes its share of the batches, dealt so that each gets as many frames
-(a node's frames cost about the same). A child stores each frame's values and manifest
+Every process claims the next batch as soon as it is free (``_Queue``), so all finish
+within a batch of each other. A child stores each frame's values and manifest
 in the cache folder as it finishes it, exactly as a loky worker does, and reports the
 frame's outcome to the main process as one JSON line on a pipe; the main process reads
 them between its own batches, so progress and failures surface as they happen. A frame
 that fails stops its process's share and the run (the frames finished are kept); a
-child that dies is reported with the frames it left undone. The children end with
+child that dies is reported with the frames no process reported. The children end with
 ``os._exit``: no exit handlers, nothing of the main process flushed twice.
 
 Only with a cache folder (values travel through it) and where ``os.fork`` exists; the
@@ -30,7 +30,7 @@ import select
 import signal
 import warnings
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from ebdt.runner.batches import Batch, Outcome
 from ebdt.runner.errors import RunError
@@ -46,8 +46,28 @@ MIN_SECONDS = 0.05
 class _Child:
     pid: int
     pipe: int  # the read end of its pipe (-1 once it closed)
-    frames: set[int] = field(default_factory=set)  # the frames it still owes
     pending: bytes = b""  # the start of a line not complete yet
+
+
+class _Queue:
+    """The batches left, claimed one at a time by every process as it becomes free: a
+    counter in shared memory, under its lock, made before forking. The processes then
+    finish within a batch of each other, whatever their start or their speed."""
+
+    def __init__(self, count: int) -> None:
+        import multiprocessing
+
+        self.count = count
+        self._next = multiprocessing.get_context("fork").Value("q", 0)
+
+    def claim(self) -> int | None:
+        """The index of the next batch to run, or None when none is left."""
+        with self._next.get_lock():
+            index = int(self._next.value)
+            if index >= self.count:
+                return None
+            self._next.value = index + 1
+        return index
 
 
 def run_forked(
@@ -72,39 +92,32 @@ def run_forked(
         for batch in rest:
             yield run(batch)
         return
-    shares = _shares(rest, processes, already=len(batches[0].frames))
+    queue = _Queue(len(rest))
     children: list[_Child] = []
+    reported: set[int] = set()
     try:
-        for share in shares[1:]:
-            if share:
-                children.append(_fork(share, run))
-        for batch in shares[0]:
-            yield run(batch)
-            yield from _ready(children, wait=False)
+        for _ in range(processes - 1):
+            children.append(_fork(rest, queue, run))
+        while (index := queue.claim()) is not None:
+            outcomes = run(rest[index])
+            reported.update(o.frame for o in outcomes)
+            yield outcomes
+            for outcomes in _ready(children, wait=False):
+                reported.update(o.frame for o in outcomes)
+                yield outcomes
         while any(c.pipe >= 0 for c in children):
-            yield from _ready(children, wait=True)
-        for child in children:
-            _reap(child)
+            for outcomes in _ready(children, wait=True):
+                reported.update(o.frame for o in outcomes)
+                yield outcomes
+        _check(children, [f for b in rest for f, _, _ in b.frames if f not in reported])
     finally:
         for child in children:
             _stop(child)
 
 
-def _shares(batches: list[Batch], processes: int, already: int) -> list[list[Batch]]:
-    """``batches`` dealt to ``processes`` processes (this one first, which has computed
-    ``already`` frames), in order, each to the one with the fewest frames so far: they
-    finish together, within a batch."""
-    shares: list[list[Batch]] = [[] for _ in range(processes)]
-    loads = [already] + [0] * (processes - 1)
-    for batch in batches:
-        k = loads.index(min(loads))
-        shares[k].append(batch)
-        loads[k] += len(batch.frames)
-    return shares
-
-
-def _fork(share: list[Batch], run: Callable[[Batch], list[Outcome]]) -> _Child:
-    """Fork a child that runs ``share`` and reports each batch's outcomes as a JSON line."""
+def _fork(batches: list[Batch], queue: _Queue, run: Callable[[Batch], list[Outcome]]) -> _Child:
+    """Fork a child that runs the batches it claims from ``queue`` and reports each one's
+    outcomes as a JSON line."""
     read, write = os.pipe()
     with warnings.catch_warnings():  # (Python 3.12 warns about forking with threads)
         warnings.simplefilter("ignore", DeprecationWarning)
@@ -119,8 +132,8 @@ def _fork(share: list[Batch], run: Callable[[Batch], list[Outcome]]) -> _Child:
             signal.signal(signal.SIGINT, signal.default_int_handler)
             signal.signal(signal.SIGTERM, _exit_on_signal)
             with os.fdopen(write, "w") as out:
-                for batch in share:
-                    outcomes = run(batch)
+                while (index := queue.claim()) is not None:
+                    outcomes = run(batches[index])
                     out.write(json.dumps([dataclasses.asdict(o) for o in outcomes]) + "\n")
                     out.flush()
                     if any(o.error is not None for o in outcomes):
@@ -129,8 +142,7 @@ def _fork(share: list[Batch], run: Callable[[Batch], list[Outcome]]) -> _Child:
         finally:
             os._exit(status)
     os.close(write)
-    owed = {frame for batch in share for frame, _, _ in batch.frames}
-    return _Child(pid, read, owed)
+    return _Child(pid, read)
 
 
 def _exit_on_signal(number: int, frame: object) -> None:
@@ -154,9 +166,7 @@ def _ready(children: list[_Child], wait: bool) -> Iterator[list[Outcome]]:
             continue
         *lines, child.pending = (child.pending + data).split(b"\n")
         for line in lines:
-            outcomes = [Outcome(**item) for item in json.loads(line)]
-            child.frames.difference_update(o.frame for o in outcomes if o.error is None)
-            yield outcomes
+            yield [Outcome(**item) for item in json.loads(line)]
 
 
 _EXITING: list[int] = []
@@ -175,25 +185,27 @@ def reap(block: bool = False) -> None:
             _EXITING.remove(pid)
 
 
-def _reap(child: _Child) -> None:
-    """Done with a child that closed its pipe: if it reported every frame, it is reaped
-    later; if it died owing frames, that is an error naming them."""
-    if not child.frames:
-        _EXITING.append(child.pid)
-        child.pid = 0
+def _check(children: list[_Child], missing: list[int]) -> None:
+    """All pipes closed: the children are reaped later if every frame was reported; if
+    some were not, a child died computing them, which is an error naming them."""
+    if not missing:
+        _EXITING.extend(c.pid for c in children)
+        for child in children:
+            child.pid = 0
         return
-    _, status = os.waitpid(child.pid, 0)
-    child.pid = 0
-    if child.frames:
+    hows = []
+    for child in children:
+        _, status = os.waitpid(child.pid, 0)
+        child.pid = 0
         code = os.waitstatus_to_exitcode(status)
-        how = f"killed by signal {-code}" if code < 0 else f"exited with status {code}"
-        missing = ", ".join(map(str, sorted(child.frames)[:10]))
-        raise RunError(
-            f"a forked worker process {how} before computing frames {missing}"
-            + (" ..." if len(child.frames) > 10 else "")
-            + "; the frames finished are cached: run again to resume",
-            node="-",
-        )
+        if code:
+            hows.append(f"killed by signal {-code}" if code < 0 else f"exited with status {code}")
+    shown = ", ".join(map(str, sorted(missing)[:10])) + (" ..." if len(missing) > 10 else "")
+    raise RunError(
+        f"a forked worker process {' / '.join(hows) or 'ended'} before computing frames "
+        f"{shown}; the frames finished are cached: run again to resume",
+        node="-",
+    )
 
 
 def _stop(child: _Child) -> None:

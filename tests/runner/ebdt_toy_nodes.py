@@ -169,11 +169,14 @@ def lazy(
 def fragile(
     x: Frame[Number],
     *,
-    die_at: Annotated[int, "frame at which a forked worker process dies"] = -1,
-    main: Annotated[int, "the main process's id (it does not die)"] = 0,
+    main: Annotated[int, "the main process's id (it never fails)"] = 0,
+    how: Annotated[Literal["", "raise", "exit"], "how another process fails"] = "",
+    marker: Annotated[str, "if set, fail only while this file exists"] = "",
     frame: int,
 ) -> Number:
-    """x; a process other than ``main`` exits abruptly at frame ``die_at``."""
-    if frame == die_at and os.getpid() != main:
-        os._exit(3)
+    """x; in a process other than ``main``, raise or exit abruptly (while ``marker``)."""
+    if how and os.getpid() != main and (not marker or os.path.exists(marker)):
+        if how == "exit":
+            os._exit(3)
+        raise ValueError(f"toy failure at frame {frame} in a forked process")
     return x

@@ -39,49 +39,37 @@ def test_frames_are_shared_with_forked_processes_that_inherit_the_setup(write_gr
     assert sum(s.computed for s in again.summary.values()) == 0
 
 
-def test_a_frame_failing_in_a_child_names_it_and_the_finished_frames_are_kept(
-    write_graph, tmp_path
+FRAGILE = """
+nodes:
+  seq: {{node: toy.sequence, params: {{count: 12}}}}
+  f:
+    node: toy.fragile
+    params: {{main: {main}, how: {how}, marker: "{marker}"}}
+    inputs: {{x: seq}}
+"""
+
+
+@pytest.mark.parametrize(
+    "how, error, message",
+    [
+        ("raise", FrameError, r"at frame \d+: ValueError: toy failure .* in a forked process"),
+        ("exit", RunError, "a forked worker process exited with status 3 before computing frames"),
+    ],
+)
+def test_a_child_that_fails_or_dies_is_reported_and_a_rerun_resumes(
+    write_graph, tmp_path, how, error, message
 ):
     marker = tmp_path / "fail"
     marker.touch()
-    graph = f"""
-    nodes:
-      seq: {{node: toy.sequence, params: {{count: 12}}}}
-      offset: {{node: toy.constant, params: {{value: 0.5}}}}
-      add:
-        node: toy.add
-        params: {{fail_at: 8, fail_marker: "{marker}"}}
-        inputs: {{x: seq, offset: offset}}
-    """
+    graph = FRAGILE.format(main=os.getpid(), how=how, marker=marker)
     path = write_graph("g.yaml", graph)
     cache = tmp_path / "c"
-    with pytest.raises(FrameError, match="at frame 8") as raised:
+    with pytest.raises(error, match=message):
         run(path, cache=cache, backend="fork", jobs=2, progress=False)
-    assert raised.value.frame == 8  # computed by the child (2, 4, ...: the first is here)
     marker.unlink()
     resumed = run(path, cache=cache, backend="fork", jobs=2, progress=False)
-    assert resumed.summary["add"].cached > 0  # frames finished before the failure
-    assert dict(resumed.value("add")) == {f: f + 0.5 for f in range(1, 13)}
-
-
-def test_a_child_that_dies_is_reported_with_its_frames_and_nothing_hangs(write_graph, tmp_path):
-    graph = f"""
-    nodes:
-      seq: {{node: toy.sequence, params: {{count: 12}}}}
-      f: {{node: toy.fragile, params: {{die_at: 6, main: {os.getpid()}}}, inputs: {{x: seq}}}}
-    """
-    path = write_graph("g.yaml", graph)
-    cache = tmp_path / "c"
-    with pytest.raises(RunError, match="exited with status 3 before computing frames 6, 8"):
-        run(path, cache=cache, backend="fork", jobs=2, progress=False)
-    healthy = run(
-        write_graph("h.yaml", graph.replace("die_at: 6", "die_at: -1")),
-        cache=cache,
-        backend="fork",
-        jobs=2,
-        progress=False,
-    )
-    assert dict(healthy.value("f")) == {f: float(f) for f in range(1, 13)}
+    assert resumed.summary["f"].cached > 0  # the frames finished before are kept
+    assert dict(resumed.value("f")) == {f: float(f) for f in range(1, 13)}
 
 
 def test_without_a_cache_folder_the_frames_run_on_threads(write_graph, tmp_path):
