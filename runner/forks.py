@@ -29,7 +29,7 @@ import os
 import select
 import signal
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 from ebdt.runner.batches import Batch, Outcome
@@ -95,20 +95,20 @@ def run_forked(
     queue = _Queue(len(rest))
     children: list[_Child] = []
     reported: set[int] = set()
+
+    def tally(stream: Iterable[list[Outcome]]) -> Iterator[list[Outcome]]:
+        for outcomes in stream:
+            reported.update(o.frame for o in outcomes)
+            yield outcomes
+
     try:
         for _ in range(processes - 1):
             children.append(_fork(rest, queue, run))
         while (index := queue.claim()) is not None:
-            outcomes = run(rest[index])
-            reported.update(o.frame for o in outcomes)
-            yield outcomes
-            for outcomes in _ready(children, wait=False):
-                reported.update(o.frame for o in outcomes)
-                yield outcomes
+            yield from tally([run(rest[index])])
+            yield from tally(_ready(children, wait=False))
         while any(c.pipe >= 0 for c in children):
-            for outcomes in _ready(children, wait=True):
-                reported.update(o.frame for o in outcomes)
-                yield outcomes
+            yield from tally(_ready(children, wait=True))
         _check(children, [f for b in rest for f, _, _ in b.frames if f not in reported])
     finally:
         for child in children:
