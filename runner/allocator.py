@@ -50,3 +50,25 @@ def _apply() -> bool:
     settings = [(M_MMAP_THRESHOLD, MMAP_BYTES), (M_TRIM_THRESHOLD, TRIM_BYTES)]
     settings.append((M_TOP_PAD, TOP_PAD_BYTES))
     return all(mallopt(parameter, value) == 1 for parameter, value in settings)
+
+
+def drop_inherited_free_memory() -> bool:
+    """Give the free memory of this process's heaps back to the kernel (glibc's
+    ``malloc_trim(0)``); True when it applied.
+
+    For a process just forked: the freed memory it inherited is shared, copy-on-write,
+    with its parent, so the first frame it computes would copy every page of it it writes
+    (0.8 ms a megabyte), and its parent's next writes to those pages would fault as well.
+    Dropped, those pages are the parent's alone, and this process faults in zeroed pages
+    instead, once (its later frames reuse them, ``keep_freed_memory``).
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        malloc_trim = libc.malloc_trim
+    except (OSError, AttributeError):
+        return False
+    malloc_trim.argtypes, malloc_trim.restype = [ctypes.c_size_t], ctypes.c_int
+    malloc_trim(0)
+    return True

@@ -24,14 +24,19 @@ scheduler runs threads otherwise.
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import json
+import math
+import mmap
 import os
 import select
 import signal
+import tempfile
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
+from ebdt.runner.allocator import drop_inherited_free_memory
 from ebdt.runner.batches import Batch, Outcome
 from ebdt.runner.errors import RunError
 
@@ -40,6 +45,9 @@ AVAILABLE = hasattr(os, "fork")
 
 MIN_SECONDS = 0.05
 """Forking pays when the frames left would take longer than this in one process."""
+
+BATCH_SECONDS = 0.004
+"""A batch takes at least about this long (``batch_frames``)."""
 
 
 @dataclass
@@ -51,48 +59,61 @@ class _Child:
 
 class _Queue:
     """The batches left, claimed one at a time by every process as it becomes free: a
-    counter in shared memory, under its lock, made before forking. The processes then
-    finish within a batch of each other, whatever their start or their speed."""
+    counter in an unlinked temporary file mapped into memory before forking (so shared),
+    under a POSIX record lock on that file (held per process, and released by the kernel
+    if its holder dies). The processes then finish within a batch of each other, whatever
+    their start or their speed."""
 
     def __init__(self, count: int) -> None:
-        import multiprocessing
-
         self.count = count
-        self._next = multiprocessing.get_context("fork").Value("q", 0)
+        self._fd, path = tempfile.mkstemp(prefix="ebdt-batches-")
+        os.unlink(path)
+        os.write(self._fd, bytes(8))
+        self._next = mmap.mmap(self._fd, 8)
 
     def claim(self) -> int | None:
         """The index of the next batch to run, or None when none is left."""
-        with self._next.get_lock():
-            index = int(self._next.value)
+        fcntl.lockf(self._fd, fcntl.LOCK_EX)
+        try:
+            index = int.from_bytes(self._next[:8], "little")
             if index >= self.count:
                 return None
-            self._next.value = index + 1
+            self._next[:8] = (index + 1).to_bytes(8, "little")
+        finally:
+            fcntl.lockf(self._fd, fcntl.LOCK_UN)
         return index
+
+    def close(self) -> None:
+        self._next.close()
+        os.close(self._fd)
+
+
+def batch_frames(seconds: float, count: int, processes: int) -> int:
+    """Frames per batch for ``count`` frames of ``seconds`` each on ``processes`` (0: not
+    worth forking, the frames left would take less than ``MIN_SECONDS`` in one process).
+
+    Batches of at least ``BATCH_SECONDS`` (claiming one and reporting it cost tens of
+    microseconds), and at least eight per process, so that all finish within a frame or
+    two of each other.
+    """
+    if processes <= 1 or count < 2 or seconds * count < MIN_SECONDS:
+        return 0
+    by_time = math.ceil(BATCH_SECONDS / max(seconds, 1e-9))
+    return max(1, min(by_time, count // (8 * processes)))
 
 
 def run_forked(
     batches: list[Batch], processes: int, run: Callable[[Batch], list[Outcome]]
 ) -> Iterator[list[Outcome]]:
-    """The outcomes of ``batches``, run by this process and ``processes - 1`` forked
-    children (``run``: a batch -> its outcomes, ``batches.run_batch``).
+    """The outcomes of ``batches``, run by this process and ``processes - 1`` children
+    forked now (``run``: a batch -> its outcomes, ``batches.run_batch``).
 
-    The first batch runs here first: it builds the setup state the children inherit, and
-    its time says whether forking pays (``MIN_SECONDS``). On a failure, or when the
-    caller stops early, the children are terminated and reaped before this returns.
+    The caller has built the setup state in this process (by computing a first frame), so
+    that the children inherit it. On a failure, or when the caller stops early, the
+    children are terminated and reaped before this returns.
     """
-    if not batches:
-        return
     reap()  # the previous node's children, if they have exited
-    first = run(batches[0])
-    yield first
-    rest = batches[1:]
-    per_frame = sum(o.seconds for o in first) / max(1, len(first))
-    left = sum(len(b.frames) for b in rest) * per_frame
-    if processes <= 1 or len(rest) < 2 or left < MIN_SECONDS or any(o.error for o in first):
-        for batch in rest:
-            yield run(batch)
-        return
-    queue = _Queue(len(rest))
+    queue = _Queue(len(batches))
     children: list[_Child] = []
     reported: set[int] = set()
 
@@ -103,16 +124,17 @@ def run_forked(
 
     try:
         for _ in range(processes - 1):
-            children.append(_fork(rest, queue, run))
+            children.append(_fork(batches, queue, run))
         while (index := queue.claim()) is not None:
-            yield from tally([run(rest[index])])
+            yield from tally([run(batches[index])])
             yield from tally(_ready(children, wait=False))
         while any(c.pipe >= 0 for c in children):
             yield from tally(_ready(children, wait=True))
-        _check(children, [f for b in rest for f, _, _ in b.frames if f not in reported])
+        _check(children, [f for b in batches for f, _, _ in b.frames if f not in reported])
     finally:
         for child in children:
             _stop(child)
+        queue.close()
 
 
 def _fork(batches: list[Batch], queue: _Queue, run: Callable[[Batch], list[Outcome]]) -> _Child:
@@ -126,6 +148,7 @@ def _fork(batches: list[Batch], queue: _Queue, run: Callable[[Batch], list[Outco
         status = 1
         try:
             os.close(read)
+            drop_inherited_free_memory()
             # Ctrl-C (the terminal signals the whole group) and _stop's SIGTERM unwind the
             # child like an exception: a cache entry being written removes its temporary
             # file; the ``finally`` below then exits, printing nothing

@@ -796,9 +796,16 @@ class _Runner:
             # small batches, so that the threads or processes finish together
             size = max(1, min(THREAD_BATCH, math.ceil(len(todo) / (self.jobs * 8))))
             if self.backend == "fork" and forks.AVAILABLE and folder is not None:
-                # forked once the first frame has built the setup state here; values go
-                # through the cache folder (without one, or held in memory: threads)
-                collect(batches_of(todo[:1], 1) + batches_of(todo[1:], size), "fork")
+                # forked once the first frame has built the setup state here (and timed a
+                # frame); values go through the cache folder (without one, or held in
+                # memory: threads)
+                first = collect(batches_of(todo[:1], 1), "main")
+                assert first is not None  # the first frame ran (or raised)
+                size = forks.batch_frames(first.seconds, len(todo) - 1, self.jobs)
+                if size:
+                    collect(batches_of(todo[1:], size), "fork")
+                else:
+                    collect(batches_of(todo[1:], len(todo) - 1), "main")
                 return
             if self.backend in ("threading", "fork"):
                 # threads of this process: no start-up, the setup state shared

@@ -172,9 +172,13 @@ def fragile(
     main: Annotated[int, "the main process's id (it never fails)"] = 0,
     how: Annotated[Literal["", "raise", "exit"], "how another process fails"] = "",
     marker: Annotated[str, "if set, fail only while this file exists"] = "",
+    seconds: Annotated[float, "time each frame takes (so that every process gets some)"] = 0.0,
     frame: int,
 ) -> Number:
     """x; in a process other than ``main``, raise or exit abruptly (while ``marker``)."""
+    import time
+
+    time.sleep(seconds)
     if how and os.getpid() != main and (not marker or os.path.exists(marker)):
         if how == "exit":
             os._exit(3)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 import pytest
@@ -44,7 +45,7 @@ nodes:
   seq: {{node: toy.sequence, params: {{count: 12}}}}
   f:
     node: toy.fragile
-    params: {{main: {main}, how: {how}, marker: "{marker}"}}
+    params: {{main: {main}, how: {how}, marker: "{marker}", seconds: 0.01}}
     inputs: {{x: seq}}
 """
 
@@ -89,3 +90,38 @@ def test_hundreds_of_frames_on_three_processes_arrive_whole(write_graph, tmp_pat
     result = run(write_graph("g.yaml", graph), cache=tmp_path / "c", backend="fork", jobs=3)
     assert dict(result.value("add")) == {f: f + 0.25 for f in range(1, 601)}
     assert result.summary["add"].computed == 600
+
+
+def test_every_batch_is_claimed_by_exactly_one_process(tmp_path):
+    queue = forks._Queue(3000)
+    pids = []
+    for n in range(2):
+        pid = os.fork()
+        if pid == 0:  # a child: claim until none is left, then write what it claimed
+            try:
+                claimed = []
+                while (index := queue.claim()) is not None:
+                    claimed.append(index)
+                (tmp_path / f"{n}.json").write_text(json.dumps(claimed))
+            finally:
+                os._exit(0)
+        pids.append(pid)
+    mine = []
+    while (index := queue.claim()) is not None:
+        mine.append(index)
+    for pid in pids:
+        os.waitpid(pid, 0)
+    queue.close()
+    theirs = [json.loads((tmp_path / f"{n}.json").read_text()) for n in range(2)]
+    every = mine + theirs[0] + theirs[1]
+    assert sorted(every) == list(range(3000))  # each once, none lost
+    assert all(c == sorted(c) for c in (mine, *theirs))  # claimed in order
+
+
+def test_batches_last_a_few_milliseconds_and_forking_waits_for_enough_work(monkeypatch):
+    monkeypatch.setattr(forks, "MIN_SECONDS", 0.05)
+    assert forks.batch_frames(0.001, 10, 2) == 0  # 10 ms of frames left: not worth it
+    assert forks.batch_frames(1.0, 10, 1) == 0  # one process
+    assert forks.batch_frames(0.02, 100, 2) == 1  # slow frames: one at a time
+    assert forks.batch_frames(0.003, 1000, 2) == 2  # faster ones: BATCH_SECONDS or more each
+    assert forks.batch_frames(0.0005, 100, 2) == 6  # and still eight batches a process
