@@ -24,8 +24,10 @@ constant is the top-level statement(s) binding it (with the ``if``/``try`` aroun
 
 **Speed.** Each version of a file is analysed once per process (known by path, mtime and
 size), and the analysis is kept beside the file's ``.pyc`` (``__pycache__``, bound to the
-hash of the file's bytes), so a fresh process parses only the files edited since. A call
-whose files have not changed costs one ``os.stat`` per file.
+hash of the file's bytes), so a fresh process parses only the files edited since. Where
+Python writes no bytecode (``python -B``, ``$PYTHONDONTWRITEBYTECODE``, as many container
+images set), the analyses go to a folder of their own instead (``memo_folder``), never
+beside the sources. A call whose files have not changed costs one ``os.stat`` per file.
 
 **Use.** What a definition uses is every name its body, decorators, default values and
 annotations load (``gradients``, or chains ``geometry.gradients``) that its own scopes do
@@ -304,9 +306,9 @@ class _Module:
     """A version of a module's source: its top-level bindings, and the digest and uses of
     each statement asked for, by statement id (``line:column``).
 
-    Kept beside the module's ``.pyc`` as ``__pycache__/NAME.TAG.ebdt-code.json``, bound to
-    the xxh3 of the source bytes, so that a fresh process parses only the files edited
-    since (not written under ``python -B`` / ``$PYTHONDONTWRITEBYTECODE``).
+    Kept beside the module's ``.pyc`` as ``__pycache__/NAME.TAG.ebdt-code.json`` (under
+    ``python -B`` / ``$PYTHONDONTWRITEBYTECODE``: in ``memo_folder``), bound to the xxh3 of
+    the source bytes, so that a fresh process parses only the files edited since.
     """
 
     def __init__(self, name: str, path: str, source: str, package: str) -> None:
@@ -410,7 +412,7 @@ class _Module:
     def save(self) -> None:
         """Write the memo if something new was computed (silently skipped if impossible)."""
         memo = _memo_path(self.path)
-        if not self.dirty or not self.source or memo is None or sys.dont_write_bytecode:
+        if not self.dirty or not self.source or memo is None:
             return
         data = {
             "format": MEMO_FORMAT,
@@ -446,12 +448,27 @@ def _id(node: ast.AST) -> str:
     return f"{node.lineno}:{node.col_offset}"  # type: ignore[attr-defined]
 
 
+def memo_folder() -> str:
+    """Where the analyses go when Python writes no bytecode beside the sources:
+    ``$EBDT_CODE_CACHE``, else ``$XDG_CACHE_HOME/ebdt/code`` (default ``~/.cache``)."""
+    if os.environ.get("EBDT_CODE_CACHE"):
+        return os.environ["EBDT_CODE_CACHE"]
+    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(root, "ebdt", "code")
+
+
 def _memo_path(path: str) -> str | None:
+    """The analysis file of the module at ``path``: beside its ``.pyc``, or (no bytecode
+    written) in ``memo_folder`` under its name and the hash of its absolute path."""
     try:
         compiled = importlib.util.cache_from_source(path)
     except (NotImplementedError, ValueError):
         return None
-    return os.path.splitext(compiled)[0] + ".ebdt-code.json"
+    if not sys.dont_write_bytecode:
+        return os.path.splitext(compiled)[0] + ".ebdt-code.json"
+    where = digest(os.path.abspath(path).encode())[:16]
+    name = os.path.splitext(os.path.basename(compiled))[0]  # NAME.TAG
+    return os.path.join(memo_folder(), f"{name}.{where}.ebdt-code.json")
 
 
 def _find(tree: ast.Module, qualname: str, first_line: int | None) -> str | None:

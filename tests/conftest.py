@@ -8,6 +8,20 @@ from pathlib import Path
 import pytest
 
 
+@pytest.fixture(scope="session", autouse=True)
+def code_analyses(tmp_path_factory):
+    """Processes that write no bytecode ($PYTHONDONTWRITEBYTECODE) keep their code
+    analyses in a folder of the test session, not in the user's ~/.cache
+    (``codehash.memo_folder``); the processes the tests start inherit it."""
+    before = os.environ.get("EBDT_CODE_CACHE")
+    os.environ["EBDT_CODE_CACHE"] = str(tmp_path_factory.mktemp("code-analyses"))
+    yield
+    if before is None:
+        del os.environ["EBDT_CODE_CACHE"]
+    else:
+        os.environ["EBDT_CODE_CACHE"] = before
+
+
 @pytest.fixture(scope="session")
 def sumner() -> Path:
     """Sumner's cat/lion data: $EBDT_DATA/sumner, default ../shared/data beside the repo.

@@ -420,6 +420,33 @@ def test_a_fresh_process_reads_the_analysis_kept_beside_the_pyc(chpkg, monkeypat
     }
 
 
+def test_without_bytecode_the_analysis_is_kept_in_a_folder_of_its_own(chpkg, monkeypatch, tmp_path):
+    """Under ``python -B`` (the package fixture) nothing is written beside the sources,
+    and a fresh process still reads the analyses instead of parsing the files again."""
+    from ebdt.runner import codehash
+
+    folder = tmp_path / "analyses"
+    monkeypatch.setenv("EBDT_CODE_CACHE", str(folder))
+    before = keys()
+    assert not list(chpkg.root.rglob("__pycache__"))
+    kept = sorted(p.name.split(".")[0] for p in folder.glob("*.ebdt-code.json"))
+    assert kept == ["__init__", "helpers", "nodes", "other"]
+    monkeypatch.setattr(codehash, "_MODULES", {})  # a fresh process: nothing in memory
+    monkeypatch.setattr(codehash, "_RESULTS", {})
+
+    def no_parsing(*args, **kwargs):
+        raise AssertionError("parsed a file whose analysis is kept")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(codehash._Module, "parse", no_parsing)
+        assert keys() == before
+    # two files of the same name in different folders keep analyses of their own
+    chpkg.write("srcpkg/helpers.py", HELPERS)
+    assert codehash._memo_path(str(chpkg.root / "srcpkg" / "helpers.py")) != (
+        codehash._memo_path(str(chpkg.root / "chpkg" / "helpers.py"))
+    )
+
+
 def test_explain_names_the_code_that_changed():
     from ebdt.runner.scheduler import explain_change
 
