@@ -43,7 +43,10 @@ Targets: memory ratio <= 1.3 (issue #5); segmentation linear in the faces (issue
 item 2: <= 4.5x from 14k to 56k faces, <= 3 s at 56k, <= 30 s at 231k); the per-frame chain
 >= 1.6x faster with 2 jobs at >= 56k faces (item 3, checked on the minima of its
 per-frame part, the factorizations and other one-time setups excluded; the figure with
-them is printed beside it); per-frame
+them is printed beside it; on runs of ``--parallel-frames`` frames, 200 by default, of
+their own: each per-frame node's fork, its serial first frame and the pages its
+processes fault in after the fork cost about 25 ms, a tenth of the frames' time at 50
+frames, so the 50-frame ratio is printed but not checked); per-frame
 time linear in the faces (<= 1.5x the smallest size's scaled by faces); the cache <= 3x
 the output frames' vertices, and <= 1.5 GB at 231k faces x 500 frames (item 5).
 
@@ -78,6 +81,7 @@ MEM_TARGET, TIME_TARGET = 1.3, 1.5
 SEGMENT_SCALING, SEGMENT_56K, SEGMENT_231K = 4.5, 3.0, 30.0  # issue #10 item 2
 SIZES, LARGE = [14_000, 56_000], 231_000
 PARALLEL_FACES, PARALLEL_TARGET = 56_000, 1.6  # issue #10 item 3: jobs 2 against jobs 1
+PARALLEL_FRAMES = 200  # ... on a run of this many frames (a node's fork costs ~25 ms)
 WHOLE_FACES, WHOLE_TARGET = 56_000, 5.0  # issue #10 item 4: whole run / yardstick
 CACHE_TARGET, CACHE_LARGE_BYTES = 3.0, 1.5e9  # item 5: x the frames; 231k x 500 frames
 
@@ -287,6 +291,21 @@ def compare(
     }
 
 
+def print_speedups(
+    faces: int, args: argparse.Namespace, frames: int, speedups: dict[str, tuple[float, float]]
+) -> None:
+    """The jobs N against jobs 1 ratios (min / median) of one size and frame count."""
+    print(
+        f"  jobs {args.jobs[-1]} against jobs {args.jobs[0]} at {faces} faces x {frames} "
+        f"frames ({args.repeat} runs each; min / median):\n"
+        + "\n".join(
+            f"    {what}: {low:.2f}x / {middle:.2f}x faster"
+            for what, (low, middle) in speedups.items()
+        ),
+        flush=True,
+    )
+
+
 def yardstick_seconds(resolution: int, split: str, frames: int) -> tuple[float, float]:
     """Seconds of ``bench/chain.py``'s plain scipy DT on the creature for ``frames``
     frames, one BLAS thread (as the runs' per-frame work): (total with its factorization,
@@ -326,6 +345,13 @@ def main() -> None:
     )
     parser.add_argument("--jobs", type=int, nargs="+", default=[1, 2], help="jobs to compare")
     parser.add_argument(
+        "--parallel-frames",
+        type=int,
+        default=PARALLEL_FRAMES,
+        help="frames of the jobs 1 / 2 runs of item 3 at >= 56k faces (0 or --frames: those "
+        f"of --frames; default {PARALLEL_FRAMES})",
+    )
+    parser.add_argument(
         "--repeat", type=int, default=1, help="runs of each jobs count, interleaved (min, median)"
     )
     parser.add_argument(
@@ -351,6 +377,7 @@ def main() -> None:
     runs: dict[tuple[int, int], dict[str, Any]] = {}  # (faces, jobs) -> fastest report
     speedups: dict[int, dict[str, tuple[float, float]]] = {}  # faces -> (min, median) ratios
     yardsticks: dict[int, float] = {}  # faces -> the yardstick's seconds (factorization incl.)
+    parallel: dict[int, tuple[int, dict[str, tuple[float, float]]]] = {}  # item 3's runs
     for faces in sizes:
         resolution, split = nearest_config(faces)
         print(f"faces={faces_of(resolution, split)} frames={args.frames}", flush=True)
@@ -376,16 +403,18 @@ def main() -> None:
         )
         if len(args.jobs) > 1:
             speedups[faces] = compare(repeats[args.jobs[0]], repeats[args.jobs[-1]])
-            print(
-                f"  jobs {args.jobs[-1]} against jobs {args.jobs[0]} at "
-                f"{faces_of(resolution, split)} faces x {args.frames} frames "
-                f"({args.repeat} runs each; min / median):\n"
-                + "\n".join(
-                    f"    {what}: {low:.2f}x / {middle:.2f}x faster"
-                    for what, (low, middle) in speedups[faces].items()
-                ),
-                flush=True,
-            )
+            print_speedups(faces_of(resolution, split), args, args.frames, speedups[faces])
+            parallel[faces] = (args.frames, speedups[faces])
+            count = args.parallel_frames
+            if faces >= PARALLEL_FACES and count and count != args.frames:
+                longer: dict[int, list[dict[str, Any]]] = {jobs: [] for jobs in args.jobs}
+                for _ in range(max(1, args.repeat)):
+                    for jobs in (args.jobs[0], args.jobs[-1]):
+                        r = measured(resolution, split, count, jobs, args.set, None, args.workers)
+                        longer[jobs].append(r)
+                        print(describe(r), flush=True)
+                parallel[faces] = (count, compare(longer[args.jobs[0]], longer[args.jobs[-1]]))
+                print_speedups(faces_of(resolution, split), args, count, parallel[faces][1])
     jobs = args.jobs[-1]
     first, last = runs[(sizes[0], args.jobs[0])], runs[(sizes[-1], args.jobs[0])]
     summary = [f"faces={'/'.join(str(runs[(f, jobs)]['faces']) for f in sizes)}"]
@@ -420,12 +449,14 @@ def main() -> None:
             )
         for f in sizes:
             if f >= PARALLEL_FACES:
-                low = speedups[f]["chain without setups"][0]
-                whole = speedups[f]["chain"][0]
+                count, ratios_of = parallel[f]
+                low = ratios_of["chain without setups"][0]
+                whole = ratios_of["chain"][0]
+                summary.append(f"jobs{jobs}_frames_speedup_{f // 1000}k_x_{count}={low:.2f}(min)")
                 checks.append(
                     (
                         f"per-frame chain (its frames; {whole:.2f}x with its one-time setups) at "
-                        f"{f} faces x {args.frames} frames {low:.2f}x faster with jobs {jobs} "
+                        f"{f} faces x {count} frames {low:.2f}x faster with jobs {jobs} "
                         f"(min of {args.repeat}) >= {PARALLEL_TARGET}",
                         low >= PARALLEL_TARGET,
                     )
