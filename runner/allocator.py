@@ -20,6 +20,7 @@ import ctypes
 import ctypes.util
 import sys
 import threading
+from typing import Any
 
 M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_THRESHOLD = -1, -2, -3  # glibc's mallopt parameters
 TRIM_BYTES = 256 << 20
@@ -38,13 +39,19 @@ def keep_freed_memory() -> bool:
         return _DONE["applied"]
 
 
-def _apply() -> bool:
+def _glibc(function: str) -> Any:
+    """glibc's ``function`` through ctypes, or None (not Linux, or another C library)."""
     if not sys.platform.startswith("linux"):
-        return False
+        return None
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
+        return getattr(ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6"), function)
     except (OSError, AttributeError):  # musl or another C library: nothing to tune
+        return None
+
+
+def _apply() -> bool:
+    mallopt = _glibc("mallopt")
+    if mallopt is None:
         return False
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
     settings = [(M_MMAP_THRESHOLD, MMAP_BYTES), (M_TRIM_THRESHOLD, TRIM_BYTES)]
@@ -62,12 +69,8 @@ def drop_inherited_free_memory() -> bool:
     Dropped, those pages are the parent's alone, and this process faults in zeroed pages
     instead, once (its later frames reuse them, ``keep_freed_memory``).
     """
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        malloc_trim = libc.malloc_trim
-    except (OSError, AttributeError):
+    malloc_trim = _glibc("malloc_trim")
+    if malloc_trim is None:
         return False
     malloc_trim.argtypes, malloc_trim.restype = [ctypes.c_size_t], ctypes.c_int
     malloc_trim(0)

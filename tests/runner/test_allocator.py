@@ -57,3 +57,32 @@ def test_keep_freed_memory_is_idempotent():
     first = keep_freed_memory()
     assert keep_freed_memory() == first
     assert first == sys.platform.startswith("linux")
+
+
+INHERITED = """
+import os
+import numpy as np
+from ebdt.runner.allocator import drop_inherited_free_memory, keep_freed_memory
+def resident_mb():
+    with open("/proc/self/statm") as handle:
+        return int(handle.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+keep_freed_memory()
+held = [np.ones(500_000) for _ in range(40)]  # 160 MB in 4 MB arrays, from the heap
+del held  # freed, and kept in the heap for the next frame
+read, write = os.pipe()
+if os.fork() == 0:  # a child: its free heap memory is its parent's too, copy-on-write
+    before = resident_mb()
+    assert drop_inherited_free_memory()
+    os.write(write, f"{before:.0f} {resident_mb():.0f}".encode())
+    os._exit(0)
+os.wait()
+print(os.read(read, 100).decode())
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc only")
+def test_a_forked_child_gives_back_the_free_memory_it_inherited():
+    result = subprocess.run([sys.executable, "-c", INHERITED], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    before, after = map(float, result.stdout.split())
+    assert before - after > 120  # most of the 160 MB freed: no page of it left to copy
