@@ -3,11 +3,11 @@ the main process (``run_threads``), in a worker process, or in-process, each fra
 outputs stored as soon as it is computed.
 
 A worker builds a node's setup state once per run (``resources``: memoized under the
-setup's key), or, when the main process already built it and it pickles, memory-maps the
-copy the main process dumped once into the run's scratch folder (``share_state``) instead
-of building it again. ``WorkerPool`` keeps one loky pool for the per-frame nodes of a run
-and hands batches to its workers one at a time (``WorkerPool.share``), so that the main
-process can take batches too and no worker is left holding work that the others could do.
+setup's key); no state is written to disk for workers to load (the ``fork`` backend's
+processes inherit the main process's instead, ``ebdt.runner.forks``). ``WorkerPool`` keeps
+one loky pool for the per-frame nodes of a run and hands batches to its workers one at a
+time (``WorkerPool.share``), so that the main process can take batches too and no worker
+is left holding work that the others could do.
 """
 
 from __future__ import annotations
@@ -15,8 +15,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
-import shutil
-import tempfile
 import threading
 import time
 import traceback
@@ -79,7 +77,6 @@ class Batch:
     broadcast: dict[str, Any]
     frames: list[tuple[int, str, dict[str, Any]]]  # frame, result key, port -> ref
     folder: str | None  # cache folder, or None: return the values
-    state_file: str | None = None  # the setup state dumped by the main process, if any
 
 
 @dataclass
@@ -133,13 +130,7 @@ def release_workers() -> None:
 
 
 def _build_state(batch: Batch) -> Any:
-    """The setup state of ``batch``'s node: the main process's copy (memory-mapped) when
-    it left one, else built here from the setup inputs."""
-    if batch.state_file is not None:
-        import joblib
-
-        with contextlib.suppress(Exception):  # gone or unreadable: build it instead
-            return joblib.load(batch.state_file, mmap_mode="r")
+    """The setup state of ``batch``'s node, built here from its setup inputs."""
     values = {p: _materialize(r) for p, r in batch.setup_inputs.items()}
     return batch.spec.prepare(values, batch.params)
 
@@ -214,52 +205,6 @@ def failure(frame: int, seconds: float, error: BaseException, prefix: str = "") 
         details="".join(traceback.format_exception(error)),
         pid=os.getpid(),
     )
-
-
-# --------------------------------------------------------------------------------------
-# Setup states shared through memory-mapped files
-
-
-def scratch_folder() -> str:
-    """A private folder for a run's shared setup states (``/dev/shm`` when it exists, as
-    joblib does: memory-mapping a file there costs no disk)."""
-    shm = "/dev/shm"
-    parent = shm if os.path.isdir(shm) and os.access(shm, os.W_OK) else None
-    return tempfile.mkdtemp(prefix="ebdt-run-", dir=parent)
-
-
-def remove_scratch(folder: str | None) -> None:
-    """Remove a scratch folder (workers that memory-mapped its files keep their pages)."""
-    if folder is not None:
-        shutil.rmtree(folder, ignore_errors=True)
-
-
-def share_state(setup_key: str, folder: str) -> tuple[str | None, float]:
-    """Dump this process's setup state under ``setup_key`` into ``folder`` once, for the
-    workers to memory-map (its arrays are then read-only pages shared by all processes).
-
-    Returns the file (None: no such state, or it does not pickle, e.g. a factorization
-    object of a C library) and the seconds the dump took (about what a worker's load
-    costs).
-    """
-    import joblib
-
-    state = resources.peek(setup_key)
-    if state is None:
-        return None, 0.0
-    path = os.path.join(folder, f"{setup_key}.state")
-    if os.path.exists(path):
-        return path, 0.0
-    start = time.perf_counter()
-    temporary = f"{path}.{os.getpid()}.tmp"
-    try:
-        joblib.dump(state, temporary)
-        os.replace(temporary, path)
-    except Exception:  # unpicklable (a C extension's object): the workers build their own
-        with contextlib.suppress(OSError):
-            os.remove(temporary)
-        return None, time.perf_counter() - start
-    return path, time.perf_counter() - start
 
 
 # --------------------------------------------------------------------------------------

@@ -7,23 +7,24 @@ whole node is stored one entry per frame.
 
 A per-frame node runs on the frames common to its mapped inputs, intersected with the
 frame selection. Frames found in the cache are not recomputed; the others are cut into
-batches of frames (``threading``, the default, ``loky``, ``sequential`` or ``dask``).
-With ``threading`` and ``jobs`` > 1 the batches (a frame or two each) run on ``jobs``
-threads of this process, which share the node's setup state (``batches.run_threads``;
-why this is the default: ``ebdt.runner.backends``). With the process backends the first
-frame is timed in-process first (its setup included), and the rest go
-to the workers only if that saves more than their start-up and setup (``adaptive``;
-results are the same function calls either way, so they are bit-identical). With
-``loky`` the main process then keeps taking batches itself next to ``jobs - 1`` workers,
-and a setup state it built and that pickles is dumped once to a memory-mapped file that
-the workers load instead of building it again (``batches.share_state``). The loky pool
-lives across consecutive per-frame nodes and is released before a whole node computes
-(idle workers would hold setup states) and when the run ends. Workers write each frame's
-outputs to the cache as soon as it is computed and return only the manifest; downstream
-nodes see lazy ``Frames`` whose loaders read the entries, so memory does not grow with
-the number of frames. A failing frame stops the run with a ``FrameError`` naming the node, the frame
-and the graph's input files; the frames finished before it stay cached, so the next run
-resumes where this one stopped.
+batches of frames, run by the backend (``fork``, the default on Linux, ``threading``,
+``loky``, ``sequential`` or ``dask``; why: ``ebdt.runner.backends``). With ``fork`` the
+first frame is computed here (it builds the node's setup state and times a frame), then
+the rest are shared by this process and ``jobs - 1`` processes forked from it, which
+inherit the state (``ebdt.runner.forks``). With ``threading`` (and without a cache
+folder) the frames run on ``jobs`` threads of this process, which share the state
+(``batches.run_threads``). With ``loky`` or ``dask`` the first frame is timed here too,
+and the rest go to worker processes only if that saves more than their start-up and
+their own setup (``adaptive``); with ``loky`` the main process keeps taking batches
+itself next to ``jobs - 1`` workers.
+Results are the same function calls whatever the backend, so they are bit-identical. The
+loky pool lives across consecutive per-frame nodes and is released before a whole node
+computes (idle workers would hold setup states) and when the run ends. Workers write each
+frame's outputs to the cache as soon as it is computed and return only the manifest;
+downstream nodes see lazy ``Frames`` whose loaders read the entries, so memory does not
+grow with the number of frames. A failing frame stops the run with a ``FrameError``
+naming the node, the frame and the graph's input files; the frames finished before it
+stay cached, so the next run resumes where this one stopped.
 """
 
 from __future__ import annotations
@@ -52,11 +53,8 @@ from ebdt.runner.batches import (
     dask_backend,
     failure,
     manifest_of,
-    remove_scratch,
     run_batch,
     run_threads,
-    scratch_folder,
-    share_state,
     single_threaded,
 )
 from ebdt.runner.cache import (
@@ -92,9 +90,6 @@ from ebdt.runner.types import Frames, InputFile, InputGlob, path_kind
 
 MIN_GAIN = 0.2
 """Seconds that loky workers must save on a per-frame node (adaptive runs) to be used."""
-
-SHARE_SECONDS = 0.05
-"""A setup state that took longer to build is dumped for the workers to memory-map."""
 
 THREAD_BATCH = 2
 """At most this many frames per batch on threads (handing one over costs microseconds)."""
@@ -241,7 +236,6 @@ class _Runner:
         self.backend, self.scheduler, self.progress = backend, scheduler, progress
         self._jobs = jobs
         self._pool: WorkerPool | None = None
-        self._scratch: str | None = None  # the shared setup states' folder
         self.values: dict[tuple[str, str], Value] = {}
         self.summary: dict[str, NodeSummary] = {}
         self.used: set[str] = set()
@@ -289,8 +283,6 @@ class _Runner:
         finally:
             self._release_pool()
             forks.reap(block=True)
-            remove_scratch(self._scratch)
-            self._scratch = None
             if isinstance(self.store, Cache) and self.used:
                 with contextlib.suppress(OSError):
                     self.store.record_run(self.used)
@@ -758,7 +750,7 @@ class _Runner:
             }
         )
 
-        def batches_of(frames: list[int], size: int, state_file: str | None = None) -> list[Batch]:
+        def batches_of(frames: list[int], size: int) -> list[Batch]:
             return [
                 Batch(
                     node=graph_node.name,
@@ -773,7 +765,6 @@ class _Runner:
                         for f in frames[start : start + size]
                     ],
                     folder=folder,
-                    state_file=state_file,
                 )
                 for start in range(0, len(frames), size)
             ]
@@ -821,50 +812,38 @@ class _Runner:
             first = collect(batches_of(todo[:1], 1), "main")
             todo = todo[1:]
             assert first is not None  # the first frame ran (or raised)
-            plan = self._plan(setup_key, first, len(todo))
+            plan = self._plan(first, len(todo))
             if plan is None:
                 collect(batches_of(todo, len(todo)), "main")
                 return
-            mode, size, state_file = plan
-            collect(batches_of(todo, size, state_file), mode)
+            mode, size = plan
+            collect(batches_of(todo, size), mode)
 
-    def _plan(
-        self, setup_key: str, first: Outcome, count: int
-    ) -> tuple[str, int, str | None] | None:
+    def _plan(self, first: Outcome, count: int) -> tuple[str, int] | None:
         """How to run the ``count`` frames left once the first one took ``first.seconds``
         (its setup ``first.setup_seconds``): None (here, in one batch), or the mode
         ("shared": the main process with ``jobs - 1`` loky workers; "joblib": the dask
-        cluster), the frames per batch and the shared setup state's file.
+        cluster) and the frames per batch.
 
-        A worker joins after its start-up (none if the pool is alive) and its setup (the
-        load of the main process's dumped state when it pickles, else a build of its own);
-        from then on it shares the frames left. It pays when that saves ``MIN_GAIN``.
+        A worker joins after its start-up (none if the pool is alive) and its own build
+        of the setup state; from then on it shares the frames left. It pays when that
+        saves ``MIN_GAIN``.
         """
         remaining = first.seconds * count  # (a frame's seconds exclude the setup)
         if self.backend == "dask":
             saved = remaining * (1 - 1 / self.jobs)
             if saved < STARTUP_SECONDS["dask"] + first.setup_seconds:
                 return None
-            return "joblib", max(1, math.ceil(count / (self.jobs * 4))), None
+            return "joblib", max(1, math.ceil(count / (self.jobs * 4)))
         startup = 0.0 if self._pool is not None and self._pool.alive else STARTUP_SECONDS["loky"]
         helpers = self.jobs - 1
-
-        def gain(delay: float) -> float:  # time saved by helpers joining after `delay`
-            return 0.0 if remaining <= delay else (remaining - delay) * helpers / (1 + helpers)
-
-        state_file = None
-        setup = first.setup_seconds
-        if setup > SHARE_SECONDS and gain(startup) > MIN_GAIN:
-            if self._scratch is None:
-                self._scratch = scratch_folder()
-            state_file, dumped = share_state(setup_key, self._scratch)
-            if state_file is not None:
-                setup = dumped
-        if gain(startup + setup) < MIN_GAIN:
+        delay = startup + first.setup_seconds
+        saved = 0.0 if remaining <= delay else (remaining - delay) * helpers / (1 + helpers)
+        if saved < MIN_GAIN:
             return None
         per_frame = max(remaining / count, 1e-6)
         size = max(1, min(math.ceil(BATCH_SECONDS / per_frame), math.ceil(count / (4 * self.jobs))))
-        return "shared", size, state_file
+        return "shared", size
 
     def _collect(
         self,

@@ -13,10 +13,7 @@ from ebdt.runner.batches import (
     Batch,
     InlineRef,
     WorkerPool,
-    remove_scratch,
     run_batch,
-    scratch_folder,
-    share_state,
 )
 
 SCALE = """
@@ -30,7 +27,7 @@ nodes:
 """
 
 
-def _batches(count: int, size: int, log: str, state_file: str | None = None) -> list[Batch]:
+def _batches(count: int, size: int, log: str) -> list[Batch]:
     """Batches of toy.setup_scale over frames 1..count (values inline, no cache)."""
     spec = node_api.get("toy.setup_scale")
     frames = list(range(1, count + 1))
@@ -45,7 +42,6 @@ def _batches(count: int, size: int, log: str, state_file: str | None = None) -> 
             broadcast={},
             frames=[(f, f"result-{f}", {"x": InlineRef(f"x{f}", float(f))}) for f in chunk],
             folder=None,
-            state_file=state_file,
         )
         for chunk in (frames[i : i + size] for i in range(0, count, size))
     ]
@@ -60,39 +56,6 @@ def test_setup_runs_once_per_worker_not_per_batch(write_graph, tmp_path):
     assert 1 <= len(pids) <= 2 and len(pids) == len(set(pids))
     assert str(os.getpid()) not in pids
     assert dict(result.value("scale")) == {f: 2.0 * f + 1 for f in range(1, 49)}  # offset 1
-
-
-def test_workers_memory_map_the_state_the_main_process_built(tmp_path):
-    log = str(tmp_path / "pids.txt")
-    resources.clear()
-    first = run_batch(_batches(1, 1, log)[0])  # builds the state here, as adaptive runs do
-    assert first[0].values == {"out": 12.0}
-    scratch = scratch_folder()
-    pool = WorkerPool(2)
-    try:
-        state_file, _ = share_state("toy-setup-key", scratch)
-        assert state_file is not None and os.path.exists(state_file)
-        batches = _batches(12, 2, log, state_file)
-        outcomes = [o for got in pool.share(batches, main=False, run=run_batch) for o in got]
-    finally:
-        pool.release()
-        remove_scratch(scratch)
-        resources.clear()
-    assert sorted(o.frame for o in outcomes) == list(range(1, 13))
-    assert {o.values["out"] for o in outcomes} == {2.0 * f + 10 for f in range(1, 13)}
-    assert os.getpid() not in {o.pid for o in outcomes}  # all on the workers...
-    with open(log) as handle:  # ...none of which built it
-        assert handle.read().split() == [str(os.getpid())]
-
-
-def test_unpicklable_state_is_not_shared(tmp_path):
-    resources.clear()
-    resources.state("unpicklable", lambda: lambda: None)
-    try:
-        assert share_state("unpicklable", str(tmp_path))[0] is None
-        assert share_state("absent", str(tmp_path)) == (None, 0.0)
-    finally:
-        resources.clear()
 
 
 def test_main_process_and_workers_compute_every_frame_once(tmp_path):
