@@ -30,12 +30,6 @@ def state(key: str, build: Callable[[], Any]) -> Any:
     return _memo(_STATES, key, build)
 
 
-def peek(key: str) -> Any:
-    """The setup state under ``key`` if this process holds it, else None."""
-    with _LOCK:
-        return _STATES.get(key)
-
-
 def value(key: str, load: Callable[[], Any]) -> Any:
     """A broadcast input value under its key, loaded once per process (small LRU)."""
     return _memo(_VALUES, key, load)
