@@ -241,29 +241,29 @@ def data_offset(prefix: bytes) -> int | None:
     buffer on it, so that the arrays need no copy."""
     try:
         (length,) = struct.unpack_from("<Q", prefix, 0)
-        start = 8 + length + 8  # the document, then the first array's size
-        if prefix[start : start + 6] != npy.MAGIC_PREFIX:
-            return None
-        if prefix[start + 6] == 1:
-            return start + 10 + struct.unpack_from("<H", prefix, start + 8)[0]
-        return start + 12 + struct.unpack_from("<I", prefix, start + 8)[0]
-    except (struct.error, IndexError):
+        return _npy_data_start(memoryview(prefix), 8 + length + 8)  # after the document
+    except (struct.error, IndexError, ValueError):  # and the first array's size
         return None
+
+
+def _npy_data_start(view: memoryview, start: int) -> int:
+    """Where the data of the .npy bytes at ``view[start:]`` starts (after magic, version
+    and header); ``ValueError`` for bytes that are not .npy."""
+    if bytes(view[start : start + 6]) != npy.MAGIC_PREFIX:
+        raise ValueError("not .npy bytes")
+    major = view[start + 6]
+    if major == 1:
+        return start + 10 + struct.unpack_from("<H", view, start + 8)[0]
+    if major in (2, 3):
+        return start + 12 + struct.unpack_from("<I", view, start + 8)[0]
+    raise ValueError(f"unknown .npy version {major}")
 
 
 def _read_npy(view: memoryview, start: int, size: int) -> np.ndarray:
     """The array of the .npy bytes ``view[start : start + size]``, as a view of them."""
-    if bytes(view[start : start + 6]) != npy.MAGIC_PREFIX or size < 10:
+    if size < 10:
         raise ValueError("not .npy bytes")
-    major = view[start + 6]
-    if major == 1:
-        (header_length,) = struct.unpack_from("<H", view, start + 8)
-        data_start = start + 10 + header_length
-    elif major in (2, 3):
-        (header_length,) = struct.unpack_from("<I", view, start + 8)
-        data_start = start + 12 + header_length
-    else:
-        raise ValueError(f"unknown .npy version {major}")
+    data_start = _npy_data_start(view, start)
     if data_start > start + size:
         raise ValueError("a .npy header runs past its array")
     header = io.BytesIO(bytes(view[start:data_start]))

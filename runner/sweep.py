@@ -13,9 +13,9 @@ and validated before any work, so a bad key or value is reported first, by its k
 All points share one cache: what they have in common upstream is computed once. The
 first point runs alone (with the chosen backend parallel over its frames), so that its
 results are there for the others; the other points then run in parallel on the chosen
-backend (worker processes, for loky and threading alike, or a Dask cluster), each
-sequentially inside,
-unless the first point was all cache hits (then they are read in this process).
+backend (worker processes for loky, threading and fork alike, or a Dask cluster), each
+sequentially inside, unless the first point was all cache hits (then they are read in
+this process).
 """
 
 from __future__ import annotations
