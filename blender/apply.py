@@ -164,6 +164,22 @@ def apply_shape_keys(
     return names
 
 
+def pc2_file(path: str | Path) -> Path:
+    """The absolute file of a PC2 ``path`` (``//``: relative to the .blend file).
+
+    Raises
+    ------
+    BlenderOutputError
+        ``path`` is relative to the .blend file, which is not saved yet.
+    """
+    if str(path).startswith("//") and not bpy.data.filepath:
+        raise BlenderOutputError(
+            f"the PC2 file {path} is relative to the .blend file, which is not saved yet: "
+            "save it first, or give an absolute path"
+        )
+    return Path(bpy.path.abspath(str(path)))
+
+
 def apply_mesh_cache(obj: Any, frames: Mapping[int, np.ndarray], path: str | Path) -> Any:
     """Write the frames as a PC2 point cache and read them through a Mesh Cache modifier.
 
@@ -188,12 +204,7 @@ def apply_mesh_cache(obj: Any, frames: Mapping[int, np.ndarray], path: str | Pat
         raise BlenderOutputError(
             f"a Mesh Cache needs evenly spaced frames, got {numbers}: use shape keys"
         )
-    if str(path).startswith("//") and not bpy.data.filepath:
-        raise BlenderOutputError(
-            f"the PC2 file {path} is relative to the .blend file, which is not saved yet: "
-            "save it first, or give an absolute path"
-        )
-    file = Path(bpy.path.abspath(str(path)))
+    file = pc2_file(path)
     file.parent.mkdir(parents=True, exist_ok=True)
     write_pc2(file, {n: frames[n] for n in numbers})
     modifier = obj.modifiers.new(MODIFIER_NAME, "MESH_CACHE")
@@ -220,5 +231,6 @@ __all__ = [
     "apply_mesh_cache",
     "apply_shape_keys",
     "clear_results",
+    "pc2_file",
     "result_key_name",
 ]

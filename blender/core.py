@@ -207,10 +207,12 @@ def transfer_objects(
 ) -> TransferReport:
     """Transfer the source object's animation onto the target object, in-process.
 
-    Removes the target's previous results (``apply.clear_results``), gathers the inputs
-    (``gather_inputs``), runs the graph of ``ebdt transfer --method`` on them
-    (``run.transfer_frames``) and adds the result to the target as keyframed shape keys or
-    a Mesh Cache modifier (``apply``). The target's mesh data is not changed.
+    Gathers the inputs (``gather_inputs``), runs the graph of ``ebdt transfer --method`` on
+    them (``run.transfer_frames``), removes the target's previous results
+    (``apply.clear_results``; before gathering when the evaluated target gives the
+    examples) and adds the result to the target as keyframed shape keys or a Mesh Cache
+    modifier (``apply``). The target's mesh data is not changed; a failed transfer leaves
+    the previous result in place.
 
     Parameters
     ----------
@@ -224,7 +226,15 @@ def transfer_objects(
     """
     if target is None:
         raise gather.BlenderInputError("no target object chosen")
-    removed = apply.clear_results(target, options.result_prefix)
+    if options.output not in OUTPUTS:
+        raise gather.BlenderInputError(f"unknown output {options.output!r}")
+    path = options.cache_file.replace("{target}", re.sub(r"[^\w.-]", "_", target.name))
+    if options.output == "MESH_CACHE":
+        apply.pc2_file(path)  # an unsaved .blend is refused before any work
+    # A previous result is kept until this transfer has succeeded, unless the evaluated
+    # target gives the examples: then it must not show that result.
+    evaluated_examples = options.method != "dt" and options.example_source == "FRAMES"
+    removed = apply.clear_results(target, options.result_prefix) if evaluated_examples else 0
     inputs = gather_inputs(scene, depsgraph, source, target, options)
     frames = run.transfer_frames(
         inputs.source_ref,
@@ -238,15 +248,14 @@ def transfer_objects(
         cache=options.cache_folder or None,
         settings=options.settings,
     )
+    if not evaluated_examples:
+        removed = apply.clear_results(target, options.result_prefix)
     report = TransferReport(frames, inputs, removed=removed)
     if options.output == "SHAPE_KEYS":
         report.shape_keys = apply.apply_shape_keys(target, frames, options.result_prefix)
-    elif options.output == "MESH_CACHE":
-        path = options.cache_file.replace("{target}", re.sub(r"[^\w.-]", "_", target.name))
+    else:
         report.modifier = apply.apply_mesh_cache(target, frames, path).name
         report.cache_file = path
-    else:
-        raise gather.BlenderInputError(f"unknown output {options.output!r}")
     return report
 
 

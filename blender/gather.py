@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from ebdt.nodes.correspondence.marker_files import MIN_MARKERS
-from ebdt.nodes.types import Mesh
+from ebdt.nodes.types import Mesh, Surface
 
 MARKER_PREFIX = "ebdt_marker_"
 """Vertex groups named ``MARKER_PREFIX + name`` are markers, matched by ``name``."""
@@ -73,24 +73,15 @@ def polygon_corners(mesh: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fan_triangles(counts: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    """(F, 3) int64 fan triangulation of polygons: ``(c0 ck ck+1)`` per polygon, in order.
+    """(F, 3) int64 fan triangulation of polygons: ``(c0 ck ck+1)`` per polygon, in order,
+    as ebdt's readers split them (``Surface.triangles``).
 
     Parameters
     ----------
-    counts : (P,) int corners of each polygon (>= 3)
+    counts : (P,) int corners of each polygon (>= 3; ``MeshError`` otherwise)
     corners : (C,) int vertex of each corner, C = counts.sum()
     """
-    counts = np.asarray(counts, dtype=np.int64)
-    corners = np.asarray(corners, dtype=np.int64)
-    if counts.size and counts.min() < 3:
-        bad = int(np.flatnonzero(counts < 3)[0])
-        raise BlenderInputError(f"polygon {bad} has {counts[bad]} corners: at least 3")
-    fans = counts - 2
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
-    polygon = np.repeat(np.arange(len(counts)), fans)
-    k = np.arange(len(polygon)) - np.repeat(np.cumsum(fans) - fans, fans)
-    first = starts[polygon]
-    return corners[np.stack([first, first + k + 1, first + k + 2], axis=1)]
+    return Surface(counts, corners).triangles()
 
 
 def vertex_positions(mesh: Any) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
 from typing import Any
 
 import bpy
@@ -132,31 +133,22 @@ def options(settings: Any, scene: Any) -> TransferOptions:
     settings : ``scene.ebdt``
     scene : the scene (its frame range when ``use_scene_range``)
     """
+    given = {
+        f.name: getattr(settings, f.name)
+        for f in fields(TransferOptions)
+        if f.name in settings.bl_rna.properties
+    }  # the settings are named as the options; these differ in form:
     if settings.use_scene_range:
-        start, end, step = scene.frame_start, scene.frame_end, scene.frame_step
-    else:
-        start, end, step = settings.frame_start, settings.frame_end, settings.frame_step
-    examples = gather.parse_frames(settings.example_frames) if settings.example_frames else []
-    return TransferOptions(
-        frame_start=start,
-        frame_end=end,
-        frame_step=step,
-        method=settings.method,
-        reference=settings.reference,
-        rest_frame=settings.rest_frame,
-        object_motion=settings.object_motion,
-        correspondence=settings.correspondence,
-        marker_prefix=settings.marker_prefix,
-        example_source=settings.example_source,
-        example_prefix=settings.example_prefix,
-        example_frames=examples,
-        output=settings.output,
-        result_prefix=settings.result_prefix,
-        cache_file=settings.cache_file,
-        backend=settings.backend,
+        given.update(
+            frame_start=scene.frame_start, frame_end=scene.frame_end, frame_step=scene.frame_step
+        )
+    folder = settings.cache_folder
+    given.update(
+        example_frames=gather.parse_frames(settings.example_frames),
         jobs=settings.jobs or None,
-        cache_folder=bpy.path.abspath(settings.cache_folder) if settings.cache_folder else "",
+        cache_folder=bpy.path.abspath(folder) if folder else "",
     )
+    return TransferOptions(**given)
 
 
 CLASSES = (EBDT_PG_settings,)

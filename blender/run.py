@@ -3,8 +3,9 @@
 ``transfer_frames`` runs the packaged graph of a method (``graphs/dt.yaml``, ``ebdt.yaml``,
 ``pyun.yaml``: the very graph ``ebdt transfer`` runs) through ``ebdt.runner``, with the
 meshes and frames given as in-memory values (``load_graph(values=...)``) instead of the
-files the ``io.load_*`` nodes would read. Only the markers travel through a (temporary)
-file, because ``correspondence.markers`` takes a marker file as its parameter.
+files the ``io.load_*`` nodes would read, and the sink ``write`` given an empty value so
+that it formats no files. Only the markers travel through a (temporary) file, because
+``correspondence.markers`` takes a marker file as its parameter.
 
 This module imports no ``bpy``: it can be tested, and used from scripts, anywhere.
 """
@@ -18,12 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ebdt.app.cli import MIN_EXAMPLES, TRANSFER_OVERRIDES
+from ebdt.app.cli import TRANSFER_METHODS as METHODS
 from ebdt.nodes.types import Mesh
 
-METHODS = ("dt", "ebdt", "pyun")
-"""The methods of ``ebdt transfer --method``: Sumner & Popovic, Chu & Lin, Pyun et al."""
-MIN_EXAMPLES = 2
-"""Fewest target examples the example-based methods (ebdt, pyun) accept."""
 BACKENDS = ("threading", "sequential", "loky")
 """Runner backends offered inside Blender: threads and in-process keep the work inside
 Blender's process; ``loky`` starts worker processes of Blender's Python."""
@@ -171,17 +170,14 @@ def transfer_frames(
             int(n): np.asarray(V, dtype=np.float64) for n, V in (examples or {}).items()
         }
     with tempfile.TemporaryDirectory(prefix="ebdt-blender-") as folder:
-        # The sink writes one small npz into the run's staging area; write=False keeps it
-        # there, and the frames are read from the node that feeds it.
-        overrides = ["write.params.format=npz"]
-        if markers is not None:
-            path = write_marker_file(Path(folder) / "markers.txt", markers)
-            overrides += [
-                "correspondence.node=correspondence.markers",
-                f"correspondence.params.markers={json.dumps(str(path))}",
-            ]
-        graph = load_graph(method, [*overrides, *settings], out=folder, values=values)
-        wire = graph.nodes["write"].inputs["frames"]
+        overrides = list(settings)
+        if markers is not None:  # the overrides of `ebdt transfer --markers FILE`
+            path = json.dumps(str(write_marker_file(Path(folder) / "markers.txt", markers)))
+            overrides[:0] = [t.replace("{}", path) for t in TRANSFER_OVERRIDES["markers"]]
+        # The frames are those the sink `write` would write; the sink itself is given a
+        # value, so that it does not format the whole animation for nothing.
+        wire = load_graph(method, overrides, missing_ok=True).nodes["write"].inputs["frames"]
+        graph = load_graph(method, overrides, out=folder, values={**values, "write": []})
         result = run(graph, cache=cache, backend=backend, jobs=jobs, write=False, progress=False)
         frames = result.value(wire.node, wire.port)
         return {int(n): np.array(frames[n], dtype=np.float64) for n in frames}

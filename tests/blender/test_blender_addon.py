@@ -404,6 +404,27 @@ def test_examples_from_shape_keys_match_ebdt_transfer(scene, dt_reference, tmp_p
         assert np.abs(again.frames[n] - report.frames[n]).max() <= 10 * FLOAT32 * scale, n
 
 
+def test_failed_transfer_keeps_the_previous_result(scene, monkeypatch):
+    from ebdt.blender import apply, core, run
+
+    scene, source, target = build_scene()
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    options = core.TransferOptions(frame_start=1, frame_end=5)
+    first = core.transfer_objects(scene, depsgraph, source, target, options)
+    keys = [b.name for b in target.data.shape_keys.key_blocks]
+    no_examples = core.TransferOptions(frame_start=1, frame_end=5, method="ebdt")
+    with pytest.raises(run.TransferSetupError, match="at least 2 target examples"):
+        core.transfer_objects(scene, depsgraph, source, target, no_examples)
+    assert [b.name for b in target.data.shape_keys.key_blocks] == keys
+    assert keys[1:] == first.shape_keys
+    # a PC2 file beside an unsaved .blend is refused before the transfer runs
+    monkeypatch.setattr(run, "transfer_frames", lambda *a, **k: pytest.fail("transfer ran"))
+    unsaved = core.TransferOptions(frame_start=1, frame_end=5, output="MESH_CACHE")
+    with pytest.raises(apply.BlenderOutputError, match="not saved yet"):
+        core.transfer_objects(scene, depsgraph, source, target, unsaved)
+    assert [b.name for b in target.data.shape_keys.key_blocks] == keys
+
+
 def test_changing_vertex_count_names_the_frame(scene):
     from ebdt.blender import core
 
@@ -433,7 +454,7 @@ def test_rest_frame_and_object_motion(scene):
     assert scene.frame_current == 1  # the scene's frame is restored
     plain = {n: evaluated(source, n) for n in FRAMES}
     assert np.array_equal(ref.vertices, frames[3])
-    moved = {n: np.array(source.matrix_world.translation) for n in FRAMES}
+    moved: dict[int, np.ndarray] = {}
     for n in FRAMES:
         bpy.context.scene.frame_set(n)
         moved[n] = np.array(source.matrix_world.translation)
@@ -497,10 +518,6 @@ def core_fcurves(key):
 
 
 def test_blender_imports_ebdt_usd(scene, dt_reference, tmp_path):
-    try:
-        from ebdt.nodes.io.usd import write_usd  # noqa: F401
-    except ImportError as error:
-        pytest.skip(f"ebdt.nodes.io.usd.write_usd does not exist yet ({error})")
     folder, expected = dt_reference
     transfer_cli(folder, tmp_path / "out", "--format", "usd")
     (stage,) = [p for p in (tmp_path / "out").iterdir() if p.suffix in (".usd", ".usda", ".usdc")]
@@ -528,7 +545,8 @@ def test_extension_installs_into_blender(tmp_path):
         )
         import addon_utils
         assert "bl_ext.user_default.ebdt" in {m.__name__ for m in addon_utils.modules()}
-        assert hasattr(bpy.ops.ebdt, "transfer") and hasattr(bpy.types.Scene, "ebdt")
+        bpy.ops.ebdt.transfer.get_rna_type()  # (KeyError for an operator not registered)
+        assert hasattr(bpy.types.Scene, "ebdt")
         # a cube whose shape key rises over frames 1..3, onto a wider cube
         for obj in list(bpy.data.objects):  # (factory settings would disable the add-on)
             bpy.data.objects.remove(obj)
@@ -623,5 +641,12 @@ def test_panel_draws_every_setting_and_operator(scene):
         drawn |= {name for kind, name in record if kind == "prop"}
         operators |= {name for kind, name in record if kind == "operator"}
     assert drawn == names  # every setting is reachable, and only real ones are drawn
+    from dataclasses import fields
+
+    from ebdt.blender.core import TransferOptions
+
+    options = {f.name for f in fields(TransferOptions)} - {"settings"}  # --set: scripts only
+    assert options <= names, options - names  # every option has its setting
     assert operators == {"ebdt.transfer", "ebdt.clear_results"}
-    assert all(hasattr(bpy.ops.ebdt, o.split(".")[1]) for o in operators)
+    for name in operators:  # registered (bpy.ops answers any name; its RNA type does not)
+        getattr(bpy.ops.ebdt, name.split(".")[1]).get_rna_type()
