@@ -45,39 +45,26 @@ def _edges(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def frames(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Per-triangle frame matrices V_f = [v2 − v1, v3 − v1, v4 − v1] (seed §4).
 
+    ``frame_columns`` in the faces-first layout.
+
     Parameters
     ----------
     V : (V, 3) float64
-        Vertex positions (also accepts a leading batch axis, (..., V, 3)).
+        Vertex positions.
     F : (F, 3) int64
         Triangles.
 
     Returns
     -------
-    (F, 3, 3) float64 (or (..., F, 3, 3))
+    (F, 3, 3) float64
         Column k of ``frames[f]`` is edge k of face f; the third column is
         n / sqrt(|n|), n = (v2 − v1) × (v3 − v1), the same unit as the vertices.
         Degenerate triangles give a singular frame (zero third column); see
         ``degenerate_faces``.
     """
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F)
-    O = np.empty(V.shape[:-2] + (len(F), 3, 3))
-    v1 = V[..., F[:, 0], :]
-    np.subtract(V[..., F[:, 1], :], v1, out=O[..., 0])  # columns: O[..., k] is edge k
-    np.subtract(V[..., F[:, 2], :], v1, out=O[..., 1])
-    _cross(O[..., 0], O[..., 1], out=O[..., 2])  # n = (v2 − v1) × (v3 − v1)
-    length = np.sqrt(np.sqrt(np.einsum("...i,...i->...", O[..., 2], O[..., 2])))  # sqrt|n|
-    np.divide(O[..., 2], length[..., None], out=O[..., 2], where=length[..., None] > 0)
+    O = np.empty((len(F), 3, 3))
+    frame_columns(V, F, out=columns(O))
     return O  # third column v4 − v1 = n / sqrt(|n|), seed §4
-
-
-def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (..., 3) arrays into ``out`` (faster than np.cross)."""
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
 
 
 def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -161,6 +148,18 @@ def inverse_frames(
     """
     require_nondegenerate(V, F, where, face_ids)
     return inverse3(frames(V, F))
+
+
+def inverse_frame_columns(
+    V: np.ndarray, F: np.ndarray, where: str = "", face_ids: np.ndarray | None = None
+) -> np.ndarray:
+    """``inverse_frames`` component-major: V_f^−1, (3, 3, F) in 1 / vertex unit.
+
+    The one-time half of gradients from a fixed reference (``gradient_columns``); raises
+    ``DegenerateFaceError`` like ``inverse_frames``.
+    """
+    require_nondegenerate(V, F, where, face_ids)
+    return inverse_columns(frame_columns(V, F))
 
 
 # -- batched 3×3 algebra, component-major ------------------------------------------------
@@ -268,11 +267,24 @@ def gradients(V_ref: np.ndarray, V_def: np.ndarray, F: np.ndarray) -> np.ndarray
     DegenerateFaceError
         If a reference triangle has zero area (named by face index).
     """
-    require_nondegenerate(V_ref, F, "reference")
     out = np.empty((len(F), 3, 3))
-    inverse = inverse_columns(frame_columns(V_ref, F))
-    product3(frame_columns(V_def, F), inverse, out=columns(out))  # Q = V_f(def) V_f(ref)^-1
+    gradient_columns(V_def, F, inverse_frame_columns(V_ref, F, "reference"), out=columns(out))
     return out
+
+
+def gradient_columns(
+    V: np.ndarray, F: np.ndarray, inverse: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
+    """Q_f = V_f(V) V_f(ref)^−1 component-major, (3, 3, F), dimensionless (seed Eq. 1).
+
+    Parameters
+    ----------
+    V : (V, 3) float64, deformed vertices
+    F : (F, 3) int64
+    inverse : (3, 3, F) float64, ``inverse_frame_columns`` of the reference (computed once)
+    out : (3, 3, F) view to write into (e.g. ``columns`` of an (F, 3, 3) array), optional
+    """
+    return product3(frame_columns(V, F), inverse, out=out)
 
 
 POLAR_NEWTON_MIN = 256

@@ -78,17 +78,19 @@ def test_gradients_name_the_degenerate_face() -> None:
         gradients(V, V, F)
 
 
-def test_polar_recovers_a_known_rotation_and_stretch() -> None:
-    R0 = np.stack([random_rotation(RNG) for _ in range(20)])
-    B = RNG.normal(size=(20, 3, 3))
+@pytest.mark.parametrize("count", [20, 2000])  # the SVD alone; the Newton iteration
+def test_polar_recovers_a_known_rotation_and_stretch(count: int) -> None:
+    R0 = np.stack([random_rotation(RNG) for _ in range(count)])
+    B = RNG.normal(size=(count, 3, 3))
     S0 = B @ B.transpose(0, 2, 1) + 0.1 * np.eye(3)  # symmetric positive definite
     R, S = polar(R0 @ S0)
     np.testing.assert_allclose(R, R0, atol=1e-10)
     np.testing.assert_allclose(S, S0, atol=1e-10)
 
 
-def test_polar_of_a_reflection_keeps_det_r_positive() -> None:
-    M = RNG.normal(size=(50, 3, 3))
+@pytest.mark.parametrize("count", [50, 2000])  # the SVD alone; the Newton iteration
+def test_polar_of_a_reflection_keeps_det_r_positive(count: int) -> None:
+    M = RNG.normal(size=(count, 3, 3))
     M[:, 0] *= np.sign(np.linalg.det(M))[:, None] * -1  # every det M < 0
     R, S = polar(M)
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)

@@ -409,16 +409,23 @@ def test_face_moments_are_the_weighted_sums_over_the_corners(chain):
         assert np.allclose(moments.Syx[k], Syx, rtol=1e-12, atol=1e-15)
 
 
-def test_deformation_distances_are_the_largest_gradient_differences(chain):
-    # truth: Q per pose from geometry.gradients (seed Eq. 1), max ||Q_f − Q_g||_F
-    from ebdt.nodes.geometry import gradients
+def frames_by_hand(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """[v2 − v1, v3 − v1, n / sqrt|n|] (seed §4) with np.cross, (F, 3, 3)."""
+    e1, e2 = V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]
+    n = np.cross(e1, e2)
+    return np.stack([e1, e2, n / np.sqrt(np.linalg.norm(n, axis=1))[:, None]], axis=2)
 
+
+def test_deformation_distances_are_the_largest_gradient_differences(chain):
+    # truth: Q per pose by LAPACK (seed Eq. 1: Q V_ref = V_pose), max ||Q_f − Q_g||_F
     mesh, _ = chain
     poses = [chain_pose(mesh.vertices, a, tw, own=0.5) for a, tw in CHAIN_POSES]
     pairs = face_adjacency(mesh.faces)
     truth = np.zeros(len(pairs))
+    O_ref = frames_by_hand(mesh.vertices, mesh.faces)
     for V in poses:
-        Q = gradients(mesh.vertices, V, mesh.faces)
+        O = frames_by_hand(V, mesh.faces)  # Q^T = O_ref^-T O^T
+        Q = np.linalg.solve(O_ref.transpose(0, 2, 1), O.transpose(0, 2, 1)).transpose(0, 2, 1)
         difference = np.linalg.norm(Q[pairs[:, 0]] - Q[pairs[:, 1]], axis=(1, 2))
         truth = np.maximum(truth, difference)
     distance = seg.deformation_distances(mesh.vertices, iter(poses), mesh.faces, pairs)

@@ -164,6 +164,8 @@ def test_reconstruction_shares_the_transfer_factorization(
     solver = GradientSolver(other_target)
     assert solver.system is transfer.system
     assert GradientSolver(other_target, weighting="pairs").system is not transfer.system
+    moved = Mesh(other_target.vertices * 1.5, other_target.faces)  # same faces, other mesh
+    assert GradientSolver(moved).system is not transfer.system
     frame = smooth_deformation(capsule.vertices)
     Q = gradients(capsule.vertices, frame, capsule.faces)  # the same targets, same solve
     expected = GradientSystem(other_target, face_weights(other_target, "area")).solve(Q)

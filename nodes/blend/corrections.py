@@ -26,7 +26,9 @@ from ebdt.nodes.geometry import (
     columns,
     face_adjacency,
     frame_columns,
+    gradient_columns,
     inverse_columns,
+    inverse_frame_columns,
     product3,
     require_nondegenerate,
     require_vertices,
@@ -182,7 +184,7 @@ def corrections(
         # C_j = Q_j^-1 Q(T_ref -> E_j) = V(ref) V(T_j)^-1 V(E_j) V(ref)^-1
         inverse_T = inverse_columns(frame_columns(T, F))
         if side == "left":
-            product3(frame_columns(E, F), inverse_T, out=columns(out[j]))
+            gradient_columns(E, F, inverse_T, out=columns(out[j]))  # Q(T_j -> E_j)
         else:
             product3(inverse_T, frame_columns(E, F), out=scratch)
             product3(product3(O_ref, scratch), inverse_ref, out=columns(out[j]))
@@ -194,15 +196,25 @@ def face_weights(
 ) -> np.ndarray:
     """Weights of each face, (F, K): w_f = Σ_p c_fp w_p, or its patch's (no coefficients).
 
+    A view of ``key_face_weights``' key-major (K, F) array.
+
     Parameters
     ----------
     weights : (P, K) float64, per-patch weights
     labels : (F,) int64, patch of each face
     coefficients : (F, P) sparse, rows summing to 1 (``patch_coefficients``), or None
     """
-    if coefficients is None:
-        return np.take(weights, labels, axis=0)  # = weights[labels], several times faster
-    return np.asarray(coefficients @ weights)  # one sparse product, a few entries a row
+    return key_face_weights(weights, labels, coefficients).T
+
+
+def key_face_weights(
+    weights: np.ndarray, labels: np.ndarray, coefficients: sp.csr_matrix | None = None
+) -> np.ndarray:
+    """``face_weights`` key-major, (K, F) contiguous: row j = every face's weight of key j."""
+    weights = np.asarray(weights, dtype=np.float64)
+    if coefficients is None:  # np.take on the contiguous (K, P): several times faster
+        return np.take(np.ascontiguousarray(weights.T), labels, axis=1)
+    return np.ascontiguousarray((coefficients @ weights).T)  # a few entries a row
 
 
 def smooth_falloff(x: np.ndarray) -> np.ndarray:
@@ -414,8 +426,7 @@ class KeyCorrections:
 
     def __post_init__(self) -> None:
         if self.reference_inverse is None:  # V_f(ref)^-1 once: a frame's Q is one product
-            require_nondegenerate(self.reference, self.faces, "reference")
-            inverse = inverse_columns(frame_columns(self.reference, self.faces))
+            inverse = inverse_frame_columns(self.reference, self.faces, "reference")
             object.__setattr__(self, "reference_inverse", inverse)
 
     def frame(self, number: int) -> np.ndarray:
@@ -442,9 +453,7 @@ class KeyCorrections:
                 f"weights of frame {number}: expected ({P}, {len(self.keys)}) "
                 f"(patches, key frames {self.keys}), got {w.shape}"
             )
-        if self.coefficients is None:
-            return np.take(np.ascontiguousarray(w.T), self.labels, axis=1)
-        return np.ascontiguousarray((self.coefficients @ w).T)
+        return key_face_weights(w, self.labels, self.coefficients)
 
     def gradients(self, V: np.ndarray) -> np.ndarray:
         """Q_i = Q(T_ref → V) of a frame's vertices V (V, 3), (F, 3, 3) (seed Eq. 1)."""
@@ -455,7 +464,7 @@ class KeyCorrections:
     def gradient_columns(self, V: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Q_i = V_f(V) V_f(ref)^−1 component-major, (3, 3, F) (seed Eq. 1)."""
         assert self.reference_inverse is not None  # __post_init__
-        return product3(frame_columns(V, self.faces), self.reference_inverse, out=out)
+        return gradient_columns(V, self.faces, self.reference_inverse, out=out)
 
 
 def key_models(

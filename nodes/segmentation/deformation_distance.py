@@ -18,10 +18,8 @@ import numpy as np
 
 from ebdt.nodes.geometry import (
     face_adjacency,
-    frame_columns,
-    inverse_columns,
-    product3,
-    require_nondegenerate,
+    gradient_columns,
+    inverse_frame_columns,
 )
 from ebdt.nodes.segmentation.patches import (
     automatic_min_faces,
@@ -76,12 +74,11 @@ def deformation_distances(
     (E,) float64
         Dimensionless (gradients are unit-free); 0 when there is no pose.
     """
-    require_nondegenerate(V_ref, F, "reference")
-    inverse = inverse_columns(frame_columns(V_ref, F))  # once: V_f(ref)^-1, (3, 3, F)
+    inverse = inverse_frame_columns(V_ref, F, "reference")  # once: V_f(ref)^-1, (3, 3, F)
     first, second = pairs[:, 0], pairs[:, 1]
 
     def squared(V: np.ndarray) -> np.ndarray:  # ||Q_f − Q_g||² of one pose, (E,)
-        Q = product3(frame_columns(V, F), inverse).reshape(9, -1)  # seed Eq. 1, (9, F)
+        Q = gradient_columns(V, F, inverse).reshape(9, -1)  # seed Eq. 1, (9, F)
         total, term = np.zeros(len(pairs)), np.empty(len(pairs))
         for entry in Q:  # the 9 entries of Q_f − Q_g, one (E,) array at a time
             np.subtract(entry[first], entry[second], out=term)

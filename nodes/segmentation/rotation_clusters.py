@@ -15,8 +15,10 @@ from typing import Annotated
 import numpy as np
 
 from ebdt.nodes.geometry import (
+    columns,
     face_adjacency,
-    gradients,
+    gradient_columns,
+    inverse_frame_columns,
     polar,
 )
 from ebdt.nodes.segmentation.patches import (
@@ -52,10 +54,15 @@ def rotation_sequences(V_ref: np.ndarray, poses: Iterable[np.ndarray], F: np.nda
         Row f = the N rotation matrices R_f (polar factor of Q_f, seed Eq. 1 and 7),
         each flattened row-major; dimensionless.
     """
-    columns = [polar(gradients(V_ref, V, F))[0].reshape(len(F), 9) for V in poses]
-    if not columns:
+    inverse = inverse_frame_columns(V_ref, F, "reference")  # once, not per pose
+    rotations = []
+    for V in poses:
+        Q = np.empty((len(F), 3, 3))
+        gradient_columns(V, F, inverse, out=columns(Q))  # seed Eq. 1
+        rotations.append(polar(Q)[0].reshape(len(F), 9))  # seed Eq. 7
+    if not rotations:
         return np.zeros((len(F), 0))
-    return np.concatenate(columns, axis=1)
+    return np.concatenate(rotations, axis=1)
 
 
 def agglomerate(

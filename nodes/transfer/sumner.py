@@ -20,7 +20,7 @@ from ebdt.nodes.geometry import (
     inverse_frames,
 )
 from ebdt.nodes.geometry import require_vertices as _require_vertices
-from ebdt.nodes.transfer.system import face_weights, shared_system
+from ebdt.nodes.transfer.system import face_weights, per_coordinate, shared_system
 from ebdt.nodes.types import Correspondence, Mesh, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frame
@@ -148,18 +148,8 @@ class DeformationTransfer:
         # ... as a map of the frames' component-major layout (geometry.frame_columns,
         # entry r·3k + c·k + s = row r of column c of source frame s) to the right-hand
         # side's (m, 3) layout raveled: one sparse matrix-vector product per frame
-        entries = frames_to_rhs.tocoo()
-        face, column = np.divmod(entries.col, 3)
-        r = np.arange(3)
-        self._columns_to_rhs = sp.csr_matrix(
-            (
-                np.repeat(entries.data, 3),
-                (
-                    (3 * entries.row[:, None] + r).ravel(),
-                    (r * 3 * k + (column * k + face)[:, None]).ravel(),
-                ),
-            ),
-            shape=(3 * frames_to_rhs.shape[0], 9 * k),
+        self._columns_to_rhs = per_coordinate(
+            frames_to_rhs, lambda s, c, r: r * 3 * k + c * k + s, 9 * k
         )
         self._frame_faces = np.ascontiguousarray(source_ref.faces[self.source_faces])
         self._scale = bbox_diagonal(target.vertices) / bbox_diagonal(source_ref.vertices)

@@ -228,14 +228,9 @@ class GradientSystem:
         self._counts = np.bincount(self.labels, minlength=self.component_count)
         self._ones = np.full(n, 1.0 / n)  # the mean as one product (one component)
         # the same reduced right-hand side as a map of the targets' own layout, T.ravel():
-        # entry (3i + r, 9f + 3r + c) = operator[i, 3f + c], so no transposed copy per frame
-        entries = self._operator.tocoo()
-        face, column = np.divmod(entries.col, 3)
-        rows = 3 * entries.row[:, None] + np.arange(3)
-        columns = 9 * face[:, None] + 3 * np.arange(3) + column[:, None]
-        self._targets_to_rhs = sp.csr_matrix(
-            (np.repeat(entries.data, 3), (rows.ravel(), columns.ravel())),
-            shape=(3 * m, 9 * len(self.faces)),
+        # entry 9f + 3r + c = T_f[r, c], so no transposed copy per frame
+        self._targets_to_rhs = per_coordinate(
+            self._operator, lambda f, c, r: 9 * f + 3 * r + c, 9 * len(self.faces)
         )
         self._reference_centroids = self.component_centroids(V_ref)
 
@@ -303,6 +298,38 @@ class GradientSystem:
             X += goal - self.component_centroids(X)
             return X
         return X + (goal - self.component_centroids(X))[self.labels]
+
+
+def per_coordinate(
+    operator: sp.spmatrix,
+    column: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+    width: int,
+) -> sp.csr_matrix:
+    """A map of stacked columns (``stack_columns``) as a map of another layout, raveled.
+
+    Parameters
+    ----------
+    operator : (m, 3C) sparse, acting on (3C, 3) stacked columns, row 3f + c = column c
+        of matrix f (the same map for the three coordinates r)
+    column : (f, c, r) -> the index of entry (r, c) of matrix f in the raveled input
+        (broadcasting integer arrays)
+    width : the raveled input's length (9C)
+
+    Returns
+    -------
+    (3m, width) csr: entry (3i + r, column(f, c, r)) = operator[i, 3f + c], so that
+    ``(result @ x).reshape(m, 3)`` equals ``operator @`` the stacked columns of x.
+    """
+    import scipy.sparse as sp
+
+    entries = sp.coo_matrix(operator)
+    face, c = np.divmod(entries.col[:, None], 3)
+    r = np.arange(3)
+    rows = 3 * entries.row[:, None] + r
+    return sp.csr_matrix(
+        (np.repeat(entries.data, 3), (rows.ravel(), column(face, c, r).ravel())),
+        shape=(3 * operator.shape[0], width),
+    )
 
 
 SHARED_SYSTEMS = 1
