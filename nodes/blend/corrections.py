@@ -16,6 +16,7 @@ examples.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Annotated, Literal, TypeGuard
 
@@ -27,10 +28,8 @@ from ebdt.nodes.geometry import (
     face_adjacency,
     frame_columns,
     gradient_columns,
-    inverse_columns,
     inverse_frame_columns,
     product3,
-    require_nondegenerate,
     require_vertices,
 )
 from ebdt.nodes.parameterize import quaternions
@@ -158,6 +157,7 @@ def corrections(
     examples: np.ndarray,
     F: np.ndarray,
     side: Side,
+    keys: Sequence[int] | None = None,
 ) -> np.ndarray:
     """Per key frame and face, the correction from the transferred key model to its example.
 
@@ -168,21 +168,29 @@ def corrections(
     examples : (K, V, 3) float64, examples E_j
     F : (F, 3) int64
     side : "left" or "right"
+    keys : the key frames' numbers, for error messages (default 0 .. K − 1)
 
     Returns
     -------
     (K, F, 3, 3) float64, dimensionless
         left: D_jf = V_f(E_j) V_f(T_j)^−1 (seed §5, Eq. 1 between T_j and E_j);
         right: C_jf = Q_jf^−1 Q_f(T_ref → E_j), Q_jf = Q_f(T_ref → T_j).
+
+    Raises
+    ------
+    DegenerateFaceError
+        A face of the reference or of a transferred key model has zero area (its frame
+        cannot be inverted), named with the key frame.
     """
     out = np.empty((len(examples), len(F), 3, 3))
     O_ref = frame_columns(V_ref, F)  # component-major frames (3, 3, F)
-    inverse_ref = inverse_columns(O_ref)
+    inverse_ref = inverse_frame_columns(V_ref, F, "reference")
     scratch = np.empty((3, 3, len(F)))
+    numbers = list(keys) if keys is not None else list(range(len(examples)))
     for j, (T, E) in enumerate(zip(key_transferred, examples, strict=True)):  # key frames
         # D_j = V(E_j) V(T_j)^-1 (seed §5 via Eq. 1), and in the rest frame
         # C_j = Q_j^-1 Q(T_ref -> E_j) = V(ref) V(T_j)^-1 V(E_j) V(ref)^-1
-        inverse_T = inverse_columns(frame_columns(T, F))
+        inverse_T = inverse_frame_columns(T, F, f"transferred key frame {numbers[j]}")
         if side == "left":
             gradient_columns(E, F, inverse_T, out=columns(out[j]))  # Q(T_j -> E_j)
         else:
@@ -522,10 +530,7 @@ def key_corrections(
     """
     checked = check_inputs(target, segmentation, side, smooth)
     keys, T, E = key_models(target, transferred, examples)
-    require_nondegenerate(target.vertices, target.faces, "reference")
-    for k, T_k in zip(keys, T, strict=True):  # corrections invert the key frames' frames
-        require_nondegenerate(T_k, target.faces, f"transferred key frame {k}")
-    M = corrections(target.vertices, T, E, target.faces, checked)
+    M = corrections(target.vertices, T, E, target.faces, checked, keys)
     state = KeyCorrections(
         keys,
         target.vertices,
