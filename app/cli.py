@@ -281,9 +281,11 @@ def _check_transfer(
             rest = isinstance(error, io.UsdTimeError)  # only time samples: no rest pose
             hint = "; give the source's rest pose with --source-ref S0" if rest else ""
             raise cli.UsageError(f"--source {values['source']}: {error}{hint}") from None
+    target_count = None  # vertices of a USD target, read once
     if _is_usd(values["target"]):  # the prim is found (or refused) before any work
         try:
-            io.read_usd_mesh(values["target"], values["target_prim"])
+            target = io.read_usd_mesh(values["target"], values["target_prim"])
+            target_count = len(target.vertices)
         except (OSError, ValueError) as error:
             raise cli.UsageError(
                 f"--target {values['target']}: {_usd_hint(error, '--target-prim')}"
@@ -321,8 +323,8 @@ def _check_transfer(
                 f"example {path} is for frame {number}, which --frames does not select "
                 f"(selected: {_span(selection)}); key frames must be transferred"
             )
-    try:
-        count = len(io.read_mesh(values["target"], values["target_prim"]).vertices)
+    try:  # an OBJ's v lines alone (the fast parser), not its faces
+        count = target_count or len(io.read_vertices(values["target"]))
     except (OSError, ValueError) as error:
         raise cli.UsageError(f"target {values['target']}: {error}") from None
     for number, path in examples.items():

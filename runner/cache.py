@@ -70,7 +70,8 @@ def array_digest(array: np.ndarray) -> str:
     """Hash of an array's dtype, shape and bytes (C order)."""
     h = xxhash.xxh3_128()
     h.update(f"{array.dtype.str}{array.shape}".encode())
-    h.update(np.ascontiguousarray(array).tobytes())
+    data = np.ascontiguousarray(array).reshape(-1).view(np.uint8)
+    h.update(memoryview(data))  # type: ignore[arg-type]  # its bytes, no copy
     return h.hexdigest()
 
 

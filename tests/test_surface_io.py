@@ -163,8 +163,24 @@ def test_bad_vt_and_v_lines_are_named(tmp_path):
     with pytest.raises(MeshError, match=r"uv\.obj line 4: bad texture coordinate 'vt 0 zero'"):
         io.read_mesh(path)
     path.write_text("v 0 0 0\nv 1 0\nv 0 1 0\nf 1 2 3\n")
-    with pytest.raises(MeshError, match=r"uv\.obj line 2: vertex"):
+    with pytest.raises(MeshError, match=r"uv\.obj line 2: a vertex needs 3 or more numbers"):
         io.read_mesh(path)
+    # one line short, another long: the totals agree, the lines do not
+    path.write_text("v 0 0 0 1\nv 1 0\nv 0 1 0\nf 1 2 3\n")
+    with pytest.raises(MeshError, match=r"uv\.obj line 2: a vertex needs 3 or more numbers"):
+        io.read_obj_vertices(path)
+
+
+def test_extra_values_and_indentation_are_read_as_arrays(tmp_path):
+    """``v x y z r g b`` (colours), ``vt u v w`` and indented lines: the values written here."""
+    path = tmp_path / "extra.obj"
+    path.write_text("v 0 0 0 1 0 0\n  v 1 0 0 0 1 0\n\tv 0 1 0.5 0 0 1\n")
+    with path.open("a") as handle:
+        handle.write("vt 0.5 0.25 0\nvt 1 1\nf 1/1 2/2 3/1\n")
+    mesh = io.read_mesh(path)
+    assert mesh.vertices.tolist() == [[0, 0, 0], [1, 0, 0], [0, 1, 0.5]]
+    assert mesh.surface is not None and mesh.surface.uvs.tolist() == [[0.5, 0.25], [1, 1]]
+    assert mesh.surface.uv_text == "vt 0.5 0.25 0\nvt 1 1\n"
 
 
 def test_seam_obj_that_trimesh_could_not_keep_in_order(tmp_path):
@@ -271,6 +287,21 @@ def test_triangle_mesh_without_surface_is_written_as_before(tmp_path):
     io.write_obj(tmp_path / "t.obj", V, F, comment="c")
     expected = "# c\n" + "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in V.tolist())
     assert (tmp_path / "t.obj").read_text() == expected + "f 1 2 3\nf 3 4 5\n"
+
+
+@pytest.mark.parametrize("writer", [io.write_obj, io.write_ply])
+def test_writers_refuse_the_same_bad_arguments(tmp_path, writer):
+    """OBJ and PLY check (V, F, surface) alike: F must be the surface's triangulation."""
+    V, surface = quad_grid(2, 1)
+    path = tmp_path / f"bad.{writer.__name__[-3:]}"
+    F = surface.triangles()
+    with pytest.raises(MeshError, match="not the fan triangulation"):
+        writer(path, V, F[:, ::-1], surface=surface)  # same shape, other triangles
+    with pytest.raises(MeshError, match="outside"):
+        writer(path, V[:-1], F, surface=surface)
+    with pytest.raises(MeshError, match="NaN"):
+        writer(path, np.where(np.arange(len(V))[:, None] == 2, np.nan, V), F, surface=surface)
+    assert not list(tmp_path.iterdir())
 
 
 def test_vector_lines_round_trip_exactly():

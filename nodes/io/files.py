@@ -16,7 +16,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from ebdt.nodes.types import Mesh, MeshError
+from ebdt.nodes.types import Mesh, MeshError, Surface
 from ebdt.runner.types import Frames
 
 
@@ -31,14 +31,16 @@ PathLike = str | os.PathLike[str]
 
 
 @contextmanager
-def atomic_path(path: PathLike) -> Iterator[Path]:
-    """A temporary path beside ``path`` (same folder, same suffix) for a writer that needs
-    a file name (a USD layer, whose suffix picks its format); on a clean exit it is
-    renamed over ``path`` (``os.replace``, atomic on one file system), on any exception
-    (including ``KeyboardInterrupt``) deleted. The folder is created if missing."""
+def atomic_path(path: PathLike, suffix: str = ".tmp") -> Iterator[Path]:
+    """A temporary path beside ``path`` (same folder, ending in ``suffix``) for a writer
+    that needs a file name (a USD layer: ``suffix=path.suffix``, which picks its format);
+    on a clean exit it is renamed over ``path`` (``os.replace``, atomic on one file
+    system), on any exception (including ``KeyboardInterrupt``) deleted. The folder is
+    created if missing. The default ``.tmp`` keeps a file left by a killed process out of
+    ``*.obj`` globs and folder listings of frame files."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
+    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
     os.close(fd)
     try:
         yield Path(temporary)
@@ -116,3 +118,34 @@ def stack_frames(numbers: list[int], get: Callable[[int], np.ndarray]) -> np.nda
 def check_mesh_arrays(V: np.ndarray, F: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray]:
     mesh = Mesh(V, F, where)  # validates shapes, indices and finiteness
     return mesh.vertices, mesh.faces
+
+
+def triangle_surface(F: np.ndarray) -> Surface:
+    """The ``Surface`` of a triangle mesh (F, 3) int: one polygon per triangle."""
+    F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+    return Surface(np.full(len(F), 3, np.int64), F.ravel())
+
+
+def check_mesh_surface(
+    V: np.ndarray, F: np.ndarray, surface: Surface | None, where: str
+) -> tuple[np.ndarray, Surface]:
+    """The arguments every mesh writer takes (``write_obj``, ``write_ply``), checked once.
+
+    Parameters
+    ----------
+    V : (V, 3) vertex positions
+    F : (F, 3) int, 0-based triangles; with ``surface``, its fan triangulation
+    surface : the file's own polygons (``Mesh.surface``), or None
+    where : the destination, for messages
+
+    Returns
+    -------
+    (V (V, 3) float64, the polygons to write: ``surface``, else the triangles ``F``).
+
+    Raises
+    ------
+    MeshError : V not (V, 3) finite, F outside V, or F not ``surface``'s triangulation
+        (the message names ``where``).
+    """
+    mesh = Mesh(V, F, where, surface)
+    return mesh.vertices, surface if surface is not None else triangle_surface(mesh.faces)

@@ -14,11 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ebdt.nodes.io.files import (
-    PathLike,
-    atomic_write,
-    check_mesh_arrays,
-)
+from ebdt.nodes.io.files import PathLike, atomic_write, check_mesh_surface
 from ebdt.nodes.io.obj import read_obj, read_obj_faces, read_obj_vertices, write_obj
 from ebdt.nodes.io.usd import USD_SUFFIXES
 from ebdt.nodes.types import Mesh, MeshError, Surface, require_finite
@@ -63,13 +59,8 @@ def write_ply(
     -------
     The written path.
     """
-    V, F = check_mesh_arrays(V, F, str(path))
-    if surface is None:
-        counts, corners = np.full(len(F), 3, np.int64), F.ravel()
-    else:
-        Mesh(V, F, str(path), surface)  # faces must be the surface's triangulation
-        counts, corners = surface.counts, surface.corners
-    has_uvs = surface is not None and surface.has_uvs
+    V, surface = check_mesh_surface(V, F, surface, str(path))
+    counts, corners, has_uvs = surface.counts, surface.corners, surface.has_uvs
     lines = ["ply", "format binary_little_endian 1.0"]
     if comment:
         lines.append(f"comment {comment}")
@@ -86,7 +77,6 @@ def write_ply(
     # Each face record: uchar n, n int32 (, uchar 2n, 2n float32); bytes laid out at once.
     sizes = 1 + 4 * counts
     if has_uvs:
-        assert surface is not None
         lines.append("property list uchar float texcoord")
         uv = np.where((surface.uv_corners >= 0)[:, None], surface.uvs[surface.uv_corners], 0.0)
         sizes = sizes + 1 + 8 * counts

@@ -25,8 +25,9 @@ from pathlib import Path
 import numpy as np
 import xxhash
 
-from ebdt.nodes.io.files import PathLike, atomic_write
+from ebdt.nodes.io.files import PathLike, atomic_write, check_mesh_surface
 from ebdt.nodes.types import Mesh, MeshError, Surface, excerpt, require_finite
+from ebdt.runner.cache import array_digest
 
 # --------------------------------------------------------------------------- lines
 
@@ -60,10 +61,11 @@ class _Lines:
         ends = np.flatnonzero(buffer[: len(data) + 1] == 0x0A)
         starts = np.concatenate([[0], ends[:-1] + 1])
         numbers = np.arange(1, len(ends) + 1)
-        # Indented lines are rare: skip their indentation one by one.
-        for k in np.flatnonzero(_WHITESPACE[buffer[starts]] & (starts < ends)):
-            line = data[starts[k] : ends[k]]
-            starts[k] += len(line) - len(line.lstrip())
+        # Indentation skipped: one pass per column of it, over the indented lines only.
+        k = np.flatnonzero(_WHITESPACE[buffer[starts]] & (starts < ends))
+        while k.size:
+            starts[k] += 1
+            k = k[_WHITESPACE[buffer[starts[k]]] & (starts[k] < ends[k])]
         first, second, third = buffer[starts], buffer[starts + 1], buffer[starts + 2]
         kinds = np.full(len(starts), _OTHER, np.int8)
         kinds[(starts >= ends) | _WHITESPACE[first]] = _BLANK
@@ -97,35 +99,36 @@ class _Lines:
 
 def _float_rows(lines: _Lines, kind: int, width: int, minimum: int, what: str) -> np.ndarray:
     """(n, width) float64 values of the lines of ``kind`` (``v``: x y z, ``vt``: u v), the
-    values after the first ``width`` ignored, missing ones (down to ``minimum``) zero."""
+    values after the first ``width`` ignored (``w``, colours), missing ones (down to
+    ``minimum``) zero. ``MeshError`` names the line with too few numbers or a bad one."""
     skip = 1 if kind == _V else 2
     index, chosen = lines.select(lines.kinds == kind, skip)
     if len(index) == 0:
         return np.empty((0, width))
-    text = chosen.tobytes()
-    with warnings.catch_warnings():  # a bad number: read again below, naming the line
+    with warnings.catch_warnings():  # a bad number stops the parse: found below
         warnings.simplefilter("ignore", DeprecationWarning)
-        flat = np.fromstring(text, sep=" ")  # C strtod: correctly rounded, exact
-    if flat.size == width * len(index) and text.count(b"\n") == len(index):
-        return flat.reshape(-1, width)  # every line holds exactly ``width`` numbers
-    words = text.split(b"\n")[: len(index)]
-    counts = np.array([len(w.split()) for w in words])
+        flat = np.fromstring(chosen.tobytes(), sep=" ")  # C strtod: correctly rounded, exact
+    # Numbers per line, as arrays: the words (a byte after whitespace) before each newline.
+    whitespace = _WHITESPACE[chosen]
+    words = np.flatnonzero(~whitespace & np.concatenate([[True], whitespace[:-1]]))
+    ends = np.flatnonzero(chosen == 0x0A)
+    counts = np.diff(np.concatenate([[0], np.searchsorted(words, ends)]))
     if (counts < minimum).any():
-        raise lines.error(index[np.flatnonzero(counts < minimum)[0]], f"{what} needs {minimum}")
-    tokens = np.array(text.split() or [b""])
-    heads = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    columns = np.arange(width)
-    taken = np.minimum(heads[:, None] + columns, len(tokens) - 1)
-    cells = np.where(columns < counts[:, None], tokens[taken], b"0")
-    try:
-        return cells.astype(np.float64)
-    except ValueError:
-        for k, word in zip(index, words, strict=True):  # error path: name the line
+        k = int(np.argmax(counts < minimum))
+        raise lines.error(index[k], f"a {what} needs {minimum} or more numbers, got")
+    if flat.size != counts.sum():  # error path: strtod stopped at a word that is no number
+        texts = chosen.tobytes().split(b"\n")
+        for k, text in zip(index, texts, strict=False):
             try:
-                [float(x) for x in word.split()[:width]]
+                [float(x) for x in text.split()]
             except ValueError:
                 raise lines.error(k, f"bad {what}") from None
-        raise
+        raise MeshError(f"{lines.path}: {what} lines that are not numbers")
+    if (counts == width).all():
+        return flat.reshape(-1, width)
+    columns = np.arange(width)
+    taken = np.minimum((np.cumsum(counts) - counts)[:, None] + columns, flat.size - 1)
+    return np.where(columns < counts[:, None], flat[taken], 0.0)
 
 
 def read_obj_vertices(path: PathLike) -> np.ndarray:
@@ -146,7 +149,7 @@ def read_obj_vertices(path: PathLike) -> np.ndarray:
         message names the file and line).
     """
     lines = _Lines.read(path, "frame")
-    return _float_rows(lines, _V, 3, 3, "vertex: 3 coordinates")
+    return _float_rows(lines, _V, 3, 3, "vertex")
 
 
 # --------------------------------------------------------------------------- faces
@@ -332,7 +335,7 @@ def read_obj(path: PathLike) -> Mesh:
         fewer than 3 corners (each names the file and line), or no faces at all.
     """
     lines = _Lines.read(path)
-    vertices = _float_rows(lines, _V, 3, 3, "vertex: 3 coordinates")
+    vertices = _float_rows(lines, _V, 3, 3, "vertex")
     require_finite(vertices, str(lines.path))
     index, counts, fields = _face_fields(lines)
     if len(index) == 0:
@@ -446,7 +449,6 @@ class _Layout:
     that recompute its ``vn`` lines per frame."""
 
     surface: Surface
-    vertex_count: int  # vertices the corners need at least
     head: bytes  # mtllib lines
     uv_text: bytes  # vt lines
     face_text: bytes  # f lines, with g / usemtl lines where they change
@@ -460,7 +462,6 @@ class _Layout:
             uv_text = vector_lines("vt", surface.uvs) if len(surface.uvs) else b""
         return cls(
             surface,
-            int(surface.corners.max()) + 1 if surface.corners.size else 0,
             head,
             uv_text,
             _face_text(surface),
@@ -544,16 +545,10 @@ def _layout(surface: Surface) -> _Layout:
         surface.polygon_groups,
         surface.polygon_materials,
     ):
-        digest.update(np.ascontiguousarray(array).tobytes())
-        digest.update(str(array.shape).encode())
-    names = (
-        surface.groups,
-        surface.group_keyword,
-        surface.materials,
-        surface.libraries,
-        surface.uv_text,
-    )
+        digest.update(array_digest(array).encode())  # dtype, shape and bytes (no copy)
+    names = (surface.groups, surface.group_keyword, surface.materials, surface.libraries)
     digest.update(repr((names, surface.normal_count)).encode())
+    digest.update(surface.uv_text.encode())  # megabytes: not through repr, every frame
     key = digest.digest()
     layout = _LAYOUTS.get(key)
     if layout is None:
@@ -562,12 +557,6 @@ def _layout(surface: Surface) -> _Layout:
             _LAYOUTS.popitem(last=False)
     _LAYOUTS.move_to_end(key)
     return layout
-
-
-def triangle_surface(F: np.ndarray) -> Surface:
-    """The ``Surface`` of a triangle mesh (F, 3) int: one polygon per triangle."""
-    F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
-    return Surface(np.full(len(F), 3, np.int64), F.ravel())
 
 
 def corner_normals(V: np.ndarray, surface: Surface) -> np.ndarray:
@@ -632,21 +621,8 @@ def write_obj(
     Everything but the ``v`` (and ``vn``) lines is formatted once per connectivity and
     reused for the next frames.
     """
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
-    if surface is None:
-        Mesh(V, F, str(path))  # validates shapes, indices and finiteness
-        layout = _layout(triangle_surface(F))
-    else:
-        layout = _layout(surface)
-        if V.ndim != 2 or V.shape[1] != 3 or len(V) < layout.vertex_count:
-            raise MeshError(
-                f"{path}: vertices must be [V,3] with V >= {layout.vertex_count}, "
-                f"got {list(V.shape)}"
-            )
-        require_finite(V, str(path))
-        if F.shape != (int((surface.counts - 2).sum()), 3):
-            raise MeshError(f"{path}: faces are not the fan triangulation of the polygons")
+    V, surface = check_mesh_surface(V, F, surface, str(path))
+    layout = _layout(surface)
     parts = [f"# {comment}\n".encode() if comment else b"", layout.head, vector_lines("v", V)]
     parts.append(layout.uv_text)
     if layout.surface.normal_count:

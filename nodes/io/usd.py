@@ -44,7 +44,14 @@ from typing import Any
 
 import numpy as np
 
-from ebdt.nodes.io.files import PathLike, as_frames, atomic_path, frame_access, frame_vertices
+from ebdt.nodes.io.files import (
+    PathLike,
+    as_frames,
+    atomic_path,
+    frame_access,
+    frame_vertices,
+    triangle_surface,
+)
 from ebdt.nodes.types import Mesh, MeshError, Surface, require_finite
 from ebdt.runner.types import Frames
 
@@ -147,10 +154,10 @@ def write_usd(
     if not (fps > 0 and math.isfinite(fps)):
         raise ValueError(f"fps must be positive, got {fps}")
     numbers, get = frame_access(frames) if frames is not None else ([], None)
-    surface = mesh.surface or Surface(np.full(len(mesh.faces), 3), mesh.faces.ravel())
+    surface = mesh.surface or triangle_surface(mesh.faces)
     prim_path = _output_prim(mesh.name)
 
-    with atomic_path(path) as temporary_path:  # the suffix picks the layer's format
+    with atomic_path(path, suffix=path.suffix) as temporary_path:  # it picks the format
         temporary = str(temporary_path)
         # `.usd` is crate unless USD_DEFAULT_FILE_FORMAT says otherwise: say it here.
         arguments = {"format": "usdc"} if suffix == ".usd" else {}
@@ -481,10 +488,15 @@ def read_usd_mesh(path: PathLike, prim: str | None = None, *, rest_only: bool = 
     UsdTimeError : ``rest_only`` and the points have no default value.
     UsdError : no points, or malformed polygons / UVs (the message names file and prim).
     """
+    stage, usd_mesh, where = _open_mesh(Path(path), prim)  # held: a prim does not hold it
+    return _mesh(usd_mesh, where, rest_only)
+
+
+def _mesh(usd_mesh: Any, where: str, rest_only: bool) -> Mesh:
+    """The ``Mesh`` of a ``UsdGeom.Mesh`` (see ``read_usd_mesh``), its stage held by the
+    caller; the one place that decides the rest points and the winding."""
     Usd = _pxr().Usd
-    path = Path(path)
-    stage, usd_mesh, where = _open_mesh(path, prim)  # the stage kept: a prim does not
-    points = usd_mesh.GetPointsAttr()  # keep its stage alive
+    points = usd_mesh.GetPointsAttr()
     value = points.Get(Usd.TimeCode.Default())
     if value is None:
         samples = points.GetTimeSamples()
@@ -583,7 +595,6 @@ def read_usd_frames(
     """
     from ebdt.nodes.io.meshes import check_faces  # meshes imports this module
 
-    Usd = _pxr().Usd
     path = Path(path)
     stage, usd_mesh, where = _open_mesh(path, prim)  # the stage kept: a prim does not
     prim_path = str(usd_mesh.GetPath())  # keep its stage alive
@@ -605,16 +616,8 @@ def read_usd_frames(
         if numbers and int(number) == numbers[-1]:
             raise UsdTimeError(f"{where}: time codes {numbers[-1]} and {time!r} are one frame")
         numbers.append(int(number))
-    counts, corners = _topology(usd_mesh, where)
-    rest = points.Get(Usd.TimeCode.Default())
-    if rest is None:
-        rest = points.Get(Usd.TimeCode(samples[0]))
-    count = len(rest)
-    if corners.size and corners.max() >= count:
-        raise UsdError(f"{where}: a polygon indexes a point outside 0..{count - 1}")
+    mesh = _mesh(usd_mesh, where, rest_only=False)  # the reference read_usd_mesh gives
     if faces is not None:
-        if usd_mesh.GetOrientationAttr().Get() == "leftHanded":
-            corners = corners[_reversal(counts)]
-        check_faces(where, Surface(counts, corners).triangles(), faces, "the reference")
-    store = UsdPoints(path, prim_path, count)
+        check_faces(where, mesh.faces, faces, "the reference")
+    store = UsdPoints(path, prim_path, len(mesh.vertices))
     return as_frames({n: partial(store.load, n) for n in numbers}, lazy)
