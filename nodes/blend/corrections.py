@@ -454,6 +454,10 @@ class KeyCorrections:
 
     def key_weights(self, weights: np.ndarray, number: int) -> np.ndarray:
         """``weights`` key-major, (K, F) contiguous: row j = every face's weight of key j."""
+        return key_face_weights(self.patch_weights(weights, number), self.labels, self.coefficients)
+
+    def patch_weights(self, weights: np.ndarray, number: int) -> np.ndarray:
+        """Frame ``number``'s per-patch weights, (P, K) float64, their shape checked."""
         w = np.asarray(weights, dtype=np.float64)
         P = int(self.labels.max()) + 1
         if w.shape != (P, len(self.keys)):
@@ -461,7 +465,7 @@ class KeyCorrections:
                 f"weights of frame {number}: expected ({P}, {len(self.keys)}) "
                 f"(patches, key frames {self.keys}), got {w.shape}"
             )
-        return key_face_weights(w, self.labels, self.coefficients)
+        return w
 
     def gradients(self, V: np.ndarray) -> np.ndarray:
         """Q_i = Q(T_ref → V) of a frame's vertices V (V, 3), (F, 3, 3) (seed Eq. 1)."""

@@ -77,8 +77,7 @@ def displaced(state: KeyCorrections, V: np.ndarray, weights: np.ndarray, frame: 
     weights of the patches of its faces.
     """
     assert state.vertex_patch is not None and state.displacement is not None  # the setup's
-    state.weights(weights, frame)  # checks the shape
-    w = state.vertex_patch @ np.asarray(weights, dtype=np.float64)  # (V, K)
+    w = state.vertex_patch @ state.patch_weights(weights, frame)  # (V, K)
     return V + np.einsum("vk,kva->va", w, state.displacement)
 
 
