@@ -179,6 +179,9 @@ def test_errors_name_the_problem():
     state = blend.prepare_polar_exp(mesh, keys, examples, one_patch(mesh))
     with pytest.raises(blend.BlendError, match="weights of frame 3"):
         blend.polar_exp(state, np.ones((2, 2)), frame=3)
+    offsets = blend.prepare_displacement(mesh, keys, examples, one_patch(mesh))
+    with pytest.raises(blend.BlendError, match=r"weights of frame 3: expected \(1, 2\)"):
+        blend.displacement(offsets, np.ones((2, 2)), frame=3)
     with pytest.raises(blend.BlendError, match="frame 4 has weights but no transferred frame"):
         blend.polar_exp(state, np.ones((1, 2)), frame=4)
 
