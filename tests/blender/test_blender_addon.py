@@ -443,10 +443,12 @@ def test_rest_frame_and_object_motion(scene):
     from ebdt.blender import gather
 
     scene, source, _ = build_scene()
-    source.location = (0, 0, 0)
+    source.location, source.rotation_euler = (0, 0, 0), (0, 0, 0)
     source.keyframe_insert("location", frame=1)
-    source.location = (1.0, 2.0, 0.0)
+    source.keyframe_insert("rotation_euler", frame=1)
+    source.location, source.rotation_euler = (1.0, 2.0, 0.5), (0.3, 0.2, 1.0)
     source.keyframe_insert("location", frame=5)
+    source.keyframe_insert("rotation_euler", frame=5)
     depsgraph = bpy.context.evaluated_depsgraph_get()
     ref, frames = gather.source_animation(
         scene, depsgraph, source, FRAMES, reference="FRAME", rest_frame=3, object_motion=True
@@ -454,12 +456,14 @@ def test_rest_frame_and_object_motion(scene):
     assert scene.frame_current == 1  # the scene's frame is restored
     plain = {n: evaluated(source, n) for n in FRAMES}
     assert np.array_equal(ref.vertices, frames[3])
-    moved: dict[int, np.ndarray] = {}
+    world: dict[int, np.ndarray] = {}
     for n in FRAMES:
         bpy.context.scene.frame_set(n)
-        moved[n] = np.array(source.matrix_world.translation)
-    for n in FRAMES:  # translation relative to the rest frame's
-        assert np.allclose(frames[n], plain[n] + moved[n] - moved[3], atol=1e-6), n
+        world[n] = np.array(source.matrix_world)
+    for n in FRAMES:  # the object's motion relative to the rest frame's: M(3)^-1 M(n)
+        motion = np.linalg.inv(world[3]) @ world[n]
+        expected = plain[n] @ motion[:3, :3].T + motion[:3, 3]
+        assert np.allclose(frames[n], expected, atol=1e-5), n
 
 
 def test_frame_step_shape_keys_and_mesh_cache(scene, tmp_path):
