@@ -21,6 +21,7 @@ import numpy as np
 
 from ebdt.app.cli import MIN_EXAMPLES, TRANSFER_OVERRIDES
 from ebdt.app.cli import TRANSFER_METHODS as METHODS
+from ebdt.nodes.correspondence.marker_files import write_markers
 from ebdt.nodes.types import Mesh
 
 BACKENDS = ("threading", "sequential", "loky")
@@ -89,29 +90,6 @@ def check_inputs(
             )
 
 
-def write_marker_file(path: str | Path, pairs: np.ndarray, names: Sequence[str] = ()) -> Path:
-    """Write marker pairs as a plain-text marker file (``correspondence.markers``' format).
-
-    Parameters
-    ----------
-    path : destination file
-    pairs : (M, 2) int, 0-based (source vertex, target vertex) rows
-    names : optional name of each marker, written as a ``#`` comment on its line
-
-    Returns
-    -------
-    The written path.
-    """
-    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-    lines = ["# source_vertex target_vertex (0-based), written by ebdt.blender"]
-    for index, (s, t) in enumerate(pairs.tolist()):
-        comment = f"  # {names[index]}" if index < len(names) else ""
-        lines.append(f"{s} {t}{comment}")
-    path = Path(path)
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
 def transfer_frames(
     source_ref: Mesh,
     source: Mapping[int, np.ndarray],
@@ -172,7 +150,8 @@ def transfer_frames(
     with tempfile.TemporaryDirectory(prefix="ebdt-blender-") as folder:
         overrides = list(settings)
         if markers is not None:  # the overrides of `ebdt transfer --markers FILE`
-            path = json.dumps(str(write_marker_file(Path(folder) / "markers.txt", markers)))
+            written = write_markers(Path(folder) / "markers.txt", markers, origin="ebdt.blender")
+            path = json.dumps(str(written))
             overrides[:0] = [t.replace("{}", path) for t in TRANSFER_OVERRIDES["markers"]]
         # The frames are those the sink `write` would write; the sink itself is given a
         # value, so that it does not format the whole animation for nothing.
@@ -190,5 +169,4 @@ __all__ = [
     "TransferSetupError",
     "check_inputs",
     "transfer_frames",
-    "write_marker_file",
 ]

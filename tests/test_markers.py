@@ -307,3 +307,15 @@ def test_cat_to_lion_reproduces_sumner(sumner) -> None:
     assert mean <= 0.0075, f"mean error {mean:.5f} of the lion's diagonal"
     worst = max(e[1] for e in errors)  # measured 0.0438 (bench/cat_lion.py)
     assert worst <= 0.045, f"max error {worst:.4f} of the lion's diagonal"
+
+
+def test_written_markers_read_back(tmp_path):
+    """``write_markers`` writes what ``read_markers`` reads: the pairs, in order, names
+    (even with blanks or a newline) only as comments."""
+    from ebdt.nodes.correspondence.marker_files import write_markers
+
+    pairs = np.array([[3, 7], [0, 2], [12, 5]])
+    path = write_markers(tmp_path / "m.txt", pairs, ["nose", "left\nheel", ""])
+    assert read_markers(path, 13, 8).tolist() == pairs.tolist()
+    lines = path.read_text().splitlines()
+    assert lines[1:] == ["3 7  # nose", "0 2  # left heel", "12 5"]

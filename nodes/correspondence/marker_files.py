@@ -7,6 +7,7 @@ against the meshes so that markers written for another mesh are caught with ``fi
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -68,6 +69,32 @@ def read_markers(
     else:
         rows = _parse_text(text, path)
     return _check_markers(rows, path, source_vertex_count, target_vertex_count, index_base)
+
+
+def write_markers(
+    path: str | Path, pairs: np.ndarray, names: Sequence[str] = (), origin: str = "ebdt"
+) -> Path:
+    """Write marker pairs as a plain-text marker file, the format ``read_markers`` reads.
+
+    Parameters
+    ----------
+    path : destination file
+    pairs : (M, 2) int, 0-based (source vertex, target vertex) rows
+    names : optional name of each marker, written as a ``#`` comment on its line
+    origin : what wrote the file, named in its first comment line
+
+    Returns
+    -------
+    The written path.
+    """
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    lines = [f"# source_vertex target_vertex (0-based), written by {origin}"]
+    for index, (s, t) in enumerate(pairs.tolist()):
+        name = " ".join(str(names[index]).split()) if index < len(names) else ""
+        lines.append(f"{s} {t}  # {name}" if name else f"{s} {t}")
+    path = Path(path)
+    path.write_text("\n".join(lines) + "\n")
+    return path
 
 
 _INTEGER = re.compile(r"[+-]?\d+")
