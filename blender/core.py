@@ -17,12 +17,25 @@ from ebdt.nodes.types import Mesh
 
 from . import apply, gather, run
 
-OUTPUTS = ("SHAPE_KEYS", "MESH_CACHE")
-"""Where the result goes: keyframed shape keys, or a PC2 file read by a Mesh Cache."""
-EXAMPLE_SOURCES = ("SHAPE_KEYS", "FRAMES")
-"""Where examples come from: target shape keys named by frame, or the evaluated target."""
-CORRESPONDENCES = ("AUTO", "IDENTITY", "MARKERS")
-"""AUTO: markers when marker vertex groups exist, else the meshes' shared connectivity."""
+OUTPUT_ITEMS = (
+    ("SHAPE_KEYS", "Shape Keys", "One shape key per frame, keyframed on its frame"),
+    ("MESH_CACHE", "Mesh Cache", "A PC2 point cache read by a Mesh Cache modifier"),
+)
+"""Where the result goes, as (value, label, description): the panel's choices."""
+EXAMPLE_SOURCE_ITEMS = (
+    ("SHAPE_KEYS", "Shape Keys", "Target shape keys <prefix><N>: the pose at frame N"),
+    ("FRAMES", "Frames", "The evaluated target at the example frames"),
+)
+"""Where examples come from, as (value, label, description)."""
+CORRESPONDENCE_ITEMS = (
+    ("AUTO", "Auto", "Markers if marker vertex groups exist, else same connectivity"),
+    ("IDENTITY", "Same Connectivity", "Source and target share vertices and faces"),
+    ("MARKERS", "Markers", "Vertex groups <prefix><name>, one vertex each, on both"),
+)
+"""How source and target correspond, as (value, label, description)."""
+OUTPUTS = tuple(value for value, _, _ in OUTPUT_ITEMS)
+EXAMPLE_SOURCES = tuple(value for value, _, _ in EXAMPLE_SOURCE_ITEMS)
+CORRESPONDENCES = tuple(value for value, _, _ in CORRESPONDENCE_ITEMS)
 
 
 @dataclass
@@ -261,8 +274,11 @@ def transfer_objects(
 
 __all__ = [
     "CORRESPONDENCES",
+    "CORRESPONDENCE_ITEMS",
     "EXAMPLE_SOURCES",
+    "EXAMPLE_SOURCE_ITEMS",
     "OUTPUTS",
+    "OUTPUT_ITEMS",
     "TransferInputs",
     "TransferOptions",
     "TransferReport",

@@ -14,8 +14,8 @@ from bpy.props import (
     StringProperty,
 )
 
-from . import apply, gather
-from .core import TransferOptions
+from . import gather
+from .core import CORRESPONDENCE_ITEMS, EXAMPLE_SOURCE_ITEMS, OUTPUT_ITEMS, TransferOptions
 
 
 def _is_mesh(_: Any, obj: Any) -> bool:
@@ -35,9 +35,9 @@ class EBDT_PG_settings(bpy.types.PropertyGroup):  # noqa: N801 (Blender's class 
     use_scene_range: BoolProperty(  # type: ignore[valid-type]
         name="Scene Range", default=True, description="Transfer the scene's frame range"
     )
-    frame_start: IntProperty(name="Start", default=1)  # type: ignore[valid-type]
-    frame_end: IntProperty(name="End", default=250)  # type: ignore[valid-type]
-    frame_step: IntProperty(name="Step", default=1, min=1)  # type: ignore[valid-type]
+    frame_start: IntProperty(name="Start", default=TransferOptions.frame_start)  # type: ignore[valid-type]
+    frame_end: IntProperty(name="End", default=TransferOptions.frame_end)  # type: ignore[valid-type]
+    frame_step: IntProperty(name="Step", default=TransferOptions.frame_step, min=1)  # type: ignore[valid-type]
     method: EnumProperty(  # type: ignore[valid-type]
         name="Method",
         items=[
@@ -45,7 +45,7 @@ class EBDT_PG_settings(bpy.types.PropertyGroup):  # noqa: N801 (Blender's class 
             ("ebdt", "Example-Based", "Chu & Lin 2009: target examples at 2+ frames"),
             ("pyun", "Displacement Blending", "Pyun et al. 2003: target examples at 2+ frames"),
         ],
-        default="dt",
+        default=TransferOptions.method,
     )
     reference: EnumProperty(  # type: ignore[valid-type]
         name="Source Reference",
@@ -53,55 +53,45 @@ class EBDT_PG_settings(bpy.types.PropertyGroup):  # noqa: N801 (Blender's class 
             ("BASE", "Base Mesh", "The source's undeformed mesh (bind pose / Basis key)"),
             ("FRAME", "Rest Frame", "The evaluated source at the rest frame"),
         ],
-        default="BASE",
+        default=TransferOptions.reference,
     )
-    rest_frame: IntProperty(name="Rest Frame", default=0)  # type: ignore[valid-type]
+    rest_frame: IntProperty(name="Rest Frame", default=TransferOptions.rest_frame)  # type: ignore[valid-type]
     object_motion: BoolProperty(  # type: ignore[valid-type]
         name="Object Motion",
-        default=False,
+        default=TransferOptions.object_motion,
         description="Include the source object's own transform, relative to the rest frame "
         "(Base Mesh: the first frame)",
     )
     correspondence: EnumProperty(  # type: ignore[valid-type]
         name="Correspondence",
-        items=[
-            ("AUTO", "Auto", "Markers if marker vertex groups exist, else same connectivity"),
-            ("IDENTITY", "Same Connectivity", "Source and target share vertices and faces"),
-            ("MARKERS", "Markers", "Vertex groups <prefix><name>, one vertex each, on both"),
-        ],
-        default="AUTO",
+        items=list(CORRESPONDENCE_ITEMS),
+        default=TransferOptions.correspondence,
     )
     marker_prefix: StringProperty(  # type: ignore[valid-type]
-        name="Marker Prefix", default=gather.MARKER_PREFIX
+        name="Marker Prefix", default=TransferOptions.marker_prefix
     )
     example_source: EnumProperty(  # type: ignore[valid-type]
         name="Examples",
-        items=[
-            ("SHAPE_KEYS", "Shape Keys", "Target shape keys <prefix><N>: the pose at frame N"),
-            ("FRAMES", "Frames", "The evaluated target at the example frames"),
-        ],
-        default="SHAPE_KEYS",
+        items=list(EXAMPLE_SOURCE_ITEMS),
+        default=TransferOptions.example_source,
     )
     example_prefix: StringProperty(  # type: ignore[valid-type]
-        name="Example Prefix", default=gather.EXAMPLE_PREFIX
+        name="Example Prefix", default=TransferOptions.example_prefix
     )
     example_frames: StringProperty(  # type: ignore[valid-type]
         name="Example Frames", default="", description="e.g. 12, 30"
     )
     output: EnumProperty(  # type: ignore[valid-type]
         name="Output",
-        items=[
-            ("SHAPE_KEYS", "Shape Keys", "One shape key per frame, keyframed on its frame"),
-            ("MESH_CACHE", "Mesh Cache", "A PC2 point cache read by a Mesh Cache modifier"),
-        ],
-        default="SHAPE_KEYS",
+        items=list(OUTPUT_ITEMS),
+        default=TransferOptions.output,
     )
     result_prefix: StringProperty(  # type: ignore[valid-type]
-        name="Result Prefix", default=apply.RESULT_PREFIX
+        name="Result Prefix", default=TransferOptions.result_prefix
     )
     cache_file: StringProperty(  # type: ignore[valid-type]
         name="PC2 File",
-        default="//ebdt/{target}.pc2",
+        default=TransferOptions.cache_file,
         subtype="FILE_PATH",
         description="Point cache to write; {target} is the target's name, // the .blend's folder",
     )
@@ -112,7 +102,7 @@ class EBDT_PG_settings(bpy.types.PropertyGroup):  # noqa: N801 (Blender's class 
             ("sequential", "Sequential", "One frame after the other"),
             ("loky", "Processes", "Worker processes of Blender's Python"),
         ],
-        default="threading",
+        default=TransferOptions.backend,
     )
     jobs: IntProperty(  # type: ignore[valid-type]
         name="Jobs", default=0, min=0, description="Workers (0: one per CPU)"
