@@ -129,14 +129,14 @@ def _matrix(matrix: Any) -> np.ndarray:
     return np.array([list(row) for row in matrix], dtype=np.float64)
 
 
-def evaluated_meshes(
+def evaluated_vertices(
     scene: Any,
     depsgraph: Any,
     obj: Any,
     frames: Iterable[int],
     *,
     role: str = "source",
-    object_motion: np.ndarray | None = None,
+    world_inverse: np.ndarray | None = None,
 ) -> dict[int, np.ndarray]:
     """The evaluated mesh of ``obj`` at each frame (shape keys and modifiers applied).
 
@@ -149,7 +149,7 @@ def evaluated_meshes(
     obj : a mesh object
     frames : frame numbers
     role : what ``obj`` is, for error messages ("source", "target")
-    object_motion : (4, 4) inverse world matrix of a reference moment: when given, the
+    world_inverse : (4, 4) inverse world matrix of a reference moment: when given, the
         vertices are moved by the object's world transform at each frame and brought back
         by this matrix (``M_ref^-1 M_f v``), so that object-level motion is included
 
@@ -194,8 +194,8 @@ def evaluated_meshes(
                     "vertex count and polygons must stay those of the mesh over the animation "
                     "(a modifier adds, removes or reconnects vertices: apply or disable it)"
                 )
-            if object_motion is not None:
-                A = object_motion @ world
+            if world_inverse is not None:
+                A = world_inverse @ world
                 V = V @ A[:3, :3].T + A[:3, 3]
             result[number] = V
     finally:
@@ -217,7 +217,7 @@ def source_animation(
 
     Parameters
     ----------
-    scene, depsgraph : see ``evaluated_meshes``
+    scene, depsgraph : see ``evaluated_vertices``
     obj : the source mesh object
     frames : the frames to transfer
     reference : "BASE": the undeformed mesh data (``object_mesh``), whose vertex count and
@@ -251,9 +251,9 @@ def source_animation(
     if reference == "BASE":
         V_ref = base_vertices(obj)
     else:
-        V_ref = evaluated_meshes(scene, depsgraph, obj, [rest], object_motion=inverse)[rest]
+        V_ref = evaluated_vertices(scene, depsgraph, obj, [rest], world_inverse=inverse)[rest]
     source_ref = Mesh(V_ref, fan_triangles(*polygons), obj.name)
-    source = evaluated_meshes(scene, depsgraph, obj, frames, object_motion=inverse)
+    source = evaluated_vertices(scene, depsgraph, obj, frames, world_inverse=inverse)
     return source_ref, source
 
 
@@ -410,7 +410,7 @@ def frame_examples(
 
     Parameters
     ----------
-    scene, depsgraph : see ``evaluated_meshes``
+    scene, depsgraph : see ``evaluated_vertices``
     obj : the target mesh object
     frames : the frames whose evaluated target is the example of the same source frame
 
@@ -419,7 +419,7 @@ def frame_examples(
     frame number -> (V, 3) float64 local coordinates; the vertex count and polygons must
     be the mesh data's (``BlenderInputError`` naming the frame otherwise).
     """
-    return evaluated_meshes(scene, depsgraph, obj, frames, role="target")
+    return evaluated_vertices(scene, depsgraph, obj, frames, role="target")
 
 
 __all__ = [
@@ -428,7 +428,7 @@ __all__ = [
     "REFERENCES",
     "BlenderInputError",
     "base_vertices",
-    "evaluated_meshes",
+    "evaluated_vertices",
     "fan_triangles",
     "frame_examples",
     "frame_range",
