@@ -21,6 +21,7 @@ import numpy as np
 import trimesh
 
 from ebdt.nodes import io, render
+from ebdt.runner.types import Frames
 
 
 def best(function: Callable[[], object], repeats: int = 5) -> float:
@@ -47,7 +48,7 @@ def write_obj_before(path: Path, V: np.ndarray, F: np.ndarray, comment: str = ""
         handle.write((header + vertex_lines + face_lines).encode("ascii"))
 
 
-def obj_writing(mesh: io.Mesh, frames: io.Frames) -> None:  # type: ignore[name-defined]
+def obj_writing(mesh: io.Mesh, frames: Frames[np.ndarray]) -> None:
     """OBJ per-frame writing before / after at 14k and 56k faces; PC2 / NPZ in MB/s."""
     from ebdt.nodes.synthetic.subdivision import midpoint
 

@@ -401,7 +401,9 @@ def _reversal(counts: np.ndarray) -> np.ndarray:
     return np.where(k == 0, starts[polygon], starts[polygon] + counts[polygon] - k)
 
 
-def _st(usd_mesh: Any, counts: np.ndarray, corners: np.ndarray, V_count: int, where: str) -> Any:
+def _st(
+    usd_mesh: Any, counts: np.ndarray, corners: np.ndarray, V_count: int, where: str
+) -> tuple[np.ndarray, np.ndarray] | None:
     """(uvs (T, 2), uv_corners (C,)) of the ``st`` primvar (else the first texCoord2
     primvar), for faceVarying, vertex / varying, uniform or constant interpolation, indexed
     or not; None when the mesh has none."""
