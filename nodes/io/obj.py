@@ -452,6 +452,7 @@ class _Layout:
     head: bytes  # mtllib lines
     uv_text: bytes  # vt lines
     face_text: bytes  # f lines, with g / usemtl lines where they change
+    normals: _NormalIndexing | None  # what recomputes the vn lines, if the file has any
 
     @classmethod
     def of(cls, surface: Surface) -> _Layout:
@@ -460,12 +461,8 @@ class _Layout:
             uv_text = surface.uv_text.encode()
         else:
             uv_text = vector_lines("vt", surface.uvs) if len(surface.uvs) else b""
-        return cls(
-            surface,
-            head,
-            uv_text,
-            _face_text(surface),
-        )
+        normals = _NormalIndexing.of(surface) if surface.normal_count else None
+        return cls(surface, head, uv_text, _face_text(surface), normals)
 
 
 def _face_text(surface: Surface) -> bytes:
@@ -573,21 +570,48 @@ def corner_normals(V: np.ndarray, surface: Surface) -> np.ndarray:
     (normal_count, 3) float64 unit vectors (zero for a normal no corner uses, or whose
     polygons have no area).
     """
-    triangles = surface.triangles()
-    a, b, c = V[triangles[:, 0]], V[triangles[:, 1]], V[triangles[:, 2]]
-    crosses = np.cross(b - a, c - a)
-    P = len(surface.counts)
-    polygon = surface.triangle_polygons()
-    area = np.stack([np.bincount(polygon, crosses[:, k], P) for k in range(3)], axis=1)
-    used = surface.normal_corners >= 0
-    corner_polygon = np.repeat(np.arange(P), surface.counts)[used]
-    index = surface.normal_corners[used]
-    sums = np.stack(
-        [np.bincount(index, area[corner_polygon, k], surface.normal_count) for k in range(3)],
-        axis=1,
-    )
-    length = np.linalg.norm(sums, axis=1, keepdims=True)
-    return np.divide(sums, length, out=np.zeros_like(sums), where=length > 0)
+    return _NormalIndexing.of(surface).normals(V)
+
+
+@dataclass(frozen=True, eq=False)
+class _NormalIndexing:
+    """What ``corner_normals`` needs of a surface besides the positions: computed once
+    per connectivity (``_Layout``), the per-frame part is then the cross products and
+    the sums."""
+
+    triangles: np.ndarray  # (T, 3) the fan triangulation
+    polygon: np.ndarray  # (T,) polygon of each triangle
+    corner_polygon: np.ndarray  # (U,) polygon of each corner that has a normal index
+    index: np.ndarray  # (U,) that corner's normal index
+    polygons: int
+    count: int  # normal indices
+
+    @classmethod
+    def of(cls, surface: Surface) -> _NormalIndexing:
+        used = surface.normal_corners >= 0
+        P = len(surface.counts)
+        return cls(
+            surface.triangles(),
+            surface.triangle_polygons(),
+            np.repeat(np.arange(P), surface.counts)[used],
+            surface.normal_corners[used],
+            P,
+            surface.normal_count,
+        )
+
+    def normals(self, V: np.ndarray) -> np.ndarray:
+        """(count, 3) float64 unit normals on positions V (V, 3) (``corner_normals``)."""
+        a, b, c = (V[self.triangles[:, k]] for k in range(3))
+        crosses = np.cross(b - a, c - a)
+        area = np.stack(
+            [np.bincount(self.polygon, crosses[:, k], self.polygons) for k in range(3)], axis=1
+        )
+        sums = np.stack(
+            [np.bincount(self.index, area[self.corner_polygon, k], self.count) for k in range(3)],
+            axis=1,
+        )
+        length = np.linalg.norm(sums, axis=1, keepdims=True)
+        return np.divide(sums, length, out=np.zeros_like(sums), where=length > 0)
 
 
 def write_obj(
@@ -625,8 +649,8 @@ def write_obj(
     layout = _layout(surface)
     parts = [f"# {comment}\n".encode() if comment else b"", layout.head, vector_lines("v", V)]
     parts.append(layout.uv_text)
-    if layout.surface.normal_count:
-        normals = corner_normals(V, layout.surface)
+    if layout.normals is not None:
+        normals = layout.normals.normals(V)
         normals[np.abs(normals) < 1e-12] = 0.0  # no text for rounding noise
         parts.append(vector_lines("vn", normals))
     parts.append(layout.face_text)
