@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib
 import os
 from types import ModuleType
+from typing import NoReturn
 
 import pytest
 
@@ -22,3 +23,11 @@ def require_module(name: str, extra: str) -> ModuleType:
         if os.environ.get("EBDT_REQUIRE_TOOLS") == "1":
             pytest.fail(f"{message} (EBDT_REQUIRE_TOOLS=1)", pytrace=False)
         pytest.skip(message, allow_module_level=True)
+
+
+def missing_tool(message: str) -> NoReturn:
+    """Skip a test whose outside tool (a program, an npm package) is missing, or fail
+    when EBDT_REQUIRE_TOOLS=1 (as in CI, which installs them)."""
+    if os.environ.get("EBDT_REQUIRE_TOOLS") == "1":
+        pytest.fail(f"{message} (EBDT_REQUIRE_TOOLS=1)", pytrace=False)
+    pytest.skip(message)

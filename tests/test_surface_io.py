@@ -427,7 +427,8 @@ def test_glb_splits_vertices_at_uv_seams(tmp_path):
         moved = position + accessor(gltf, target["POSITION"] if isinstance(target, dict)
                                     else target.POSITION)  # fmt: skip
         np.testing.assert_allclose(moved[indices], frames[k][surface.triangles()], atol=1e-6)
-    assert np.array_equal(io.read_glb_faces(path), indices)
+    # read back on the mesh's own vertices (tests/test_glb_seams.py)
+    assert np.array_equal(io.read_glb_faces(path), mesh.faces)
 
 
 def accessor(gltf: pygltflib.GLTF2, index: int) -> np.ndarray:

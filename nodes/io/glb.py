@@ -1,7 +1,8 @@
 """Animated GLB: one mesh, one morph target per frame, a STEP or LINEAR ``weights`` animation.
 
 It plays in Blender and glTF viewers; ``read_glb_frames`` reads back what ``write_glb``
-wrote (the frame numbers are kept in ``mesh.extras``).
+wrote (the frame numbers are kept in ``mesh.extras``), on the mesh's own vertices even where
+UV seams split them (the split map is kept in the primitive's ``extras``, see ``write_glb``).
 """
 
 from __future__ import annotations
@@ -21,11 +22,15 @@ from ebdt.nodes.io.files import (
     frame_vertices,
     stack_frames,
 )
-from ebdt.nodes.types import Mesh, Surface
+from ebdt.nodes.types import Mesh, MeshError, Surface
 from ebdt.runner.types import Frames
 
 if TYPE_CHECKING:  # trimesh and pygltflib are imported on use: a fast CLI start
     import pygltflib
+
+
+# The primitive's extras keys of the split map (see ``write_glb``).
+_SOURCE_VERTEX, _VERTEX_COUNT = "ebdt_source_vertex", "ebdt_vertex_count"
 
 
 def write_glb(
@@ -55,8 +60,9 @@ def write_glb(
     surface : the mesh file's own polygons (``Mesh.surface``, whose fan triangulation
         ``faces`` must be): with UVs, a ``TEXCOORD_0`` attribute. glTF UVs are per vertex,
         so the vertices are split at UV seams: one glTF vertex per distinct (vertex, UV)
-        pair of the corners (``split_vertices``), positions and morph targets gathered
-        through that map; the V axis is flipped (glTF's origin is the top left: t = 1 - v)
+        pair of the corners, and one for each vertex no polygon uses (``split_vertices``),
+        positions and morph targets gathered through that map; the V axis is flipped
+        (glTF's origin is the top left: t = 1 - v)
 
     Returns
     -------
@@ -68,6 +74,16 @@ def write_glb(
     every buffer view 4-byte aligned. The frame numbers and morph target names
     (``frame_NNN``) are kept in ``mesh.extras`` (``targetNames`` names Blender's shape
     keys).
+
+    Where the vertices were split, the primitive's ``extras`` keep the way back to the
+    mesh's own vertices: ``{"ebdt_source_vertex": A, "ebdt_vertex_count": V}``, where
+    accessor ``A`` (SCALAR, uint32, one element per glTF vertex, in a buffer view without
+    target) holds the mesh vertex each glTF vertex copies, and ``V`` is the mesh's vertex
+    count; every mesh vertex has at least one copy (those no polygon uses are glTF
+    vertices no index refers to). ``read_glb_animation``, ``read_glb_faces`` and
+    ``read_glb_frames`` gather the first copy of each vertex back. A viewer ignores the
+    extras: the Khronos validator reports the accessor only as possibly unused (an info).
+    Without UVs nothing is split and the primitive has no extras.
     """
     import pygltflib
 
@@ -80,10 +96,10 @@ def write_glb(
     N, V_count = stack.shape[:2]
     base = stack[0] if base is None else frame_vertices(base, "base", V_count)
     _, F = check_mesh_arrays(base, faces, str(path))
-    uv = None
+    uv = vertex = None
     if surface is not None and surface.has_uvs:
         Mesh(base, F, str(path), surface)  # faces must be the surface's triangulation
-        vertex, uv, F = split_vertices(surface)
+        vertex, uv, F = split_vertices(surface, V_count)
         base, stack = base[vertex], stack[:, vertex]
 
     buffer = _Buffer()
@@ -114,6 +130,12 @@ def write_glb(
     gltf = _document(buffer, position, indices, targets, keys, numbers, name, interpolation)
     if texcoord is not None:
         gltf.meshes[0].primitives[0].attributes.TEXCOORD_0 = texcoord
+    if vertex is not None:  # the way back to the mesh's vertices (see Notes)
+        source = buffer.add(vertex.astype(np.uint32), scalar, pygltflib.UNSIGNED_INT, None, False)
+        gltf.meshes[0].primitives[0].extras = {
+            _SOURCE_VERTEX: source,
+            _VERTEX_COUNT: int(V_count),
+        }
     blob = buffer.blob()
     gltf.buffers = [pygltflib.Buffer(byteLength=len(blob))]
     gltf.set_binary_blob(blob)
@@ -123,25 +145,42 @@ def write_glb(
     return Path(path)
 
 
-def split_vertices(surface: Surface) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def split_vertices(
+    surface: Surface, vertex_count: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The vertices of ``surface`` split at UV seams, for formats with one UV per vertex.
+
+    Parameters
+    ----------
+    surface : the mesh's polygons, with UVs
+    vertex_count : V, the mesh's vertex count (> every corner's vertex); the vertices no
+        corner uses are kept too
 
     Returns
     -------
-    vertex : (W,) int64, the mesh vertex of each split vertex (one per distinct
-        (vertex, UV value) pair of the corners, in order of the pairs)
+    vertex : (W,) int64, the mesh vertex of each split vertex, non-decreasing: one per
+        distinct (vertex, UV value) pair of the corners, and one (UV 0 0) for each vertex
+        no corner uses, in order of (vertex, UV bits); every vertex 0 .. V-1 occurs
     uv : (W, 2) float64 its UV (0 0 for corners without one)
     triangles : (F, 3) int64 the fan triangles on the split vertices
+
+    Raises
+    ------
+    MeshError : a corner names a vertex outside 0 .. V-1
     """
     C = len(surface.corners)
+    if C and not 0 <= surface.corners.min() <= surface.corners.max() < vertex_count:
+        raise MeshError(f"corners name vertices outside 0 .. {vertex_count - 1}")
     has = surface.uv_corners >= 0 if surface.uv_corners.size else np.zeros(C, bool)
-    values = np.zeros((C, 2))
+    unused = np.setdiff1d(np.arange(vertex_count), surface.corners)  # one key each
+    vertices = np.concatenate([surface.corners, unused])
+    values = np.zeros((C + len(unused), 2))
     if has.any():
-        values[has] = surface.uvs[surface.uv_corners[has]]
+        values[:C][has] = surface.uvs[surface.uv_corners[has]]
     # one key per distinct (vertex, u, v): the values' bits, exact
-    keys = np.column_stack([surface.corners, values.view(np.int64)])
+    keys = np.column_stack([vertices, values.view(np.int64)])
     unique, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-    inverse = inverse.ravel()
+    inverse = inverse.ravel()[:C]
     return unique[:, 0], values[first], inverse[surface.triangle_corners()]
 
 
@@ -260,38 +299,96 @@ def read_glb_animation(path: PathLike) -> tuple[np.ndarray, list[np.ndarray]]:
     base : (V, 3) float64 positions of the first mesh primitive
     targets : list of (V, 3) float64, base + each morph target's POSITION displacement
         (float32 arithmetic, as a viewer computes it)
-    """
-    import pygltflib
 
-    gltf = pygltflib.GLTF2.load_binary(str(path))
-    blob = gltf.binary_blob()
-    primitive = gltf.meshes[0].primitives[0]
-    base = _read_accessor(gltf, blob, primitive.attributes.POSITION).astype(np.float32)
-    targets = [
-        (base + _read_accessor(gltf, blob, _position(t))).astype(np.float64)
-        for t in primitive.targets
-    ]
-    return base.astype(np.float64), targets
+    Where ``write_glb`` split the vertices at UV seams (the primitive's ``extras`` name the
+    split map), V is the mesh's own vertex count and row i the first glTF vertex copying
+    vertex i; otherwise V is the POSITION accessor's count (a GLB of another tool).
+
+    Raises
+    ------
+    MeshError : the split map does not fit the primitive (see ``write_glb``)
+    """
+    return _read_animation(*_load(path), path)
 
 
 def read_glb_faces(path: PathLike) -> np.ndarray:
-    """The (F, 3) int64 triangle indices of the first primitive of a GLB file."""
-    import pygltflib
-
-    gltf = pygltflib.GLTF2.load_binary(str(path))
-    indices = gltf.meshes[0].primitives[0].indices
-    return _read_accessor(gltf, gltf.binary_blob(), indices).reshape(-1, 3).astype(np.int64)
+    """The (F, 3) int64 triangle indices of the first primitive of a GLB file, into the
+    vertices ``read_glb_animation`` returns (the mesh's own where ``write_glb`` split them)."""
+    gltf, blob = _load(path)
+    primitive = gltf.meshes[0].primitives[0]
+    faces = _read_accessor(gltf, blob, primitive.indices).reshape(-1, 3).astype(np.int64)
+    split = _vertex_map(gltf, blob, path)
+    return faces if split is None else split[0][faces]
 
 
 def read_glb_frames(path: Path, lazy: bool = True) -> Frames[np.ndarray]:
-    """A GLB morph animation as frames, numbered by ``mesh.extras["frames"]`` if present."""
-    import pygltflib
-
-    _, targets = read_glb_animation(path)
-    gltf = pygltflib.GLTF2.load_binary(str(path))
+    """A GLB morph animation as frames, numbered by ``mesh.extras["frames"]`` if present:
+    frame number -> (V, 3) float64 positions, as ``read_glb_animation``'s targets."""
+    gltf, blob = _load(path)
+    targets = _read_animation(gltf, blob, path)[1]
     extras = gltf.meshes[0].extras or {}
     numbers = extras.get("frames", list(range(len(targets))))
     return Frames(dict(zip((int(n) for n in numbers), targets, strict=True)))
+
+
+def _load(path: PathLike) -> tuple[pygltflib.GLTF2, bytes]:
+    """The document of a ``.glb`` file and its binary chunk."""
+    import pygltflib
+
+    gltf = pygltflib.GLTF2.load_binary(str(path))
+    return gltf, gltf.binary_blob()
+
+
+def _read_animation(
+    gltf: pygltflib.GLTF2, blob: bytes, path: PathLike
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """``read_glb_animation`` of a loaded document."""
+    primitive = gltf.meshes[0].primitives[0]
+    base = _read_accessor(gltf, blob, primitive.attributes.POSITION).astype(np.float32)
+    moves = [_read_accessor(gltf, blob, _position(t)) for t in primitive.targets]
+    split = _vertex_map(gltf, blob, path)
+    if split is not None:  # the first copy of each mesh vertex
+        first = split[1]
+        base, moves = base[first], [move[first] for move in moves]
+    return base.astype(np.float64), [(base + move).astype(np.float64) for move in moves]
+
+
+def _vertex_map(
+    gltf: pygltflib.GLTF2, blob: bytes, path: PathLike
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The split map ``write_glb`` keeps in the first primitive's extras, None without one.
+
+    Returns
+    -------
+    source : (W,) int64 mesh vertex of each glTF vertex (W = the POSITION count)
+    first : (V,) int64 the first glTF vertex copying each mesh vertex
+    """
+    import pygltflib
+
+    primitive = gltf.meshes[0].primitives[0]
+    extras = primitive.extras if isinstance(primitive.extras, Mapping) else {}
+    if _SOURCE_VERTEX not in extras:
+        return None
+    where = f"{path}: extras.{_SOURCE_VERTEX}"
+    index, count = extras[_SOURCE_VERTEX], extras.get(_VERTEX_COUNT)
+    if not isinstance(index, int) or not 0 <= index < len(gltf.accessors):
+        raise MeshError(f"{where} = {index!r} names no accessor")
+    if not isinstance(count, int) or count < 0:
+        raise MeshError(f"{where}: extras.{_VERTEX_COUNT} = {count!r} is no vertex count")
+    accessor = gltf.accessors[index]
+    W = gltf.accessors[primitive.attributes.POSITION].count
+    unsigned = (pygltflib.UNSIGNED_BYTE, pygltflib.UNSIGNED_SHORT, pygltflib.UNSIGNED_INT)
+    if (
+        accessor.type != pygltflib.SCALAR
+        or accessor.count != W
+        or accessor.componentType not in unsigned
+    ):
+        raise MeshError(f"{where}: {accessor.count} {accessor.type}, {W} unsigned SCALAR expected")
+    source = _read_accessor(gltf, blob, index).astype(np.int64)
+    vertices, first = np.unique(source, return_index=True)
+    if len(vertices) != count or (count and (vertices[0] != 0 or vertices[-1] != count - 1)):
+        raise MeshError(f"{where} does not copy each of the {count} vertices")
+    return source, first.astype(np.int64)
 
 
 def _position(attributes: pygltflib.Attributes | Mapping[str, int]) -> int:
