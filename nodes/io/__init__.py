@@ -1,11 +1,13 @@
 """Stage ``io``: mesh and animation files, read and written (SPEC §3.8).
 
 Formats: meshes OBJ (``obj``, ebdt's own reader and writer: the file's polygons, UVs,
-groups and materials kept as a ``Surface``), PLY, OFF, GLB/glTF, STL (``meshes``, through
-trimesh), always keeping the file's vertex order; animations as one OBJ/PLY/OFF file per
-frame (``sequences``), PC2 and NPZ point caches (``caches``), an animated GLB with one
-morph target per frame (``glb``) or a USD stage whose mesh points are time-sampled per
-frame (``usd``, also a mesh reader: pxr imported on use); metrics as JSON (``metrics``).
+groups and materials kept as a ``Surface``), PLY (``ply``, ebdt's own reader and writer:
+ascii and binary, polygons of any size and per-face UVs kept), OFF, GLB/glTF, STL
+(``meshes``, through trimesh), always keeping the file's vertex order; animations as one
+OBJ/PLY/OFF file per frame (``sequences``), PC2 and NPZ point caches (``caches``), an
+animated GLB with one morph target per frame (``glb``) or a USD stage whose mesh points
+are time-sampled per frame (``usd``, also a mesh reader: pxr imported on use); metrics as
+JSON (``metrics``).
 Every writer is atomic (``files.atomic_write``).
 
 Contract: ``io`` is a family of three roles, and a node fits one of them by its ports
@@ -55,6 +57,7 @@ from ebdt.nodes.io.nodes import (
     write_metrics_node,
 )
 from ebdt.nodes.io.obj import corner_normals, read_obj, read_obj_faces
+from ebdt.nodes.io.ply import read_ply, read_ply_faces, read_ply_vertices
 from ebdt.nodes.io.sequences import (
     FORMATS,
     FRAME_SUFFIXES,
@@ -125,6 +128,9 @@ __all__ = [
     "read_obj_faces",
     "read_obj_vertices",
     "read_pc2",
+    "read_ply",
+    "read_ply_faces",
+    "read_ply_vertices",
     "read_usd_frames",
     "read_usd_mesh",
     "read_vertices",

@@ -1,10 +1,12 @@
-"""Mesh files: OBJ (``obj``) and PLY read and written by ebdt, the others through trimesh.
+"""Mesh files: OBJ (``obj``) and PLY (``ply``) read and written by ebdt, the others through
+trimesh.
 
 The vertex order of the file is always kept, which is what makes frame files, examples
-and references line up vertex by vertex: OBJ by ebdt's own reader (which also keeps the
-file's polygons, UVs and groups as a ``Surface``), the other formats by trimesh with
-``process=False, maintain_order=True``. Frames need no faces: their OBJ vertices are read
-by the vectorized ``v`` line parser alone.
+and references line up vertex by vertex: OBJ and PLY by ebdt's own readers (which also
+keep the file's polygons, and UVs, as a ``Surface``; OBJ its groups and materials too),
+the other formats by trimesh with ``process=False, maintain_order=True``. Frames need no
+faces: their OBJ vertices are read by the vectorized ``v`` line parser alone, their PLY
+vertices from the vertex element alone.
 """
 
 from __future__ import annotations
@@ -14,17 +16,21 @@ from pathlib import Path
 
 import numpy as np
 
-from ebdt.nodes.io.files import PathLike, atomic_write, check_mesh_surface
+from ebdt.nodes.io.files import PathLike, atomic_write
 from ebdt.nodes.io.obj import read_obj, read_obj_faces, read_obj_vertices, write_obj
+from ebdt.nodes.io.ply import read_ply, read_ply_faces, read_ply_vertices, write_ply
 from ebdt.nodes.io.usd import USD_SUFFIXES
-from ebdt.nodes.types import Mesh, MeshError, Surface, require_finite
+from ebdt.nodes.types import Mesh, MeshError, require_finite
 
 __all__ = [
     "MESH_SUFFIXES",
     "check_faces",
+    "read_faces",
     "read_mesh",
     "read_obj_faces",
     "read_obj_vertices",
+    "read_ply_faces",
+    "read_ply_vertices",
     "read_vertices",
     "write_mesh",
     "write_obj",
@@ -33,81 +39,6 @@ __all__ = [
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".glb", ".gltf", ".stl", *USD_SUFFIXES)
 """File suffixes ``read_mesh`` accepts."""
-
-
-def write_ply(
-    path: PathLike,
-    V: np.ndarray,
-    F: np.ndarray,
-    comment: str = "",
-    surface: Surface | None = None,
-) -> Path:
-    """Write a mesh as binary little-endian PLY with float64 coordinates.
-
-    Parameters
-    ----------
-    path : destination file
-    V : (V, 3) float vertex positions (stored as ``double``, exact)
-    F : (F, 3) int, 0-based vertex indices (stored as ``int``)
-    comment : optional header comment
-    surface : the mesh file's own polygons (``Mesh.surface``): then the faces are its
-        polygons (``vertex_indices`` lists of any length) and, when it has UVs, each face
-        carries a ``texcoord`` list (u0 v0 u1 v1 ..., float, MeshLab's convention; 0 0
-        at a corner without UV); without it, the triangles ``F``
-
-    Returns
-    -------
-    The written path.
-    """
-    V, surface = check_mesh_surface(V, F, surface, str(path))
-    counts, corners, has_uvs = surface.counts, surface.corners, surface.has_uvs
-    lines = ["ply", "format binary_little_endian 1.0"]
-    if comment:
-        lines.append(f"comment {comment}")
-    lines += [
-        f"element vertex {len(V)}",
-        "property double x",
-        "property double y",
-        "property double z",
-        f"element face {len(counts)}",
-        "property list uchar int vertex_indices",
-    ]
-    if counts.size and counts.max() > 255:
-        raise MeshError(f"{path}: a polygon has {counts.max()} corners; PLY lists hold 255")
-    # Each face record: uchar n, n int32 (, uchar 2n, 2n float32); bytes laid out at once.
-    sizes = 1 + 4 * counts
-    if has_uvs:
-        lines.append("property list uchar float texcoord")
-        uv = np.where((surface.uv_corners >= 0)[:, None], surface.uvs[surface.uv_corners], 0.0)
-        sizes = sizes + 1 + 8 * counts
-    lines.append("end_header")
-    header = ("\n".join(lines) + "\n").encode("ascii")
-    if not has_uvs and (counts == 3).all():  # triangles: fixed-size records
-        records = np.empty(len(counts), dtype=np.dtype([("n", "u1"), ("v", "<i4", (3,))]))
-        records["n"] = 3
-        records["v"] = corners.reshape(-1, 3)
-        with atomic_write(path) as handle:
-            handle.write(header)
-            handle.write(V.astype("<f8").tobytes())
-            handle.write(records.tobytes())
-        return Path(path)
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    record = np.zeros(int(sizes.sum()), np.uint8)
-    polygon = np.repeat(np.arange(len(counts)), counts)
-    k = np.arange(len(corners)) - np.repeat(np.cumsum(counts) - counts, counts)  # corner in polygon
-    record[starts] = counts
-    at = (starts[polygon] + 1 + 4 * k)[:, None] + np.arange(4)
-    record[at] = corners.astype("<i4").view(np.uint8).reshape(-1, 4)
-    if has_uvs:
-        uv_start = starts + 1 + 4 * counts
-        record[uv_start] = 2 * counts
-        at = (uv_start[polygon] + 1 + 8 * k)[:, None] + np.arange(8)
-        record[at] = uv.astype("<f4").view(np.uint8).reshape(-1, 8)
-    with atomic_write(path) as handle:
-        handle.write(header)
-        handle.write(V.astype("<f8").tobytes())
-        handle.write(record.tobytes())
-    return Path(path)
 
 
 def write_mesh(path: PathLike, mesh: Mesh) -> Path:
@@ -159,14 +90,15 @@ def read_mesh(path: PathLike, prim: str | None = None) -> Mesh:
     -------
     Mesh with ``name`` = the path. An OBJ is read by ``obj.read_obj``: its ``surface``
     keeps the file's polygons, UVs, groups and materials, ``faces`` are their fan
-    triangulation; other formats are triangulated by trimesh (a GLB scene is flattened
-    into one mesh, node transforms applied).
+    triangulation; a PLY by ``ply.read_ply``: its ``surface`` keeps the file's polygons
+    (and per-face ``texcoord`` UVs); other formats are triangulated by trimesh (a GLB
+    scene is flattened into one mesh, node transforms applied).
 
     Raises
     ------
     FileNotFoundError : no such file.
-    MeshError : unreadable, no triangles, no vertices, or (OBJ) a bad line; the message
-        names the file (and the line).
+    MeshError : unreadable, no triangles, no vertices, or (OBJ, PLY) a bad line, record
+        or face; the message names the file (and the line, record or face).
     """
     path = Path(path)
     if not path.is_file():
@@ -181,6 +113,8 @@ def read_mesh(path: PathLike, prim: str | None = None) -> Mesh:
         raise MeshError(f"{path}: prim {prim!r} given, but only a USD stage has prims")
     if path.suffix.lower() == ".obj":  # ebdt's own reader: polygons, UVs, groups kept
         return read_obj(path)
+    if path.suffix.lower() == ".ply":  # ebdt's own reader: polygons of any size, UVs kept
+        return read_ply(path)
     import trimesh  # the other formats (0.5 s of imports an OBJ does not need)
 
     try:
@@ -234,7 +168,7 @@ def read_vertices(path: PathLike) -> np.ndarray:
 
     Parameters
     ----------
-    path : OBJ (fast ``v`` parser), PLY or OFF file
+    path : OBJ (fast ``v`` parser), PLY (the vertex element alone) or OFF file
 
     Returns
     -------
@@ -243,4 +177,26 @@ def read_vertices(path: PathLike) -> np.ndarray:
     path = Path(path)
     if path.suffix.lower() == ".obj":
         return read_obj_vertices(path)
+    if path.suffix.lower() == ".ply":
+        return read_ply_vertices(path)
     return read_mesh(path).vertices
+
+
+def read_faces(path: PathLike) -> np.ndarray:
+    """The triangles of one frame file, polygons fan-triangulated, to check against the
+    reference's (``check_faces``).
+
+    Parameters
+    ----------
+    path : OBJ or PLY (ebdt's face parsers: a file without faces gives none), or OFF
+
+    Returns
+    -------
+    (F, 3) int64, 0-based vertex indices; (0, 3) for an OBJ or PLY without faces.
+    """
+    path = Path(path)
+    if path.suffix.lower() == ".obj":
+        return read_obj_faces(path)
+    if path.suffix.lower() == ".ply":
+        return read_ply_faces(path)
+    return read_mesh(path).faces

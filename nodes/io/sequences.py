@@ -25,14 +25,7 @@ from ebdt.nodes.io.files import (
     frame_vertices,
 )
 from ebdt.nodes.io.glb import read_glb_frames, write_glb
-from ebdt.nodes.io.meshes import (
-    check_faces,
-    read_mesh,
-    read_obj_faces,
-    read_vertices,
-    write_obj,
-    write_ply,
-)
+from ebdt.nodes.io.meshes import check_faces, read_faces, read_vertices, write_obj, write_ply
 from ebdt.nodes.io.usd import USD_SUFFIXES, read_usd_frames, write_usd
 from ebdt.nodes.types import Mesh, MeshError, require_finite
 from ebdt.runner.types import Frames
@@ -204,9 +197,7 @@ class FileSequence:
         V = read_vertices(path)
         require_finite(V, str(path))
         if self.faces is not None:
-            obj = path.suffix.lower() == ".obj"
-            file_faces = read_obj_faces(path) if obj else read_mesh(path).faces
-            check_faces(path, file_faces, self.faces, "the reference")
+            check_faces(path, read_faces(path), self.faces, "the reference")
         if len(V) != self.vertex_count:
             first_number, first = next(iter(self.files.items()))
             raise MeshError(
