@@ -157,6 +157,31 @@ def test_errors_name_file_and_line(tmp_path, line, message):
             io.read_obj_faces(path)
 
 
+@pytest.mark.parametrize("chunk", [1, 7, 16, 100])
+def test_face_lines_parsed_in_chunks_give_the_same_faces_and_errors(tmp_path, monkeypatch, chunk):
+    """Face lines are parsed a chunk of bytes at a time (``obj._CHUNK``): chunks cut
+    anywhere give the faces of one pass, and an error the same line."""
+    from ebdt.nodes.io import obj
+
+    rng = np.random.default_rng(3)
+    counts = rng.integers(3, 7, 60)
+    corners = [rng.choice(40, size=n, replace=False) + 1 for n in counts]
+    vertices = "".join(f"v {x} {y} {z}\n" for x, y, z in rng.random((40, 3)))
+    faces = "".join("f " + " ".join(map(str, c)) + "\n" for c in corners)
+    path = tmp_path / "chunks.obj"
+    path.write_text(vertices + faces)
+    whole = io.read_mesh(path)
+    monkeypatch.setattr(obj, "_CHUNK", chunk)
+    chunked = io.read_mesh(path)
+    assert np.array_equal(chunked.faces, whole.faces)
+    assert np.array_equal(chunked.surface.counts, counts)
+    bad = faces.splitlines()
+    bad[37] = "f 1 2 99"
+    path.write_text(vertices + "\n".join(bad) + "\n")
+    with pytest.raises(MeshError, match=r"chunks\.obj line 78: vertex index 99"):
+        io.read_mesh(path)
+
+
 def test_bad_vt_and_v_lines_are_named(tmp_path):
     path = tmp_path / "uv.obj"
     path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 zero\nf 1 2 3\n")
@@ -205,9 +230,7 @@ def test_frames_written_on_the_target_have_its_lines(dcc, tmp_path):
     assert [p.name for p in written] == ["frame_004.obj", "frame_009.obj"]
     for path, V in zip(written, frames.values(), strict=True):
         text = path.read_text()
-        assert polygon_lines(text) == [  # o is written as g: the one line that may change
-            line for line in polygon_lines(DCC_OBJ)
-        ]
+        assert polygon_lines(text) == polygon_lines(DCC_OBJ)  # the file's own f / vt lines
         assert np.array_equal(v_lines(text), V)  # exact: Python's float reads the same
         assert len(vn_lines(text)) == 3
     back = io.read_mesh(written[1])
