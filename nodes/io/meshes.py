@@ -42,12 +42,15 @@ MESH_SUFFIXES = (".obj", ".ply", ".off", ".glb", ".gltf", ".stl", *USD_SUFFIXES)
 
 
 def write_mesh(path: PathLike, mesh: Mesh) -> Path:
-    """Write ``mesh`` to ``path`` in the format of its suffix (.obj, .ply; others by trimesh).
+    """Write ``mesh`` to ``path`` in the format of its suffix: .obj and .ply by ebdt,
+    .usd / .usda / .usdc as a stage holding the mesh alone (``usd.write_usd``), the others
+    by trimesh.
 
     Parameters
     ----------
     path : destination file
-    mesh : the mesh; OBJ and PLY carry its ``surface`` (polygons, UVs, groups) if any
+    mesh : the mesh; OBJ, PLY and USD carry its ``surface`` (polygons, UVs; OBJ and USD
+        its groups and materials too) if any
 
     Returns
     -------
