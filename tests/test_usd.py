@@ -453,6 +453,21 @@ def test_non_integer_time_code(tmp_path):
         io.read_usd_frames(path)
 
 
+def test_a_time_code_next_to_a_frame_is_read_as_written(tmp_path):
+    """A sample at 2 + 5e-7 (within TIME_TOLERANCE) is frame 2, read at its own time:
+    its points exactly, not a blend with the sample before it."""
+    path = tmp_path / "nearly.usda"
+    stage = new_stage(path)
+    usd = define_mesh(stage, "/Cat", SQUARE, [4, 3], [0, 1, 2, 3, 1, 4, 2])
+    usd.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(SQUARE.astype(np.float32)), 1.0)
+    moved = (SQUARE + 100.0).astype(np.float32)
+    usd.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(moved), 2.0 + 5e-7)
+    stage.Save()
+    frames = io.read_usd_frames(path)
+    assert list(frames) == [1, 2]
+    assert np.array_equal(frames[2], moved.astype(np.float64))
+
+
 def test_pxr_is_imported_only_for_usd_files():
     script = (
         "import sys\n"

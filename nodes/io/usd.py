@@ -546,14 +546,16 @@ class UsdPoints:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state, _points=None)
 
-    def load(self, number: int) -> np.ndarray:
-        """(V, 3) float64 points at time code ``number``; ``UsdTopologyError`` names the
-        time code when their count is not the reference's."""
+    def load(self, number: int, time: float | None = None) -> np.ndarray:
+        """(V, 3) float64 points of frame ``number``, the sample at time code ``time``
+        (default ``number``: the stored sample's own time, so that a time code within
+        ``TIME_TOLERANCE`` of a whole frame is read as written, not interpolated);
+        ``UsdTopologyError`` names the time code when their count is not the reference's."""
         if self._points is None:
             stage = _open_stage(self.path)  # held with the attribute: it keeps the stage
             self._points = (stage, _find_mesh(stage, self.path, self.prim).GetPointsAttr())
         where = f"{self.path}:{self.prim}"
-        value = self._points[1].Get(_pxr().Usd.TimeCode(float(number)))
+        value = self._points[1].Get(_pxr().Usd.TimeCode(float(number if time is None else time)))
         V = np.asarray(value, dtype=np.float64).reshape(-1, 3)
         if len(V) != self.count:
             raise UsdTopologyError(
@@ -607,7 +609,7 @@ def read_usd_frames(
             f"{where}: the points have no time samples (a still mesh, not an animation; "
             "read it with io.load_mesh)"
         )
-    numbers: list[int] = []
+    numbers: list[int] = []  # the frame of each sample (its time code, rounded)
     for time in samples:
         number = round(time)
         if abs(time - number) > TIME_TOLERANCE:
@@ -622,4 +624,6 @@ def read_usd_frames(
     if faces is not None:
         check_faces(where, mesh.faces, faces, "the reference")
     store = UsdPoints(path, prim_path, len(mesh.vertices))
-    return as_frames({n: partial(store.load, n) for n in numbers}, lazy)
+    return as_frames(
+        {n: partial(store.load, n, t) for n, t in zip(numbers, samples, strict=True)}, lazy
+    )
