@@ -182,6 +182,13 @@ def test_face_lines_parsed_in_chunks_give_the_same_faces_and_errors(tmp_path, mo
         io.read_mesh(path)
 
 
+def test_a_nan_vertex_is_named_by_its_line(tmp_path):
+    path = tmp_path / "nan.obj"
+    path.write_text("# a comment\nv 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n")
+    with pytest.raises(MeshError, match=r"nan\.obj line 3: vertex 1 is NaN: 'v nan 0 0'"):
+        io.read_mesh(path)
+
+
 def test_bad_vt_and_v_lines_are_named(tmp_path):
     path = tmp_path / "uv.obj"
     path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 zero\nf 1 2 3\n")

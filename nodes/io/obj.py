@@ -26,7 +26,7 @@ import numpy as np
 import xxhash
 
 from ebdt.nodes.io.files import PathLike, atomic_write, check_mesh_surface
-from ebdt.nodes.types import Mesh, MeshError, Surface, excerpt, require_finite
+from ebdt.nodes.types import Mesh, MeshError, Surface, excerpt
 from ebdt.runner.cache import array_digest
 
 # --------------------------------------------------------------------------- lines
@@ -336,7 +336,11 @@ def read_obj(path: PathLike) -> Mesh:
     """
     lines = _Lines.read(path)
     vertices = _float_rows(lines, _V, 3, 3, "vertex")
-    require_finite(vertices, str(lines.path))
+    finite = np.isfinite(vertices).all(axis=1)
+    if not finite.all():  # name the v line (read_obj_vertices' frames: require_finite)
+        bad = int(np.argmin(finite))
+        what = "NaN" if np.isnan(vertices[bad]).any() else "infinite"
+        raise lines.error(np.flatnonzero(lines.kinds == _V)[bad], f"vertex {bad} is {what}:")
     index, counts, fields = _face_fields(lines)
     if len(index) == 0:
         what = "an empty mesh" if len(vertices) == 0 else f"{len(vertices)} vertices"
