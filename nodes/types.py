@@ -147,7 +147,16 @@ class Surface:
 
     def triangle_corners(self) -> np.ndarray:
         """(F, 3) int64 corner indices (into ``corners``) of the fan triangulation: polygon
-        ``p`` gives ``counts[p] - 2`` triangles, in polygon order."""
+        ``p`` gives ``counts[p] - 2`` triangles, in polygon order (at once when every
+        polygon has the same corners: a triangle or quad mesh)."""
+        if len(self.counts) and (self.counts == self.counts[0]).all():
+            n, P = int(self.counts[0]), len(self.counts)
+            fans = np.empty((P, n - 2, 3), np.int64)
+            first = n * np.arange(P, dtype=np.int64)[:, None]
+            fans[:, :, 0] = first
+            fans[:, :, 1] = first + np.arange(1, n - 1)
+            fans[:, :, 2] = first + np.arange(2, n)
+            return fans.reshape(-1, 3)
         fans = self.counts - 2
         polygon = np.repeat(np.arange(len(self.counts)), fans)
         k = np.arange(len(polygon)) - np.repeat(np.cumsum(fans) - fans, fans)  # 0..n-3

@@ -515,3 +515,14 @@ def test_transfer_writes_frames_on_the_quad_target(tmp_path):
         assert v_lines(text).shape == V.shape
     last = v_lines(written[-1].read_text())
     assert np.ptp(last[:, 2]) > 0.1  # the target bent too
+
+
+@pytest.mark.parametrize("n", [3, 4, 7])
+def test_polygons_of_one_size_triangulate_as_mixed_ones(n):
+    """Surface.triangle_corners' one-size path (triangle or quad meshes) gives the fans
+    of the general one: the same polygons followed by a triangle take the general path."""
+    rng = np.random.default_rng(n)
+    alike = Surface(np.full(50, n), rng.integers(0, 30, 50 * n))
+    mixed = Surface(np.append(alike.counts, 3), np.append(alike.corners, [0, 1, 2]))
+    assert np.array_equal(alike.triangle_corners(), mixed.triangle_corners()[:-1])
+    assert alike.triangles().shape == (50 * (n - 2), 3)

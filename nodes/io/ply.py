@@ -884,16 +884,6 @@ def _shared_uvs(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return uv[first_use].astype(np.float64), index
 
 
-def _fan(counts: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    """(F, 3) int64 the fan triangulation of the polygons (``Surface.triangles``), at once
-    when every polygon has the same corners (a triangle or quad mesh)."""
-    if len(counts) and (counts == counts[0]).all():
-        n = int(counts[0])
-        fans = np.stack([np.zeros(n - 2, int), np.arange(1, n - 1), np.arange(2, n)], axis=1)
-        return corners.reshape(-1, n)[:, fans].reshape(-1, 3)
-    return Surface(counts, corners).triangles()
-
-
 _MESH = {"vertex": {"x", "y", "z"}, "face": {*_FACE_INDICES, "texcoord"}}
 
 
@@ -929,7 +919,7 @@ def read_ply(path: PathLike) -> Mesh:
     if surface is None or len(surface.counts) == 0:
         what = "an empty mesh" if len(vertices) == 0 else f"{len(vertices)} vertices"
         raise MeshError(f"{path} has no triangles ({what})")
-    return Mesh(vertices, _fan(surface.counts, surface.corners), str(path), surface)
+    return Mesh(vertices, surface.triangles(), str(path), surface)
 
 
 def read_ply_vertices(path: PathLike) -> np.ndarray:
@@ -966,7 +956,7 @@ def read_ply_faces(path: PathLike) -> np.ndarray:
     surface = ply.polygons(vertex.count if vertex is not None else 0, with_uvs=False)
     if surface is None:
         return np.empty((0, 3), np.int64)
-    return _fan(surface.counts, surface.corners)
+    return surface.triangles()
 
 
 # --------------------------------------------------------------------------- writing
