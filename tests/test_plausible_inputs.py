@@ -65,8 +65,8 @@ def test_nan_and_inf_are_named_with_the_file_and_the_vertex(tmp_path, value, nam
     with pytest.raises(MeshError, match=rf"frame_000\.obj: vertex 5 is {name}"):
         io.read_frames(str(tmp_path / "frame_*.obj"))[0]
     write_raw(tmp_path / "mesh.obj", V, mesh.faces)
-    with pytest.raises(MeshError, match=rf"mesh\.obj: vertex 5 is {name}"):
-        io.read_mesh(tmp_path / "mesh.obj")
+    with pytest.raises(MeshError, match=rf"mesh\.obj line 6: vertex 5 is {name}"):
+        io.read_mesh(tmp_path / "mesh.obj")  # a mesh file: its line too
     pc2 = tmp_path / "anim.pc2"
     io.write_pc2(pc2, np.stack([mesh.vertices, mesh.vertices]))
     data = bytearray(pc2.read_bytes())
