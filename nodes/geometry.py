@@ -32,7 +32,10 @@ class DegenerateFaceError(MeshError):
         shown = ", ".join(str(int(f)) for f in faces[:10])
         more = f" and {len(faces) - 10} more" if len(faces) > 10 else ""
         at = f" in {where}" if where else ""
-        super().__init__(f"degenerate triangle(s){at}: face {shown}{more} (zero area)")
+        super().__init__(
+            f"degenerate triangle(s){at}: face {shown}{more} (zero area): in Blender, "
+            "Mesh > Clean Up > Degenerate Dissolve, or Merge by Distance, then export again"
+        )
         self.faces = faces
 
 
@@ -401,6 +404,19 @@ def polar_newton(M: np.ndarray, R: np.ndarray, S: np.ndarray, iterations: int = 
     product3(X.transpose(1, 0, 2), M, out=S)  # S = Rᵀ M, symmetric up to rounding
     S[...] = 0.5 * (S + S.transpose(1, 0, 2))
     return done
+
+
+def canonical_rotation(rows: np.ndarray) -> np.ndarray:
+    """Each row (P, k) int rotated cyclically to start at its smallest entry, (P, k) int64.
+
+    Two faces with the same corners in the same cyclic order (any starting corner) give
+    the same row; the reversed face gives another row."""
+    rows = np.asarray(rows, dtype=np.int64)
+    if rows.size == 0:
+        return rows.reshape(len(rows), -1)
+    k = rows.shape[1]
+    start = np.argmin(rows, axis=1)[:, None]
+    return np.take_along_axis(rows, (start + np.arange(k)) % k, axis=1)
 
 
 def face_adjacency(F: np.ndarray) -> np.ndarray:

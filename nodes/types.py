@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Annotated, Any, TypeAlias
 
 import numpy as np
 
+from ebdt.runner.errors import InputError
 from ebdt.runner.types import PortName
 
 if TYPE_CHECKING:
@@ -45,8 +46,9 @@ def excerpt(text: str | bytes, limit: int = EXCERPT) -> str:
     return repr(short) + ("..." if len(text) > limit else "")
 
 
-class MeshError(ValueError):
-    """A mesh (or vertex array) is malformed: shapes, indices or values."""
+class MeshError(InputError):
+    """A mesh (or vertex array) is malformed: shapes, indices or values (an input's
+    refusal: the run prints its message alone)."""
 
 
 def require_finite(V: np.ndarray, where: str = "") -> None:

@@ -13,7 +13,7 @@ In-process use (tests, benchmarks)::
 
 from typing import TYPE_CHECKING, Any
 
-from ebdt.runner.errors import FrameError, GraphError, NodeError, RunError
+from ebdt.runner.errors import FrameError, GraphError, InputError, NodeError, RunError
 
 if TYPE_CHECKING:
     from ebdt.runner.graph import Graph, load_graph
@@ -41,6 +41,7 @@ __all__ = [
     "FrameError",
     "Graph",
     "GraphError",
+    "InputError",
     "NodeError",
     "RunError",
     "RunResult",

@@ -30,7 +30,7 @@ from ebdt.runner.allocator import keep_freed_memory
 from ebdt.runner.cache import (
     Cache,
 )
-from ebdt.runner.errors import RunError
+from ebdt.runner.errors import InputError, RunError
 from ebdt.runner.types import Frames
 
 
@@ -90,6 +90,7 @@ class Outcome:
     where: str = ""
     details: str = ""
     pid: int = 0  # the process that computed it
+    input_error: bool = False  # an InputError: ``error`` is its message alone, printed as is
 
 
 def _materialize(ref: Any) -> Any:
@@ -194,6 +195,13 @@ def manifest_of(put: Callable[[Any], str], values: Mapping[str, Any]) -> dict[st
 
 
 def failure(frame: int, seconds: float, error: BaseException, prefix: str = "") -> Outcome:
+    """The outcome of a frame (or a setup, ``prefix``) that raised ``error``: its type,
+    message and source line, or, for an ``InputError``, its message alone."""
+    details = "".join(traceback.format_exception(error))
+    if isinstance(error, InputError):
+        return Outcome(
+            frame, seconds, error=str(error), details=details, pid=os.getpid(), input_error=True
+        )
     stack = traceback.extract_tb(error.__traceback__)
     last = stack[-1] if stack else None
     where = f"{last.filename}:{last.lineno} in {last.name}" if last else ""
@@ -202,7 +210,7 @@ def failure(frame: int, seconds: float, error: BaseException, prefix: str = "") 
         seconds,
         error=f"{prefix}{type(error).__name__}: {error}",
         where=where,
-        details="".join(traceback.format_exception(error)),
+        details=details,
         pid=os.getpid(),
     )
 

@@ -62,6 +62,17 @@ class GraphError(Exception):
         return "\n".join(f"{where}: {message}" for where, message in self.problems)
 
 
+class InputError(ValueError):
+    """An input's data is refused: a mesh, a markers file, a frame file.
+
+    Its message names the file (and line, frame or face), says what is wrong and what to do
+    in the tool the file came from; the run prints it as is, on one line, without the node,
+    the source line or the traceback that a failure of the code itself gets (``RunError``).
+    Node packages subclass it for their own refusals (a malformed mesh, a correspondence
+    that does not fit).
+    """
+
+
 class RunError(Exception):
     """A node failed while running (exit status 1); ``details`` holds the traceback."""
 

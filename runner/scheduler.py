@@ -933,6 +933,8 @@ class _Runner:
     def _failure_message(
         self, graph_node: GraphNode, frame: int | None, outcome: Outcome, *, loading: str = ""
     ) -> str:
+        if outcome.input_error:  # the input's own refusal says it all, on one line
+            return str(outcome.error)
         if loading:  # a whole node's lazy Frames output failed to produce a frame
             at = f" producing frame {frame} of its output {loading!r}"
         else:

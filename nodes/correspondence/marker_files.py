@@ -14,12 +14,13 @@ import numpy as np
 import yaml
 
 from ebdt.nodes.types import Mesh, excerpt
+from ebdt.runner.errors import InputError
 
 MIN_MARKERS = 3
 """Fewest marker pairs accepted: fewer cannot fix a rotation of the source."""
 
 
-class MarkerError(ValueError):
+class MarkerError(InputError):
     """A marker file is malformed or does not fit the meshes; the message names file:line."""
 
 

@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ebdt.runner.errors import InputError
 
-class CorrespondenceError(ValueError):
-    """Correspondence pairs are malformed or do not fit the meshes."""
+
+class CorrespondenceError(InputError):
+    """Correspondence pairs are malformed or do not fit the meshes (an input's refusal:
+    the run prints its message alone)."""
 
 
 def identity_pairs(face_count: int) -> np.ndarray:

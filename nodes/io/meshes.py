@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ebdt.nodes.geometry import canonical_rotation
 from ebdt.nodes.io.files import PathLike, atomic_write
 from ebdt.nodes.io.obj import read_obj, read_obj_faces, read_obj_vertices, write_obj
 from ebdt.nodes.io.ply import read_ply, read_ply_faces, read_ply_vertices, write_ply
@@ -135,6 +136,13 @@ def read_mesh(path: PathLike, prim: str | None = None) -> Mesh:
     return Mesh(vertices, faces, str(path))
 
 
+SAME_EXPORT = (
+    "(export every frame from the reference's mesh with the same settings; in Blender: "
+    "the same Apply Modifiers, Triangulate and Sort Elements for every frame)"
+)
+"""What to do when a frame file does not fit its reference, named in the refusal."""
+
+
 def check_faces(path: PathLike, faces: np.ndarray, reference: np.ndarray, what: str) -> None:
     """``MeshError`` naming ``path`` and the first face that differs from ``reference``'s
     (a file with no faces carries no connectivity to check).
@@ -147,23 +155,16 @@ def check_faces(path: PathLike, faces: np.ndarray, reference: np.ndarray, what: 
     if faces.shape != reference.shape:
         raise MeshError(
             f"{path} has {len(faces)} triangles, but {what} has {len(reference)}: "
-            "frames must have the reference's faces"
+            f"frames must have the reference's faces {SAME_EXPORT}"
         )
-    mine, theirs = _rotated_to_smallest(faces), _rotated_to_smallest(reference)
+    mine, theirs = canonical_rotation(faces), canonical_rotation(reference)
     differ = np.flatnonzero((mine != theirs).any(axis=1))
     if differ.size:
         k = int(differ[0])
         raise MeshError(
             f"{path}: face {k} is {faces[k].tolist()}, but {what}'s face {k} is "
-            f"{reference[k].tolist()}: frames must have the reference's faces"
+            f"{reference[k].tolist()}: frames must have the reference's faces {SAME_EXPORT}"
         )
-
-
-def _rotated_to_smallest(F: np.ndarray) -> np.ndarray:
-    """Each triangle (F, 3) cycled so that its smallest index comes first (same orientation)."""
-    shift = np.argmin(F, axis=1)
-    columns = (shift[:, None] + np.arange(3)) % 3
-    return np.take_along_axis(F, columns, axis=1)
 
 
 def read_vertices(path: PathLike) -> np.ndarray:

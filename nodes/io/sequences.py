@@ -25,7 +25,14 @@ from ebdt.nodes.io.files import (
     frame_vertices,
 )
 from ebdt.nodes.io.glb import read_glb_frames, write_glb
-from ebdt.nodes.io.meshes import check_faces, read_faces, read_vertices, write_obj, write_ply
+from ebdt.nodes.io.meshes import (
+    SAME_EXPORT,
+    check_faces,
+    read_faces,
+    read_vertices,
+    write_obj,
+    write_ply,
+)
 from ebdt.nodes.io.usd import USD_SUFFIXES, read_usd_frames, write_usd
 from ebdt.nodes.types import Mesh, MeshError, require_finite
 from ebdt.runner.types import Frames
@@ -203,7 +210,7 @@ class FileSequence:
             raise MeshError(
                 f"{path} (frame {number}) has {len(V)} vertices, but {first} "
                 f"(frame {first_number}) has {self.vertex_count}: frames must share "
-                "one connectivity"
+                f"one connectivity {SAME_EXPORT}"
             )
         return V
 
