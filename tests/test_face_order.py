@@ -223,6 +223,49 @@ def test_ebdt_with_examples_in_the_targets_order(creature_files):
         assert np.abs(plain[name] - permuted[name]).max() <= 1e-9 * scale, name
 
 
+@pytest.mark.parametrize("format", ["ply", "glb", "usd", "npz"])
+def test_every_format_keeps_the_targets_face_order(creature_files, format):
+    """The written mesh has the shuffled target's faces, in its order (read back by the
+    format's reader, or pxr for the material subsets of a USD)."""
+    if format == "usd":
+        pytest.importorskip("pxr")
+    folder, _ = creature_files
+    out = f"format-{format}"
+    status, err = transfer(folder, "target_shuffled.obj", out, "--method", "dt", "--format", format)
+    assert status == 0, err
+    polygons = [line.split()[1:] for line in face_lines(folder / "target_shuffled.obj")]
+    corners = np.array([[int(c) - 1 for c in p] for p in polygons if p and p[0].isdigit()])
+    materials = [line.split()[1] for line in face_lines(folder / "target_shuffled.obj")
+                 if line.startswith("usemtl")]  # fmt: skip
+    assert len(materials) == len(MATERIALS)  # one run per material, as Blender writes
+    written = outputs(folder) / out
+    if format == "npz":
+        assert np.array_equal(io.read_npz_faces(written / "frames.npz"), corners)
+        return
+    path = {"ply": written / "frame_000.ply"}.get(format, written / f"animation.{format}")
+    assert np.array_equal(io.read_mesh(path).faces, corners)
+    if format == "usd":
+        from pxr import Usd, UsdGeom
+
+        stage = Usd.Stage.Open(str(path))
+        mesh = next(UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh))
+        assert np.array_equal(np.array(mesh.GetFaceVertexIndicesAttr().Get()), corners.ravel())
+        subsets = {
+            s.GetPrim().GetName(): np.array(s.GetIndicesAttr().Get())
+            for s in UsdGeom.Subset.GetAllGeomSubsets(mesh)
+        }
+        lines = face_lines(folder / "target_shuffled.obj")
+        material_of, current = [], None
+        for line in lines:  # the material of each polygon, as the file says
+            if line.startswith("usemtl"):
+                current = line.split()[1]
+            elif line.startswith("f "):
+                material_of.append(current)
+        for name in MATERIALS:
+            expected = [i for i, m in enumerate(material_of) if m == name]
+            assert np.array_equal(subsets[name], expected), name
+
+
 # ------------------------------------------------------------------ quads
 
 

@@ -16,9 +16,12 @@ USE_MARKERS = "give a markers file (--markers FILE, correspondence.markers)"
 
 @node("correspondence.identity", version=2, outputs={"correspondence": Correspondence})
 def correspondence_identity(source: Mesh, target: Mesh) -> dict[str, Correspondence]:
-    """Pairs each source face with the same face of the target: the same vertices, and the
-    same faces as cyclic sequences of corners, in any face order and from any starting
-    corner (a DCC's face order; a reversed face is another face).
+    """Pairs each source face with the same face of the target, in any face order (same
+    connectivity).
+
+    The meshes have the same vertices, and the same faces as cyclic sequences of corners,
+    in any face order and from any starting corner (a DCC's face order; a reversed face
+    is another face).
 
     Returns pairs (F, 2) rows (source face i, its target face), i = 0..F-1; ``info`` says
     whether the target's face order differs (``face_order``: "same", "permuted") and how
