@@ -412,8 +412,8 @@ def canonical_rotation(rows: np.ndarray) -> np.ndarray:
     Two faces with the same corners in the same cyclic order (any starting corner) give
     the same row; the reversed face gives another row."""
     rows = np.asarray(rows, dtype=np.int64)
-    if rows.size == 0:
-        return rows.reshape(len(rows), -1)
+    if len(rows) == 0:
+        return rows
     k = rows.shape[1]
     start = np.argmin(rows, axis=1)[:, None]
     return np.take_along_axis(rows, (start + np.arange(k)) % k, axis=1)

@@ -142,6 +142,20 @@ def test_a_rotated_quad_with_another_fan_pairs_within_its_polygon():
     assert sorted(match.target_of[2:].tolist()) == [2, 3]  # within polygon 1
 
 
+def test_mixed_polygons_match_and_a_reversed_quad_is_named():
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0.3]], float)
+    counts, corners = [4, 3, 3], [0, 1, 2, 3, 1, 4, 5, 1, 5, 2]
+    source = Mesh.from_surface(V, Surface(counts, corners), "s.obj")
+    target = Mesh.from_surface(V, Surface([3, 4, 3], [5, 2, 1, 3, 0, 1, 2, 4, 5, 1]), "t.obj")
+    match = match_faces(source, target)
+    assert match.target_of is not None and match.refanned == 1
+    assert sorted(match.target_of[:2].tolist()) == [1, 2]  # the quad's two triangles
+    assert match.target_of[2:].tolist() == [3, 0]  # (1 4 5) is (4 5 1); (1 5 2) is (5 2 1)
+    flipped = Mesh.from_surface(V, Surface([3, 4, 3], [5, 2, 1, 3, 2, 1, 0, 4, 5, 1]), "t.obj")
+    with pytest.raises(CorrespondenceError, match="polygon 0 .* is reversed in the target t.obj"):
+        correspondence_identity(source=source, target=flipped)
+
+
 @pytest.mark.parametrize(
     ("change", "words"),
     [

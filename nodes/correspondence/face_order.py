@@ -59,26 +59,64 @@ def match_rows(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.n
     if len(both) == 0:
         empty = np.empty(0, np.int64)
         return empty, empty, np.zeros(S, bool)
-    _, ids = np.unique(both, axis=0, return_inverse=True)
-    ids = ids.ravel()
-    keys = [_occurrence_keys(ids[:S], len(both)), _occurrence_keys(ids[S:], len(both))]
-    _, source_rows, target_rows = np.intersect1d(*keys, assume_unique=True, return_indices=True)
+    ids = row_keys(both)
+    source_order = np.argsort(ids[:S], kind="stable")
+    target_order = np.argsort(ids[S:], kind="stable")
+    if np.array_equal(ids[:S][source_order], ids[S:][target_order]):  # the same rows
+        return source_order, target_order, np.ones(S, bool)
+    most = len(both) + 1  # more than any occurrence count
+    source_keys = _occurrence_keys(ids[:S], source_order, most)
+    target_keys = _occurrence_keys(ids[S:], target_order, most)
+    _, source_rows, target_rows = np.intersect1d(
+        source_keys, target_keys, assume_unique=True, return_indices=True
+    )
     matched = np.zeros(S, bool)
     matched[source_rows] = True
     return source_rows.astype(np.int64), target_rows.astype(np.int64), matched
 
 
-def _occurrence_keys(ids: np.ndarray, most: int) -> np.ndarray:
-    """(n,) int64 unique key per entry of ``ids`` (n,): the pair (id, how many earlier
-    entries have the same id, below ``most``), so that the j-th copy of a row pairs with
-    the j-th copy."""
-    order = np.argsort(ids, kind="stable")
-    sorted_ids = ids[order]
-    first = np.flatnonzero(np.r_[True, sorted_ids[1:] != sorted_ids[:-1]])
-    rank_sorted = np.arange(len(ids)) - np.repeat(first, np.diff(np.r_[first, len(ids)]))
-    rank = np.empty(len(ids), np.int64)
+def row_keys(rows: np.ndarray) -> np.ndarray:
+    """(n,) int64 key of each row of ``rows`` (n, k) non-negative int: equal rows, equal
+    keys, and a key below 2**62 / (n + 1) (room for an occurrence count).
+
+    The rows as numbers in base max + 1 when they fit; otherwise one column at a time:
+    the ids so far times the column's range plus the column, made dense again by a 1-D
+    sort (``np.unique`` over int64, far faster than over rows)."""
+    base, k = int(rows.max()) + 1, rows.shape[1]
+    if base**k * (len(rows) + 1) < 2**62:
+        return rows @ (base ** np.arange(k - 1, -1, -1, dtype=np.int64))
+    ids = np.zeros(len(rows), np.int64)
+    for column in rows.T:
+        combined = ids * (int(column.max()) + 1) + column  # ids < n: no overflow
+        _, ids = np.unique(combined, return_inverse=True)
+        ids = ids.ravel().astype(np.int64, copy=False)
+    return ids
+
+
+def row_ids(rows: np.ndarray) -> np.ndarray:
+    """(n,) int64 dense id of each row of ``rows`` (n, k) non-negative int: equal rows,
+    equal ids (0..distinct-1, in sorted order of the rows).
+
+    One column at a time: the ids so far times the column's range plus the column, made
+    dense again by a 1-D sort (``np.unique`` over int64, far faster than over rows)."""
+    ids = np.zeros(len(rows), np.int64)
+    for column in rows.T:
+        combined = ids * (int(column.max()) + 1) + column  # ids < n: no overflow
+        _, ids = np.unique(combined, return_inverse=True)
+        ids = ids.ravel().astype(np.int64, copy=False)
+    return ids
+
+
+def _occurrence_keys(keys: np.ndarray, order: np.ndarray, most: int) -> np.ndarray:
+    """(n,) int64 unique key per entry of ``keys`` (n,), sorted by ``order`` (stable): the
+    pair (key, how many earlier entries have the same key, below ``most``), so that the
+    j-th copy of a row pairs with the j-th copy."""
+    sorted_keys = keys[order]
+    first = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
+    rank_sorted = np.arange(len(keys)) - np.repeat(first, np.diff(np.r_[first, len(keys)]))
+    rank = np.empty(len(keys), np.int64)
     rank[order] = rank_sorted
-    return ids.astype(np.int64) * most + rank
+    return keys * most + rank
 
 
 def match_faces(source: Mesh, target: Mesh) -> FaceMatch:
@@ -101,7 +139,8 @@ def match_faces(source: Mesh, target: Mesh) -> FaceMatch:
     if triangles.target_of is not None or source.surface is None or target.surface is None:
         return triangles
     polygons = _match_polygons(source.surface, target.surface)
-    return polygons if polygons.target_of is not None else triangles
+    found = polygons.target_of is not None or polygons.polygon >= 0  # or: not polygon meshes alike
+    return polygons if found else triangles
 
 
 def _match_triangles(source: np.ndarray, target: np.ndarray) -> FaceMatch:
