@@ -52,6 +52,15 @@ def refusal(stderr: str) -> str:
     return line
 
 
+def assert_refused(folder: Path, target: Path, words: tuple[str, ...], **source: str) -> None:
+    """``ebdt transfer`` onto ``target`` exits 1 with one error line holding ``words``."""
+    status, err = ebdt_transfer(folder, target, **source)
+    line = refusal(err)
+    assert status == 1, err
+    for word in words:
+        assert word in line, line
+
+
 def target_with(folder: Path, creature, name: str, faces: np.ndarray, V=None) -> Path:
     path = folder / name
     io.write_obj(path, creature.target.vertices if V is None else V, faces)
@@ -63,40 +72,36 @@ def test_a_degenerate_face_names_blenders_clean_up(shot):
     V = creature.target.vertices.copy()
     a, b, c = creature.target.faces[7]
     V[c] = 0.5 * (V[a] + V[b])  # face 7 collapses onto its edge a-b
-    status, err = ebdt_transfer(
-        folder, target_with(folder, creature, "flat.obj", creature.target.faces, V)
+    assert_refused(
+        folder,
+        target_with(folder, creature, "flat.obj", creature.target.faces, V),
+        ("flat.obj", "face 7", "zero area", "Mesh > Clean Up > Degenerate Dissolve"),
     )
-    line = refusal(err)
-    assert status == 1
-    for word in ("flat.obj", "face 7", "zero area", "Mesh > Clean Up > Degenerate Dissolve"):
-        assert word in line, line
 
 
 def test_a_flipped_face_names_recalculate_outside(shot):
     folder, creature = shot
     F = creature.target.faces.copy()
     F[12] = F[12, ::-1]
-    status, err = ebdt_transfer(folder, target_with(folder, creature, "flipped.obj", F))
-    line = refusal(err)
-    assert status == 1
-    for word in ("flipped.obj", "face 12", "reversed", "Mesh > Normals > Recalculate Outside"):
-        assert word in line, line
+    assert_refused(
+        folder,
+        target_with(folder, creature, "flipped.obj", F),
+        ("flipped.obj", "face 12", "reversed", "Mesh > Normals > Recalculate Outside"),
+    )
 
 
 def test_another_mesh_names_markers_and_modifiers(shot):
     folder, creature = shot
-    status, err = ebdt_transfer(
-        folder, target_with(folder, creature, "fewer.obj", creature.target.faces[:-3])
+    assert_refused(
+        folder,
+        target_with(folder, creature, "fewer.obj", creature.target.faces[:-3]),
+        (
+            "fewer.obj",
+            f"{len(creature.target.faces) - 3} triangles",
+            "--markers",
+            "Apply Modifiers",
+        ),
     )
-    line = refusal(err)
-    assert status == 1
-    for word in (
-        "fewer.obj",
-        f"{len(creature.target.faces) - 3} triangles",
-        "--markers",
-        "Apply Modifiers",
-    ):
-        assert word in line, line
 
 
 def test_a_vertex_order_from_another_export_is_named(shot):
@@ -106,11 +111,8 @@ def test_a_vertex_order_from_another_export_is_named(shot):
     new_index = np.argsort(order)  # vertex v is written as new_index[v]
     V = creature.target.vertices[order]
     path = target_with(folder, creature, "renumbered.obj", new_index[creature.target.faces], V)
-    status, err = ebdt_transfer(folder, path)
-    line = refusal(err)
-    assert status == 1
-    for word in ("renumbered.obj", "vertices in another order", "Sort Elements", "--markers"):
-        assert word in line, line
+    words = ("renumbered.obj", "vertices in another order", "Sort Elements", "--markers")
+    assert_refused(folder, path, words)
 
 
 def test_a_frame_of_another_mesh_names_the_export_settings(shot):
@@ -121,11 +123,8 @@ def test_a_frame_of_another_mesh_names_the_export_settings(shot):
         F = creature.source_ref.faces if n != 1 else creature.source_ref.faces[:-40]
         F = F[(F < len(V)).all(axis=1)]
         io.write_obj(other / f"walk_{n:02d}.obj", V, F)
-    status, err = ebdt_transfer(folder, folder / "source_ref.obj", source="other/walk_*.obj")
-    line = refusal(err)
-    assert status == 1
-    for word in ("walk_01.obj", "the reference", "Apply Modifiers"):
-        assert word in line, line
+    words = ("walk_01.obj", "the reference", "Apply Modifiers")
+    assert_refused(folder, folder / "source_ref.obj", words, source="other/walk_*.obj")
 
 
 def test_a_face_outside_the_vertices_is_named_with_its_line(shot):

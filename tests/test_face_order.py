@@ -95,6 +95,16 @@ def outputs(folder: Path) -> Path:
     return folder.with_name(folder.name + "-out")
 
 
+def both_runs(folder: Path, plain: str, permuted: str, out: str, *more: str):
+    """The frames of a run onto ``plain`` and of one onto ``permuted`` (the same mesh),
+    after checking both ran; ``{file name: (V, 3)}`` each."""
+    assert_ran(transfer(folder, plain, f"{out}-plain", "--method", "dt", *more))
+    assert_ran(transfer(folder, permuted, out, "--method", "dt", *more))
+    first, second = results(folder, f"{out}-plain"), results(folder, out)
+    assert first.keys() == second.keys() and len(first) == FRAMES
+    return first, second
+
+
 def results(folder: Path, out: str) -> dict[str, np.ndarray]:
     files = sorted((outputs(folder) / out).glob("frame_*.obj"))
     assert files, f"no frames in {out}"
@@ -152,7 +162,7 @@ def test_mixed_polygons_match_and_a_reversed_quad_is_named():
     assert sorted(match.target_of[:2].tolist()) == [1, 2]  # the quad's two triangles
     assert match.target_of[2:].tolist() == [3, 0]  # (1 4 5) is (4 5 1); (1 5 2) is (5 2 1)
     flipped = Mesh.from_surface(V, Surface([3, 4, 3], [5, 2, 1, 3, 2, 1, 0, 4, 5, 1]), "t.obj")
-    with pytest.raises(CorrespondenceError, match="polygon 0 .* is reversed in the target t.obj"):
+    with pytest.raises(CorrespondenceError, match="face 0 .* is reversed in the target t.obj"):
         correspondence_identity(source=source, target=flipped)
 
 
@@ -209,11 +219,7 @@ def creature_files(tmp_path_factory):
 
 def test_a_shuffled_target_gives_the_unshuffled_result(creature_files):
     folder, creature = creature_files
-    assert_ran(transfer(folder, "target.obj", "plain", "--method", "dt"))
-    status, err = transfer(folder, "target_shuffled.obj", "shuffled", "--method", "dt")
-    assert status == 0, err
-    plain, permuted = results(folder, "plain"), results(folder, "shuffled")
-    assert plain.keys() == permuted.keys() and len(plain) == FRAMES
+    plain, permuted = both_runs(folder, "target.obj", "target_shuffled.obj", "shuffled")
     scale = diagonal(creature.target.vertices)
     for name in plain:
         assert np.abs(plain[name] - permuted[name]).max() <= 1e-9 * scale, name
@@ -344,10 +350,7 @@ def quad_files(tmp_path_factory):
 
 def test_quads_shuffled_with_the_same_fan_give_the_same_result(quad_files):
     folder, T = quad_files
-    assert_ran(transfer(folder, "target.obj", "quads", "--method", "dt"))
-    status, err = transfer(folder, "target_even.obj", "quads-even", "--method", "dt")
-    assert status == 0, err
-    plain, permuted = results(folder, "quads"), results(folder, "quads-even")
+    plain, permuted = both_runs(folder, "target.obj", "target_even.obj", "quads-even")
     for name in plain:
         assert np.abs(plain[name] - permuted[name]).max() <= 1e-9 * diagonal(T), name
         assert face_lines(outputs(folder) / "quads-even" / name) == face_lines(
@@ -371,9 +374,6 @@ def test_quads_with_another_fan_are_accepted_and_follow_a_similarity(quad_files)
             folder / "target_odd.obj"
         )
     # under a bend, the other diagonal changes the result a little, not the shape
-    status, err = transfer(folder, "target_odd.obj", "quads-odd-bend", "--method", "dt")
-    assert status == 0, err
-    assert_ran(transfer(folder, "target.obj", "quads", "--method", "dt"))
-    plain, odd = results(folder, "quads"), results(folder, "quads-odd-bend")
+    plain, odd = both_runs(folder, "target.obj", "target_odd.obj", "quads-odd-bend")
     for name in plain:
         assert np.abs(plain[name] - odd[name]).max() <= 0.02 * diagonal(T), name

@@ -93,20 +93,6 @@ def row_keys(rows: np.ndarray) -> np.ndarray:
     return ids
 
 
-def row_ids(rows: np.ndarray) -> np.ndarray:
-    """(n,) int64 dense id of each row of ``rows`` (n, k) non-negative int: equal rows,
-    equal ids (0..distinct-1, in sorted order of the rows).
-
-    One column at a time: the ids so far times the column's range plus the column, made
-    dense again by a 1-D sort (``np.unique`` over int64, far faster than over rows)."""
-    ids = np.zeros(len(rows), np.int64)
-    for column in rows.T:
-        combined = ids * (int(column.max()) + 1) + column  # ids < n: no overflow
-        _, ids = np.unique(combined, return_inverse=True)
-        ids = ids.ravel().astype(np.int64, copy=False)
-    return ids
-
-
 def _occurrence_keys(keys: np.ndarray, order: np.ndarray, most: int) -> np.ndarray:
     """(n,) int64 unique key per entry of ``keys`` (n,), sorted by ``order`` (stable): the
     pair (key, how many earlier entries have the same key, below ``most``), so that the

@@ -63,14 +63,12 @@ def _require_counts(source: Mesh, target: Mesh) -> None:
 
 def _mismatch(source: Mesh, target: Mesh, match: FaceMatch) -> str:
     """The one-line refusal of a source face (or polygon) that the target lacks."""
-    if match.polygon >= 0 and source.surface is not None:
-        surface = source.surface
-        start = int(surface.starts[match.polygon])
-        corners = surface.corners[start : start + int(surface.counts[match.polygon])]
-        what = f"polygon {match.polygon} (vertices {' '.join(map(str, corners.tolist()))})"
-    else:
-        corners = source.faces[match.unmatched]
-        what = f"face {match.unmatched} (vertices {' '.join(map(str, corners.tolist()))})"
+    face, corners = match.unmatched, source.faces[max(match.unmatched, 0)]
+    if match.polygon >= 0 and source.surface is not None:  # the file's own face (f line)
+        surface, face = source.surface, match.polygon
+        start = int(surface.starts[face])
+        corners = surface.corners[start : start + int(surface.counts[face])]
+    what = f"face {face} (vertices {' '.join(map(str, corners.tolist()))})"
     head = f"{what} of {_name(source, 'source')} "
     if match.reversed:
         return (
