@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ebdt.nodes.correspondence.face_order import same_connectivity
 from ebdt.nodes.types import Mesh
 
 from . import apply, gather, run
@@ -191,7 +192,7 @@ def gather_inputs(
                 f"no marker vertex groups ({options.marker_prefix}<name>) on "
                 f"{source.name!r} and {target.name!r}"
             )
-    if markers is None and not np.array_equal(source_ref.faces, target_mesh.faces):
+    if markers is None and not same_connectivity(source_ref, target_mesh):  # any face order
         raise gather.BlenderInputError(
             f"{source.name!r} ({len(source_ref.vertices)} vertices, {len(source_ref.faces)} "
             f"triangles) and {target.name!r} ({len(target_mesh.vertices)} vertices, "

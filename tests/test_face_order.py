@@ -19,7 +19,7 @@ import pytest
 
 from ebdt.nodes import io, synthetic
 from ebdt.nodes.correspondence import CorrespondenceError, correspondence_identity
-from ebdt.nodes.correspondence.face_order import match_faces, match_rows
+from ebdt.nodes.correspondence.face_order import match_faces, match_rows, same_connectivity
 from ebdt.nodes.types import Mesh, Surface
 from ebdt.runner.cli import main as ebdt_main
 
@@ -133,6 +133,9 @@ def test_match_faces_finds_the_permutation_of_shuffled_rotated_triangles():
     G = np.array(polygons)
     match = match_faces(creature.target, Mesh(creature.target.vertices, G))
     assert match.target_of is not None
+    assert same_connectivity(creature.target, Mesh(creature.target.vertices, G))
+    G[0] = G[0, ::-1]
+    assert not same_connectivity(creature.target, Mesh(creature.target.vertices, G))
     # the truth: new face j is old face order[j], so old face i is new face inverse[i]
     inverse = np.empty_like(order)
     inverse[order] = np.arange(len(order))

@@ -129,6 +129,16 @@ def match_faces(source: Mesh, target: Mesh) -> FaceMatch:
     return polygons if found else triangles
 
 
+def same_connectivity(source: Mesh, target: Mesh) -> bool:
+    """Whether ``correspondence.identity`` accepts the two meshes: the same vertex count,
+    and the same faces in any order and from any starting corner (``match_faces``)."""
+    if source.faces.shape != target.faces.shape or len(source.vertices) != len(target.vertices):
+        return False
+    if np.array_equal(source.faces, target.faces):
+        return True
+    return match_faces(source, target).target_of is not None
+
+
 def _match_triangles(source: np.ndarray, target: np.ndarray) -> FaceMatch:
     A, B = canonical_rotation(source), canonical_rotation(target)
     source_rows, target_rows, matched = match_rows(A, B)
