@@ -1,0 +1,256 @@
+"""Nothing ebdt writes lands on an input, on a file ebdt did not write, or stays behind.
+
+Every test builds its own files (small meshes from ``ebdt.nodes.synthetic``), runs the
+real command line (``ebdt run`` / ``ebdt transfer``, in-process or in a fresh process) and
+checks the bytes on disk afterwards: the inputs as they were written here, the outputs
+read back with plain text parsing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io as text_io
+import os
+import stat
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from ebdt.nodes import io, synthetic
+from ebdt.runner.cli import main as ebdt_main
+
+# A graph of real nodes: read a mesh, write it back into the output folder.
+COPY_GRAPH = """
+nodes:
+  load: {node: io.load_mesh, params: {path: "%s"}}
+  save: {node: io.write_mesh, params: {path: "${OUT}/copy.obj"}, inputs: {mesh: load}}
+"""
+
+
+def cli(*args: str | Path, cwd: Path) -> tuple[int, str]:
+    """``ebdt ARGS`` in-process: (exit status, stderr)."""
+    err = text_io.StringIO()
+    with (
+        contextlib.redirect_stdout(text_io.StringIO()),
+        contextlib.redirect_stderr(err),
+        contextlib.chdir(cwd),
+    ):
+        try:
+            ebdt_main([str(a) for a in args])
+            status = 0
+        except SystemExit as exit:
+            status = exit.code if isinstance(exit.code, int) else 1
+    return status, err.getvalue()
+
+
+def vertex_lines(path: Path) -> int:
+    """How many ``v`` lines an OBJ file has (read as text, not by ebdt)."""
+    return sum(1 for line in path.read_text().splitlines() if line.startswith("v "))
+
+
+@pytest.fixture(scope="module")
+def creature() -> synthetic.Creature:
+    return synthetic.creature(frames=3, resolution=1)
+
+
+@pytest.fixture
+def shot(tmp_path, creature) -> dict[str, Any]:
+    """A shot folder: ``shot/source/`` (reference + 3 frames), ``shot/target.obj`` and a
+    graph ``shot/copy.yaml`` that copies the target into ``${OUT}/copy.obj``."""
+    folder = tmp_path / "shot"
+    io.write_mesh(folder / "source" / "rest.obj", creature.source_ref)
+    io.write_mesh(folder / "target.obj", creature.target)
+    for n in creature.source:
+        io.write_obj(
+            folder / "source" / f"frame_{n:03d}.obj", creature.source[n], creature.source_ref.faces
+        )
+    (folder / "copy.yaml").write_text(textwrap.dedent(COPY_GRAPH % (folder / "target.obj")))
+    files = sorted(p for p in folder.rglob("*") if p.is_file())
+    return {
+        "root": tmp_path,
+        "shot": folder,
+        "source": folder / "source",
+        "rest": folder / "source" / "rest.obj",
+        "target": folder / "target.obj",
+        "graph": folder / "copy.yaml",
+        "count": len(creature.target.vertices),
+        "bytes": {p: p.read_bytes() for p in files},
+    }
+
+
+def transfer(shot: dict, out: Path, *more: str) -> list[str]:
+    return [
+        "transfer",
+        "--source-ref", str(shot["rest"]),
+        "--source", str(shot["source"] / "frame_*.obj"),
+        "--target", str(shot["target"]),
+        "--out", str(out),
+        "--backend", "sequential",
+        "-q",
+        *more,
+    ]  # fmt: skip
+
+
+def inputs_unchanged(shot: dict) -> bool:
+    return all(path.read_bytes() == content for path, content in shot["bytes"].items())
+
+
+def one_line(text: str) -> str:
+    lines = text.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in text, text
+    return lines[0]
+
+
+@pytest.mark.parametrize("command", ["transfer", "run"])
+def test_summary_json_onto_an_input_is_refused_before_work(shot, tmp_path, command):
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    if command == "transfer":
+        args = transfer(shot, out, "--cache", str(cache), "--summary-json", str(shot["rest"]))
+        victim = shot["rest"]
+    else:
+        victim = shot["target"]
+        args = ["run", str(shot["graph"]), "--out", str(out), "--cache", str(cache), "-q"]
+        args += ["--summary-json", str(victim)]
+    status, err = cli(*args, cwd=tmp_path)
+    assert status == 2, err
+    line = one_line(err)
+    assert "--summary-json" in line and str(victim) in line
+    assert inputs_unchanged(shot)
+    assert not out.exists() and not cache.exists()  # refused before any work
+
+
+def test_summary_json_through_a_link_onto_an_input_is_refused(shot, tmp_path):
+    link = tmp_path / "summary.json"
+    link.symlink_to(shot["rest"])
+    args = transfer(shot, tmp_path / "out", "--cache", str(tmp_path / "c"), "--summary-json", link)
+    status, err = cli(*args, cwd=tmp_path)
+    assert status == 2 and str(shot["rest"]) in one_line(err)
+    assert inputs_unchanged(shot)
+
+
+@pytest.mark.parametrize("command", ["transfer", "run"])
+def test_a_report_into_an_input_folder_is_refused_before_work(shot, tmp_path, command):
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    if command == "transfer":
+        folder = shot["source"]
+        args = transfer(shot, out, "--cache", str(cache), "--report", str(folder))
+    else:
+        folder = shot["shot"]  # the folder of the graph's input target.obj
+        args = ["run", str(shot["graph"]), "--out", str(out), "--cache", str(cache), "-q"]
+        args += ["--report", str(folder)]
+    status, err = cli(*args, cwd=tmp_path)
+    assert status == 2, err
+    line = one_line(err)
+    assert "--report" in line and str(folder) in line
+    assert not (folder / "index.html").exists() and not (folder / "graph.png").exists()
+    assert inputs_unchanged(shot)
+    assert not out.exists() and not cache.exists()
+
+
+def test_a_foreign_file_in_out_is_never_replaced_unless_overwrite(shot, tmp_path):
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    out.mkdir()
+    mine = out / "frame_002.obj"
+    mine.write_text("mine")
+    mine.chmod(stat.S_IRUSR)  # read-only, as the user left it
+    status, err = cli(*transfer(shot, out, "--cache", str(cache)), cwd=tmp_path)
+    assert status == 2, err
+    line = one_line(err)
+    assert str(mine) in line and "--overwrite" in line
+    assert mine.read_text() == "mine"
+    assert sorted(p.name for p in out.iterdir()) == ["frame_002.obj"]  # nothing written
+    status, err = cli(*transfer(shot, out, "--cache", str(cache), "--overwrite"), cwd=tmp_path)
+    assert status == 0, err
+    for n in range(3):
+        assert vertex_lines(out / f"frame_{n:03d}.obj") == shot["count"]
+    # now ebdt's own file (listed in its manifest): a rerun replaces it without asking
+    status, err = cli(*transfer(shot, out, "--cache", str(cache)), cwd=tmp_path)
+    assert status == 0, err
+
+
+def test_a_foreign_file_named_by_the_graph_is_refused_before_work(shot, tmp_path):
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    out.mkdir()
+    (out / "copy.obj").write_text("mine")
+    args = ["run", str(shot["graph"]), "--out", str(out), "--cache", str(cache), "-q"]
+    status, err = cli(*args, cwd=tmp_path)
+    assert status == 2 and str(out / "copy.obj") in one_line(err)
+    assert (out / "copy.obj").read_text() == "mine" and not cache.exists()
+    status, err = cli(*args, "--overwrite", cwd=tmp_path)
+    assert status == 0, err
+    assert vertex_lines(out / "copy.obj") == shot["count"]
+
+
+def test_out_may_lie_in_a_folder_that_holds_inputs(shot):
+    """Issue 18 item 7: ``shot/out`` beside ``shot/target.obj`` is fine."""
+    out = shot["shot"] / "out"
+    args = ["run", str(shot["graph"]), "--out", str(out), "--no-cache", "-q"]
+    status, err = cli(*args, cwd=shot["root"])
+    assert status == 0, err
+    assert vertex_lines(out / "copy.obj") == shot["count"]
+    status, err = cli(*transfer(shot, out / "frames", "--no-cache"), cwd=shot["root"])
+    assert status == 0, err
+    assert vertex_lines(out / "frames" / "frame_001.obj") == shot["count"]
+    assert inputs_unchanged(shot)
+
+
+def test_out_that_is_holds_or_writes_onto_an_input_is_refused(shot, tmp_path):
+    link = tmp_path / "link"
+    link.symlink_to(shot["shot"])  # the input's folder, under another name
+    links_out = tmp_path / "o"
+    links_out.mkdir()
+    (links_out / "copy.obj").symlink_to(shot["target"])  # the file it writes is an input
+    for out, why in (
+        (shot["shot"], "is the folder of"),
+        (link, "is the folder of"),
+        (shot["root"], "contains"),
+        (links_out / "copy.obj", "an input file"),
+    ):
+        folder = out.parent if out.suffix else out
+        args = ["run", str(shot["graph"]), "--out", str(folder), "--no-cache", "-q"]
+        status, err = cli(*args, cwd=tmp_path)
+        assert status == 2, (out, err)
+        line = one_line(err)
+        assert why in line and str(shot["target"]) in line, line
+    assert inputs_unchanged(shot)
+    assert not (shot["shot"] / "copy.obj").exists()
+
+
+KILLED_COPY = """
+import os, signal, sys
+from ebdt.runner import store
+
+def killed(self, key, destination):  # SIGKILL halfway through the copy-out
+    destination.write(b"half a file")
+    destination.flush()
+    os.kill(os.getpid(), signal.SIGKILL)
+
+store.Cache.read_file = killed
+from ebdt.runner.cli import main
+main(sys.argv[1:])
+"""
+
+
+def test_temporaries_of_a_killed_copy_out_are_removed_on_the_next_run(shot, tmp_path):
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    args = ["run", str(shot["graph"]), "--out", str(out), "--cache", str(cache), "-q"]
+    killed = subprocess.run(
+        [sys.executable, "-c", KILLED_COPY, *args], cwd=tmp_path, capture_output=True, timeout=300
+    )
+    assert killed.returncode == -9, killed.stderr
+    left = [p.name for p in out.iterdir()]
+    assert len(left) == 1 and left[0].startswith(".copy.obj-") and left[0].endswith(".tmp")
+    # files that are not ebdt's temporaries, or are those of a process still running
+    others = [".mine-12345678.tmp", "notes.tmp", f".copy.obj-{os.getpid()}-abcdefgh.tmp"]
+    for name in others:
+        (out / name).write_text("keep")
+    status, err = cli(*args, cwd=tmp_path)
+    assert status == 0, err
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted([".ebdt-outputs.json", "copy.obj", *others])
+    assert vertex_lines(out / "copy.obj") == shot["count"]
+    assert all((out / name).read_text() == "keep" for name in others)
