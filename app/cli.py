@@ -137,8 +137,8 @@ def load_graph(name: str, overrides: Iterable[str], out: str | None = None) -> G
 def _cmd_demo(args: argparse.Namespace) -> int:
     """``ebdt demo``: the packaged demo graph, then its report and the files it wrote."""
     graph = load_graph("demo", args.set, out=args.out)
-    result = cli.execute(graph, args)
     report = args.report or str(Path(args.out) / "report")
+    result = cli.execute(graph, args, report=report)
     cli.report(result, report, quiet=True, title="ebdt demo: the synthetic creature")
     print(f"demo results in {Path(args.out).resolve()}:")
     for line in cli.file_listing(cli.written(result)):

@@ -228,6 +228,12 @@ def run_options(
             metavar="DIR",
             help=f"output folder, ${{OUT}} in graphs (default {out_default})",
         )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace files in the output folder that ebdt did not write (else the run "
+        "stops before any work and names them)",
+    )
     if with_report:
         p.add_argument(
             "--report",
@@ -270,6 +276,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         scheduler=args.scheduler,
         frames=frame_selection(args),
+        overwrite=args.overwrite,
     )
     axes = [sweep.parse_axis(text) for text in args.grid]
     index = write_sweep_report(out / "report", axes, points)
@@ -284,7 +291,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             print("  " + "  ".join(cells), file=sys.stderr)
     print(f"{len(points)} points: {out.resolve() / 'sweep.csv'}")
     print(f"report: {index.resolve()}")
-    return 0
+    failed = [point for point in points if point.error]
+    for point in failed:
+        print(f"point {point.number} failed: {point.error}", file=sys.stderr)
+    if failed:
+        print(f"{len(failed)} of {len(points)} points failed", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -339,10 +351,23 @@ def frame_selection(args: argparse.Namespace) -> list[int] | None:
         raise GraphError(f"--frames {args.frames}", None, str(error)) from None
 
 
-def execute(graph: Graph, args: argparse.Namespace) -> RunResult:
+def execute(graph: Graph, args: argparse.Namespace, *, report: str | None = None) -> RunResult:
+    """Run ``graph`` as the command's options say; print its summary and outputs.
+
+    ``report`` (default ``--report``) and ``--summary-json`` pass the write gate with the
+    graph's own outputs before any work (``write_gate.WriteRefusedError``, exit status 2).
+    """
+    from ebdt.runner import write_gate
     from ebdt.runner.scheduler import run
     from ebdt.runner.summary import format_summary
 
+    report = report if report is not None else getattr(args, "report", None)
+    targets = [write_gate.Target(Path(report), "--report", folder=True)] if report else []
+    if report:
+        targets.append(write_gate.Target(Path(report) / "index.html", "--report"))
+    if getattr(args, "summary_json", None):
+        targets.append(write_gate.Target(Path(args.summary_json), "--summary-json"))
+    write_gate.check(targets, write_gate.graph_inputs(graph.nodes.values()))
     frames = frame_selection(args)
     result = run(
         graph,
@@ -353,13 +378,13 @@ def execute(graph: Graph, args: argparse.Namespace) -> RunResult:
         scheduler=args.scheduler,
         progress=False if args.quiet else None,
         adaptive=args.adaptive,
+        overwrite=args.overwrite,
     )
     if not args.quiet or args.explain:
         print(format_summary(result, explain=args.explain), file=sys.stderr)
     if args.summary_json:
-        path = Path(args.summary_json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(result.summary_json(), indent=1) + "\n")
+        with write_gate.atomic(Path(args.summary_json)) as handle:
+            handle.write((json.dumps(result.summary_json(), indent=1) + "\n").encode())
     for name, value in result.outputs.items():
         print(f"{name}: {_describe_value(value)}")
     return result

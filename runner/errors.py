@@ -26,7 +26,22 @@ class Where:
         return f"{self.file}:{self.line}" if self.line is not None else self.file
 
 
-class GraphError(Exception):
+class PicklableError(Exception):
+    """An error that survives pickling (a worker process sends it back to the parent):
+    it is rebuilt from its arguments and attributes, whatever its ``__init__`` takes."""
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return _rebuilt, (type(self), self.args, dict(vars(self)))
+
+
+def _rebuilt(cls: type[PicklableError], args: tuple[Any, ...], state: dict[str, Any]) -> Any:
+    error = cls.__new__(cls)
+    error.args = args
+    error.__dict__.update(state)
+    return error
+
+
+class GraphError(PicklableError):
     """A graph cannot be loaded or is invalid; printed as ``FILE:LINE: message``.
 
     Attributes
@@ -62,7 +77,7 @@ class GraphError(Exception):
         return "\n".join(f"{where}: {message}" for where, message in self.problems)
 
 
-class RunError(Exception):
+class RunError(PicklableError):
     """A node failed while running (exit status 1); ``details`` holds the traceback."""
 
     def __init__(self, message: str, *, node: str, details: str = "") -> None:

@@ -16,12 +16,15 @@ folder they are in, so:
 A rerun into another output folder therefore recomputes nothing: the sinks are cache
 hits, and their files are copied out again, byte for byte.
 
-**Nothing is lost.** Before any work, ``check_destinations`` refuses an output folder that
-is, contains or lies inside the folder of one of the graph's input files, and a
-destination that is not writable; no write ever follows a path that resolves onto an
-input file. The output folder keeps a manifest of what ebdt wrote there
-(``.ebdt-outputs.json``): a later run replaces or removes the files an earlier run wrote
-(so a shorter rerun leaves no stale frames), and never touches files ebdt did not write.
+**Nothing is lost.** Before any work, ``check_graph`` passes ``--out`` and every path the
+sinks name through the one gate of writes (``write_gate``): an output folder that is or
+contains the folder of an input file is refused (one lying in a folder that holds inputs
+is fine), and so is a destination that is an input file or cannot be written. The output
+folder keeps a manifest of what ebdt wrote there (``.ebdt-outputs.json``): a later run
+replaces or removes the files an earlier run wrote (so a shorter rerun leaves no stale
+frames), and never replaces a file ebdt did not write: the run stops and names it
+(``--overwrite`` allows it). The copy-out checks every file again, links followed, before
+it writes any, and first removes the temporary files a killed run left there.
 """
 
 from __future__ import annotations
@@ -30,12 +33,17 @@ import contextlib
 import json
 import os
 import tempfile
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
-from ebdt.runner.cache import TEMP_SUFFIX, expand_files, file_digest
-from ebdt.runner.types import InputFile, InputGlob, OutputPath, path_kind
+from ebdt.runner import write_gate
+from ebdt.runner.cache import file_digest
+from ebdt.runner.types import OutputPath, path_kind
+from ebdt.runner.write_gate import Target
+
+if TYPE_CHECKING:
+    from ebdt.runner.graph import Graph
 
 MANIFEST = ".ebdt-outputs.json"
 """The file in an output folder that lists what ebdt wrote there (relative paths)."""
@@ -147,53 +155,35 @@ def planned(
     ]
 
 
-def input_files(nodes: Iterable[Any]) -> list[Path]:
-    """The files named by the ``InputFile`` / ``InputGlob`` parameters of graph nodes
-    (globs expanded), resolved (symbolic links followed)."""
-    found: list[Path] = []
-    for graph_node in nodes:
-        for name, param in graph_node.spec.params.items():
-            kind = path_kind(param.type)
-            value = graph_node.params.get(name)
-            if kind in (InputFile, InputGlob) and value:
-                found += [Path(f).resolve() for f in expand_files(value, kind is InputGlob)]
-    return sorted(set(found))
+def check_graph(graph: Graph, *, overwrite: bool = False) -> list[Path]:
+    """The graph's input files, once every path its sinks write has passed the gate.
 
-
-def check_destinations(
-    folders: Iterable[Path], destinations: Iterable[Path], inputs: Sequence[Path]
-) -> None:
-    """Refuse, before any work, outputs that could clobber inputs or cannot be written.
-
-    ``folders`` are the output folders (``--out`` and those the sinks write into),
-    ``destinations`` the output paths the sinks name. Refused: an output folder that is,
-    contains or lies inside the folder of an input file; a destination that is an input
-    file; and a folder that cannot be created or written. Raises ``OutputError``.
+    Before any work: ``--out`` and the folders the sinks write into may neither be nor
+    contain an input's folder, no file a sink names may be an input or (in ``--out``) a
+    file ebdt did not write unless ``overwrite``; ``write_gate.WriteRefusedError`` otherwise.
+    A graph without sinks writes nothing: ``[]``.
     """
-    input_set = set(inputs)
-    for folder in sorted({Path(f).resolve() for f in folders}):
-        for source in inputs:
-            relation = _relation(folder, source.parent)
-            if relation:
-                raise OutputError(
-                    f"output folder {folder} {relation} the folder of the input file {source}: "
-                    "write the results somewhere else (--out)"
-                )
-        _check_writable(folder)
+    destinations = [
+        Path(path)
+        for graph_node in graph.nodes.values()
+        if graph_node.spec.sink
+        for path in output_params(graph_node.spec.params, graph_node.params).values()
+    ]
+    if not destinations:
+        return []
+    inputs = write_gate.graph_inputs(graph.nodes.values())
+    targets = [Target(Path(graph.out), "--out", folder=True)]
     for path in destinations:
-        if Path(path).resolve() in input_set:
-            raise OutputError(f"output {path} is an input file of the graph")
+        targets.append(Target(output_folder(path), "--out", folder=True))
+        if path.suffix:
+            targets.append(Target(path, "--out"))
+    write_gate.check(targets, inputs, owned=owned(Path(graph.out)), overwrite=overwrite)
+    return inputs
 
 
-def _relation(folder: Path, inputs: Path) -> str:
-    """How an output folder stands to an input folder: "is", "contains", "lies inside"."""
-    if folder == inputs:
-        return "is"
-    if inputs.is_relative_to(folder):
-        return "contains"
-    if folder.is_relative_to(inputs):
-        return "lies inside"
-    return ""
+def owned(folder: Path) -> write_gate.Owned:
+    """``folder`` and the files its manifest says ebdt wrote there."""
+    return write_gate.Owned(folder, frozenset(read_manifest(folder)), folder / MANIFEST)
 
 
 def output_folder(path: Path) -> Path:
@@ -202,38 +192,28 @@ def output_folder(path: Path) -> Path:
     return path.parent if path.suffix else path
 
 
-def _check_writable(folder: Path) -> None:
-    """``OutputError`` unless ``folder`` exists (or can be made) and takes a new file."""
-    existing = folder
-    while not existing.exists():
-        existing = existing.parent
-    if not existing.is_dir():
-        raise OutputError(f"cannot write into {folder}: {existing} is a file")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise OutputError(f"cannot write into {folder}: {existing} is not writable")
-
-
 def materialize(
     store: FileStore,
     items: Sequence[tuple[Path, str]],
     *,
     inputs: Sequence[Path] = (),
     manifest_folder: Path | None = None,
+    overwrite: bool = False,
 ) -> list[Path]:
     """Copy cached files to their destinations, all or nothing; returns the destinations.
 
-    Every destination is checked first (none may be a folder or resolve onto an input
-    file), then every file is written under a temporary name in its destination's folder;
-    if any of this fails, the temporary files are removed and the error is raised,
-    leaving every destination as it was. Then all are renamed into place. Destinations
-    that already hold the same bytes are not rewritten (their times stay as they were).
-    With ``manifest_folder``, the files an earlier run wrote there and this one does not
-    are removed (if unchanged since), and the folder's manifest lists this run's files.
+    Every destination is checked first: none may be a folder, and every one that would
+    change goes through the gate (``write_gate.check``: not an input file after following
+    links, and in ``manifest_folder`` not a file ebdt did not write unless ``overwrite``).
+    Temporary files killed runs left beside them are removed. Then every file is written
+    under a temporary name in its destination's folder; if any of this fails, the
+    temporary files are removed and the error is raised, leaving every destination as it
+    was. Then all are renamed into place. Destinations that already hold the same bytes
+    are not rewritten (their times stay as they were). With ``manifest_folder``, the files
+    an earlier run wrote there and this one does not are removed (if unchanged since), and
+    the folder's manifest lists this run's files.
     """
-    input_set = set(inputs)
     for path, _ in items:
-        if path.resolve() in input_set:
-            raise OutputError(f"output {path} resolves onto an input file: nothing written")
         if path.exists() and not path.is_file():
             raise OutputError(f"cannot write {path}: something that is not a file is in the way")
         for parent in path.parents:
@@ -241,15 +221,26 @@ def materialize(
                 if not parent.is_dir():
                     raise OutputError(f"cannot write {path}: {parent} is a file")
                 break
+    changed = [(p, k) for p, k in items if not (p.is_file() and file_digest(p) == k)]
+    write_gate.check(
+        [Target(path, "--out") for path, _ in changed],
+        inputs,
+        owned=owned(manifest_folder) if manifest_folder is not None else None,
+        overwrite=overwrite,
+        outcome="nothing was written",
+    )
+    folders: dict[Path, set[str]] = {}
+    for path, _ in items:
+        folders.setdefault(path.parent, set()).add(path.name)
+    if manifest_folder is not None:
+        folders.setdefault(manifest_folder, set()).add(MANIFEST)
+    for folder, names in folders.items():
+        write_gate.remove_stale(folder, names)
     pending: list[tuple[str, Path]] = []
     try:
-        for path, key in items:
-            if path.is_file() and file_digest(path) == key:
-                continue
+        for path, key in changed:
             path.parent.mkdir(parents=True, exist_ok=True)
-            descriptor, temporary = tempfile.mkstemp(
-                dir=path.parent, prefix=f".{path.name}-", suffix=TEMP_SUFFIX
-            )
+            descriptor, temporary = write_gate.temporary(path.parent, path.name)
             pending.append((temporary, path))
             with os.fdopen(descriptor, "wb") as handle:
                 store.read_file(key, handle)
@@ -284,9 +275,7 @@ def _update_manifest(folder: Path, items: Sequence[tuple[Path, str]]) -> None:
         return
     folder.mkdir(parents=True, exist_ok=True)
     text = json.dumps({"format": "ebdt-outputs", "files": dict(sorted(written.items()))}, indent=1)
-    descriptor, temporary = tempfile.mkstemp(
-        dir=folder, prefix=".ebdt-outputs-", suffix=TEMP_SUFFIX
-    )
+    descriptor, temporary = write_gate.temporary(folder, MANIFEST)
     with os.fdopen(descriptor, "w") as handle:
         handle.write(text + "\n")
     os.replace(temporary, folder / MANIFEST)

@@ -26,24 +26,20 @@ import html
 import math
 import os
 import shutil
-import tempfile
-from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 from ebdt.runner.graph import Graph
 from ebdt.runner.scheduler import NodeSummary, RunResult
 from ebdt.runner.types import Frames
+from ebdt.runner.write_gate import atomic
 
 METRIC_TYPES = ("Metrics",)
 """Port type names whose values are reported as metrics (dicts of figures)."""
 
 PICTURE_SUFFIXES = (".png",)
 """Files written by sinks that the report shows (and copies)."""
-
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
 
 STATE_COLOURS = {
     "computed": "#d9822b",
@@ -172,7 +168,7 @@ def draw_graph(
     axes.set_axis_off()
     figure.tight_layout()
     path = Path(path)
-    with _atomic(path) as handle:
+    with atomic(path) as handle:
         figure.savefig(handle, format="png", dpi=120)
     plt.close(figure)
     return path
@@ -239,7 +235,7 @@ def write_report(
             )
     parts.append(_TAIL)
     index = folder / "index.html"
-    with _atomic(index) as handle:
+    with atomic(index) as handle:
         handle.write("\n".join(parts).encode())
     return index
 
@@ -426,27 +422,10 @@ def _copy_pictures(files: Mapping[str, list[str]], folder: Path) -> list[tuple[s
                 count += 1
                 name = f"{stem}-{count}{suffix}"
             used.add(name)
-            with _atomic(folder / name) as handle, open(original, "rb") as source:
+            with atomic(folder / name) as handle, open(original, "rb") as source:
                 shutil.copyfileobj(source, handle)
             copied.append((node_name, f"{folder.name}/{name}", original))
     return copied
-
-
-@contextmanager
-def _atomic(path: Path) -> Iterator[IO[bytes]]:
-    """A binary file that replaces ``path`` whole on a clean exit, or vanishes."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(
-        dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"
-    )
-    try:
-        with os.fdopen(descriptor, "wb") as handle:
-            yield handle
-        os.chmod(temporary, 0o666 & ~_UMASK)  # as open() would create it
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
 
 
 _HEAD = """<!DOCTYPE html>

@@ -113,6 +113,7 @@ def run(
     adaptive: bool = True,
     write: bool = True,
     keep_all: bool = False,
+    overwrite: bool = False,
 ) -> RunResult:
     """Run a graph; returns its outputs and per-node summary.
 
@@ -136,6 +137,9 @@ def run(
         (False: they stay in the cache only; ``RunResult.files`` is then empty)
     keep_all : keep the values of ``cache: recompute`` nodes in the cache folder too (to
         read them from the result: ``RunResult.value``)
+    overwrite : let the copy-out replace files in the output folder that ebdt did not
+        write (else the run is refused before any work, or before any file is written,
+        naming the first such file: ``write_gate.WriteRefusedError``)
     """
     if not isinstance(graph, Graph):
         from ebdt.runner.graph import load_graph
@@ -151,7 +155,7 @@ def run(
         )
     if scheduler:
         _check_scheduler(scheduler)
-    inputs = _check_outputs(graph) if write else []
+    inputs = sink_files.check_graph(graph, overwrite=overwrite) if write else []
     store: Store = Cache(cache) if cache is not None else MemoryStore()
     if isinstance(store, Cache):
         try:
@@ -175,7 +179,7 @@ def run(
         write=write,
         keep_all=keep_all,
     )
-    runner.inputs = inputs
+    runner.inputs, runner.overwrite = inputs, overwrite
     return runner.run()
 
 
@@ -194,26 +198,6 @@ def _check_scheduler(address: str) -> None:
         raise GraphError(
             "--scheduler", None, f"no dask scheduler answers at {address!r}: {error}"
         ) from None
-
-
-def _check_outputs(graph: Graph) -> list[Path]:
-    """The graph's input files, once its outputs are known not to clobber them and to be
-    writable (``GraphError`` before any work otherwise)."""
-    destinations = [
-        Path(path)
-        for graph_node in graph.nodes.values()
-        if graph_node.spec.sink
-        for path in sink_files.output_params(graph_node.spec.params, graph_node.params).values()
-    ]
-    if not destinations:
-        return []
-    inputs = sink_files.input_files(graph.nodes.values())
-    folders = [graph.out, *(sink_files.output_folder(path) for path in destinations)]
-    try:
-        sink_files.check_destinations(folders, destinations, inputs)
-    except sink_files.OutputError as error:
-        raise GraphError("--out", None, str(error)) from None
-    return inputs
 
 
 class _Runner:
@@ -242,6 +226,7 @@ class _Runner:
         self.sinks: dict[str, dict[str, list[list[Any]]]] = {}  # node -> manifest files
         self.write = write
         self.inputs: list[Path] = []  # the graph's input files: never written over
+        self.overwrite = False  # the copy-out may replace files ebdt did not write
         self.pending: dict[str, Callable[[], None]] = {}  # node -> recompute its values
         self.dropped: set[str] = set()  # value keys of `cache: recompute` / `memory` nodes
         self._finished: set[str] = set()  # nodes that have run (for _release_held)
@@ -313,7 +298,11 @@ class _Runner:
         items = [item for items in plan.values() for item in items]
         try:
             sink_files.materialize(
-                self.store, items, inputs=self.inputs, manifest_folder=self.graph.out
+                self.store,
+                items,
+                inputs=self.inputs,
+                manifest_folder=self.graph.out,
+                overwrite=self.overwrite,
             )
         except CacheMissError as error:
             raise RunError(

@@ -16,6 +16,11 @@ results are there for the others; the other points then run in parallel on the c
 backend (worker processes for loky, threading and fork alike, or a Dask cluster), each
 sequentially inside, unless the first point was all cache hits (then they are read in
 this process).
+
+A point that fails (a node raises, or its files are refused) is kept as a row with its
+``error`` (one line) and no metrics; the other points run, and are tabled and reported
+all the same (``ebdt sweep`` then exits with status 1). Every path the sweep writes goes
+through the write gate before any point runs (``plan``).
 """
 
 from __future__ import annotations
@@ -25,7 +30,6 @@ import csv
 import io
 import itertools
 import os
-import tempfile
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -34,10 +38,14 @@ from typing import Any
 
 import yaml
 
+from ebdt.runner import write_gate
 from ebdt.runner.cache import Cache
+from ebdt.runner.errors import RunError
 from ebdt.runner.graph import GraphError, load_graph
+from ebdt.runner.outputs import check_graph
 from ebdt.runner.scheduler import RunResult, dask_backend, run
 from ebdt.runner.types import type_name
+from ebdt.runner.write_gate import Target
 
 METRIC_TYPES = ("Metrics",)
 """Port type names whose top-level numbers become the sweep's metric columns."""
@@ -64,6 +72,7 @@ class Point:
     seconds: float = 0.0
     computed: int = 0
     cached: int = 0
+    error: str = ""  # why the point failed (one line), or "" when it ran
     transient: set[str] = field(default_factory=set, repr=False)  # see RunResult.transient
     kept: set[str] = field(default_factory=set, repr=False)
 
@@ -115,23 +124,39 @@ def _split_top_level(text: str) -> list[str]:
     return parts
 
 
-def plan(graph: str, axes: Sequence[Axis], overrides: Sequence[str], out: Path) -> list[Point]:
-    """Every point of the grid, each graph loaded and validated (no work yet).
+def plan(
+    graph: str,
+    axes: Sequence[Axis],
+    overrides: Sequence[str],
+    out: Path,
+    *,
+    overwrite: bool = False,
+) -> list[Point]:
+    """Every point of the grid, each graph loaded and validated (no work yet), and every
+    path the sweep writes through the write gate: ``out`` (``sweep.csv``, ``report/``)
+    and each point's outputs, against the inputs of every point's graph.
 
-    Raises ``GraphError`` naming the grid key of the first point that does not load.
+    Raises ``GraphError`` naming the grid key of the first point that does not load, or
+    ``write_gate.WriteRefusedError`` naming the path that must not be written.
     """
     keys = [axis.key for axis in axes]
     if len(set(keys)) != len(keys):
         raise GraphError("--grid", None, "each key may be swept once")
     points = []
+    inputs: set[Path] = set()
     combinations = itertools.product(*(axis.texts for axis in axes))
     for number, texts in enumerate(combinations):
         point = Point(number, dict(zip(keys, texts, strict=True)), out / "points" / f"{number:03d}")
         try:
-            load_graph(graph, [*overrides, *point.overrides], out=point.out)
+            point_graph = load_graph(graph, [*overrides, *point.overrides], out=point.out)
         except GraphError as error:
             raise _name_the_key(error, point) from None
+        inputs.update(write_gate.graph_inputs(point_graph.nodes.values()))
+        check_graph(point_graph, overwrite=overwrite)
         points.append(point)
+    own = [Target(out, "--out", folder=True), Target(out / "report", "--out", folder=True)]
+    own += [Target(out / "sweep.csv", "--out"), Target(out / "report" / "index.html", "--out")]
+    write_gate.check(own, sorted(inputs))
     return points
 
 
@@ -171,20 +196,30 @@ def run_point(
     jobs: int | None,
     scheduler: str | None,
     frames: Sequence[int] | None,
+    overwrite: bool = False,
 ) -> Point:
-    """Run one point (in this process); returns it with its metrics, files and timing."""
+    """Run one point (in this process); returns it with its metrics, files and timing,
+    or with its ``error`` when it failed (a node raised, or its files were refused)."""
     start = time.perf_counter()
     graph_value = load_graph(graph, [*overrides, *point.overrides], out=point.out)
-    result = run(
-        graph_value,
-        cache=cache,
-        frames=frames,
-        backend=backend,
-        jobs=jobs,
-        scheduler=scheduler,
-        progress=False,
-        keep_all=True,  # values the graph does not keep may serve the other points
-    )
+    try:
+        result = run(
+            graph_value,
+            cache=cache,
+            frames=frames,
+            backend=backend,
+            jobs=jobs,
+            scheduler=scheduler,
+            progress=False,
+            keep_all=True,  # values the graph does not keep may serve the other points
+            overwrite=overwrite,
+        )
+    except (RunError, GraphError) as error:
+        point.seconds = time.perf_counter() - start
+        point.error = _first_lines(str(error))
+        summary = getattr(error, "summary", {})
+        point.computed = sum(s.computed for s in summary.values())
+        return point
     point.seconds = time.perf_counter() - start
     point.transient, point.kept = result.transient, result.kept
     point.metrics = scalar_metrics(result)
@@ -192,6 +227,13 @@ def run_point(
     point.computed = sum(s.computed for s in result.summary.values())
     point.cached = sum(s.cached for s in result.summary.values())
     return point
+
+
+def _first_lines(message: str) -> str:
+    """A failure in one line: its first line and where it was raised."""
+    lines = message.strip().splitlines() or [""]
+    where = [line.strip() for line in lines[1:] if line.strip().startswith("raised at ")]
+    return "; ".join([lines[0].strip(), *where[:1]])
 
 
 def sweep(
@@ -205,17 +247,21 @@ def sweep(
     jobs: int | None = None,
     scheduler: str | None = None,
     frames: Sequence[int] | None = None,
+    overwrite: bool = False,
 ) -> list[Point]:
     """Run every point of ``grid`` (``KEY=V1,V2`` strings); write ``sweep.csv`` in ``out``.
 
-    Returns the points with their metrics, in grid order.
+    Returns the points with their metrics, in grid order. A point that fails is kept
+    with its ``error`` (a row of the table); the others run all the same.
     """
     import joblib
 
     folder = Path(out).resolve()
     axes = [parse_axis(text) for text in grid]
-    points = plan(graph, axes, overrides, folder)
-    options: dict[str, Any] = dict(cache=cache, scheduler=scheduler, frames=frames)
+    points = plan(graph, axes, overrides, folder, overwrite=overwrite)
+    options: dict[str, Any] = dict(
+        cache=cache, scheduler=scheduler, frames=frames, overwrite=overwrite
+    )
     first = run_point(graph, overrides, points[0], backend=backend, jobs=jobs, **options)
     rest = points[1:]
     workers = max(1, jobs or joblib.cpu_count())
@@ -270,9 +316,11 @@ def _points_backend(
 
 
 def columns(axes: Sequence[Axis], points: Sequence[Point]) -> list[str]:
-    """The table's columns: point, each key, each metric (first seen first), seconds."""
+    """The table's columns: point, each key, each metric (first seen first), seconds,
+    and ``error`` when a point failed."""
     metrics = list(dict.fromkeys(m for p in points for m in p.metrics))
-    return ["point", *(axis.key for axis in axes), *metrics, "seconds"]
+    failed = ["error"] if any(p.error for p in points) else []
+    return ["point", *(axis.key for axis in axes), *metrics, "seconds", *failed]
 
 
 def rows(axes: Sequence[Axis], points: Sequence[Point]) -> list[dict[str, Any]]:
@@ -285,6 +333,8 @@ def rows(axes: Sequence[Axis], points: Sequence[Point]) -> list[dict[str, Any]]:
             row[axis.key] = axis.values[axis.texts.index(text)]
         row.update(point.metrics)
         row["seconds"] = round(point.seconds, 4)
+        if point.error:
+            row["error"] = point.error
         table.append(row)
     return table
 
@@ -292,15 +342,14 @@ def rows(axes: Sequence[Axis], points: Sequence[Point]) -> list[dict[str, Any]]:
 def write_table(path: Path, axes: Sequence[Axis], points: Sequence[Point]) -> None:
     """Write ``sweep.csv`` atomically (temporary file, then rename)."""
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=columns(axes, points), lineterminator="\n")
+    writer = csv.DictWriter(
+        buffer, fieldnames=columns(axes, points), restval="", lineterminator="\n"
+    )
     writer.writeheader()
     for row in rows(axes, points):
         writer.writerow({k: _cell(v) for k, v in row.items()})
-    path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=".sweep-", suffix=".tmp")
-    with os.fdopen(descriptor, "w") as handle:
-        handle.write(buffer.getvalue())
-    os.replace(temporary, path)
+    with write_gate.atomic(path) as handle:
+        handle.write(buffer.getvalue().encode())
 
 
 def _cell(value: Any) -> Any:

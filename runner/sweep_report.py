@@ -10,13 +10,12 @@
 from __future__ import annotations
 
 import html
-import os
 import shutil
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ebdt.runner import write_gate
 from ebdt.runner.sweep import Axis, Point, columns, rows
 
 PICTURE_SUFFIXES = (".png",)
@@ -56,11 +55,12 @@ def write_sweep_report(folder: Path, axes: Sequence[Axis], points: Sequence[Poin
     folder.mkdir(parents=True, exist_ok=True)
     table_rows = rows(axes, points)
     names = columns(axes, points)
-    metrics = names[1 + len(axes) : -1]
+    metrics = [n for n in names[1 + len(axes) :] if n not in ("seconds", "error")]
+    failed = sum(1 for point in points if point.error)
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'><title>ebdt sweep</title>",
         f"<style>{_STYLE}</style></head><body>",
-        f"<h1>Sweep: {len(points)} points</h1>",
+        f"<h1>Sweep: {len(points)} points{f', {failed} failed' if failed else ''}</h1>",
         "<h2>Points</h2>",
         _table(names, table_rows, {a.key for a in axes}),
         "<h2>Metrics against the swept keys</h2><div class='plots'>",
@@ -71,10 +71,8 @@ def write_sweep_report(folder: Path, axes: Sequence[Axis], points: Sequence[Poin
         f"<script>{_SORT}</script></body></html>",
     ]
     index = folder / "index.html"
-    descriptor, temporary = tempfile.mkstemp(dir=folder, prefix=".index-", suffix=".tmp")
-    with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
-        handle.write("\n".join(parts))
-    os.replace(temporary, index)
+    with write_gate.atomic(index) as handle:
+        handle.write("\n".join(parts).encode("utf-8"))
     return index
 
 
