@@ -23,7 +23,7 @@ import pytest
 from ebdt.nodes import io, synthetic
 from ebdt.runner.cli import main as ebdt_main
 
-# A graph of real nodes: read a mesh, write it back into the output folder.
+# A graph of real nodes: read a mesh (the source's reference), write it into ${OUT}.
 COPY_GRAPH = """
 nodes:
   load: {node: io.load_mesh, params: {path: "%s"}}
@@ -60,7 +60,7 @@ def creature() -> synthetic.Creature:
 @pytest.fixture
 def shot(tmp_path, creature) -> dict[str, Any]:
     """A shot folder: ``shot/source/`` (reference + 3 frames), ``shot/target.obj`` and a
-    graph ``shot/copy.yaml`` that copies the target into ``${OUT}/copy.obj``."""
+    graph ``shot/copy.yaml`` that copies ``source/rest.obj`` into ``${OUT}/copy.obj``."""
     folder = tmp_path / "shot"
     io.write_mesh(folder / "source" / "rest.obj", creature.source_ref)
     io.write_mesh(folder / "target.obj", creature.target)
@@ -68,7 +68,8 @@ def shot(tmp_path, creature) -> dict[str, Any]:
         io.write_obj(
             folder / "source" / f"frame_{n:03d}.obj", creature.source[n], creature.source_ref.faces
         )
-    (folder / "copy.yaml").write_text(textwrap.dedent(COPY_GRAPH % (folder / "target.obj")))
+    (folder / "copy.yaml").write_text(textwrap.dedent(COPY_GRAPH % (folder / "source/rest.obj")))
+    assert len(creature.source_ref.vertices) == len(creature.target.vertices)
     files = sorted(p for p in folder.rglob("*") if p.is_file())
     return {
         "root": tmp_path,
@@ -105,21 +106,27 @@ def one_line(text: str) -> str:
     return lines[0]
 
 
-@pytest.mark.parametrize("command", ["transfer", "run"])
-def test_summary_json_onto_an_input_is_refused_before_work(shot, tmp_path, command):
+def command(shot: dict, name: str, out: Path, cache: Path) -> list[str]:
+    """``ebdt transfer`` of the shot, or ``ebdt run`` of its copy graph."""
+    if name == "transfer":
+        return transfer(shot, out, "--cache", str(cache))
+    return ["run", str(shot["graph"]), "--out", str(out), "--cache", str(cache), "-q"]
+
+
+@pytest.mark.parametrize("name", ["transfer", "run"])
+@pytest.mark.parametrize("option", ["--summary-json", "--report"])
+def test_a_summary_or_report_onto_an_input_is_refused_before_work(shot, tmp_path, name, option):
+    """``--summary-json`` onto an input file, ``--report`` into an input's folder."""
     out, cache = tmp_path / "out", tmp_path / "cache"
-    if command == "transfer":
-        args = transfer(shot, out, "--cache", str(cache), "--summary-json", str(shot["rest"]))
-        victim = shot["rest"]
-    else:
-        victim = shot["target"]
-        args = ["run", str(shot["graph"]), "--out", str(out), "--cache", str(cache), "-q"]
-        args += ["--summary-json", str(victim)]
-    status, err = cli(*args, cwd=tmp_path)
+    victim = {"--summary-json": shot["rest"], "--report": shot["source"]}[option]
+    status, err = cli(*command(shot, name, out, cache), option, victim, cwd=tmp_path)
     assert status == 2, err
     line = one_line(err)
-    assert "--summary-json" in line and str(victim) in line
+    assert option in line and str(victim) in line
     assert inputs_unchanged(shot)
+    assert sorted(p.name for p in shot["source"].iterdir()) == sorted(
+        p.name for p in shot["bytes"] if p.parent == shot["source"]
+    )
     assert not out.exists() and not cache.exists()  # refused before any work
 
 
@@ -130,25 +137,6 @@ def test_summary_json_through_a_link_onto_an_input_is_refused(shot, tmp_path):
     status, err = cli(*args, cwd=tmp_path)
     assert status == 2 and str(shot["rest"]) in one_line(err)
     assert inputs_unchanged(shot)
-
-
-@pytest.mark.parametrize("command", ["transfer", "run"])
-def test_a_report_into_an_input_folder_is_refused_before_work(shot, tmp_path, command):
-    out, cache = tmp_path / "out", tmp_path / "cache"
-    if command == "transfer":
-        folder = shot["source"]
-        args = transfer(shot, out, "--cache", str(cache), "--report", str(folder))
-    else:
-        folder = shot["shot"]  # the folder of the graph's input target.obj
-        args = ["run", str(shot["graph"]), "--out", str(out), "--cache", str(cache), "-q"]
-        args += ["--report", str(folder)]
-    status, err = cli(*args, cwd=tmp_path)
-    assert status == 2, err
-    line = one_line(err)
-    assert "--report" in line and str(folder) in line
-    assert not (folder / "index.html").exists() and not (folder / "graph.png").exists()
-    assert inputs_unchanged(shot)
-    assert not out.exists() and not cache.exists()
 
 
 def test_a_foreign_file_in_out_is_never_replaced_unless_overwrite(shot, tmp_path):
@@ -186,8 +174,8 @@ def test_a_foreign_file_named_by_the_graph_is_refused_before_work(shot, tmp_path
 
 
 def test_out_may_lie_in_a_folder_that_holds_inputs(shot):
-    """Issue 18 item 7: ``shot/out`` beside ``shot/target.obj`` is fine."""
-    out = shot["shot"] / "out"
+    """Issue 18 item 7: ``source/out`` beside ``source/rest.obj`` is fine."""
+    out = shot["source"] / "out"
     args = ["run", str(shot["graph"]), "--out", str(out), "--no-cache", "-q"]
     status, err = cli(*args, cwd=shot["root"])
     assert status == 0, err
@@ -200,24 +188,23 @@ def test_out_may_lie_in_a_folder_that_holds_inputs(shot):
 
 def test_out_that_is_holds_or_writes_onto_an_input_is_refused(shot, tmp_path):
     link = tmp_path / "link"
-    link.symlink_to(shot["shot"])  # the input's folder, under another name
+    link.symlink_to(shot["source"])  # the input's folder, under another name
     links_out = tmp_path / "o"
     links_out.mkdir()
-    (links_out / "copy.obj").symlink_to(shot["target"])  # the file it writes is an input
+    (links_out / "copy.obj").symlink_to(shot["rest"])  # the file it writes is an input
     for out, why in (
-        (shot["shot"], "is the folder of"),
+        (shot["source"], "is the folder of"),
         (link, "is the folder of"),
-        (shot["root"], "contains"),
-        (links_out / "copy.obj", "an input file"),
+        (shot["shot"], "contains"),
+        (links_out, "an input file"),
     ):
-        folder = out.parent if out.suffix else out
-        args = ["run", str(shot["graph"]), "--out", str(folder), "--no-cache", "-q"]
+        args = ["run", str(shot["graph"]), "--out", str(out), "--no-cache", "-q"]
         status, err = cli(*args, cwd=tmp_path)
         assert status == 2, (out, err)
         line = one_line(err)
-        assert why in line and str(shot["target"]) in line, line
+        assert why in line and str(shot["rest"]) in line, line
     assert inputs_unchanged(shot)
-    assert not (shot["shot"] / "copy.obj").exists()
+    assert not (shot["source"] / "copy.obj").exists()
 
 
 KILLED_COPY = """
@@ -245,7 +232,7 @@ def test_temporaries_of_a_killed_copy_out_are_removed_on_the_next_run(shot, tmp_
     left = [p.name for p in out.iterdir()]
     assert len(left) == 1 and left[0].startswith(".copy.obj-") and left[0].endswith(".tmp")
     # files that are not ebdt's temporaries, or are those of a process still running
-    others = [".mine-12345678.tmp", "notes.tmp", f".copy.obj-{os.getpid()}-abcdefgh.tmp"]
+    others = [".mine-12345678.tmp", "notes.tmp", f".copy.obj-{os.getppid()}-abcdefgh.tmp"]
     for name in others:
         (out / name).write_text("keep")
     status, err = cli(*args, cwd=tmp_path)

@@ -7,7 +7,6 @@ to the sweep as a pickled exception: the runner's errors must survive that round
 from __future__ import annotations
 
 import csv
-import os
 import pickle
 import subprocess
 import sys
@@ -17,7 +16,8 @@ from pathlib import Path
 from ebdt.runner.errors import FrameError, GraphError, NodeError, RunError, Where
 from ebdt.runner.results import NodeSummary
 
-TOY_FOLDER = Path(__file__).resolve().parent / "runner"
+sys.path.insert(0, str(Path(__file__).resolve().parent / "runner"))
+from ebdt_runner_helpers import run_ebdt, toy_environment  # noqa: E402
 
 # A metrics node, as a plugin module the sweep's worker processes import too.
 SCORE_NODES = '''
@@ -46,19 +46,8 @@ nodes:
 
 
 def ebdt(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    paths = [str(cwd), str(TOY_FOLDER), env.get("PYTHONPATH", "")]
-    env["PYTHONPATH"] = os.pathsep.join(paths).rstrip(os.pathsep)
-    env["EBDT_PLUGINS"] = "ebdt_toy_nodes,trusttoy"
-    env.pop("EBDT_DEBUG", None)
-    return subprocess.run(
-        [sys.executable, "-m", "ebdt.runner.cli", *args],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    """``ebdt ARGS`` in a fresh process that knows the toy nodes and ``cwd/trusttoy.py``."""
+    return run_ebdt(*args, cwd=cwd, env=toy_environment(cwd, plugins="ebdt_toy_nodes,trusttoy"))
 
 
 def test_the_runners_errors_survive_a_pickle_round_trip():
