@@ -214,7 +214,7 @@ def run_point(
             keep_all=True,  # values the graph does not keep may serve the other points
             overwrite=overwrite,
         )
-    except (RunError, GraphError) as error:
+    except (RunError, write_gate.WriteRefusedError) as error:
         point.seconds = time.perf_counter() - start
         point.error = _first_lines(str(error))
         summary = getattr(error, "summary", {})
