@@ -232,7 +232,7 @@ def run_options(
         "--overwrite",
         action="store_true",
         help="replace files in the output folder that ebdt did not write (else the run "
-        "stops before any work and names them)",
+        "stops before writing anything and names them)",
     )
     if with_report:
         p.add_argument(
@@ -362,9 +362,10 @@ def execute(graph: Graph, args: argparse.Namespace, *, report: str | None = None
     from ebdt.runner.summary import format_summary
 
     report = report if report is not None else getattr(args, "report", None)
-    targets = [write_gate.Target(Path(report), "--report", folder=True)] if report else []
+    targets = []
     if report:
-        targets.append(write_gate.Target(Path(report) / "index.html", "--report"))
+        folder = write_gate.Target(Path(report), "--report", folder=True)
+        targets += [folder, write_gate.Target(Path(report) / "index.html", "--report")]
     if getattr(args, "summary_json", None):
         targets.append(write_gate.Target(Path(args.summary_json), "--summary-json"))
     write_gate.check(targets, write_gate.graph_inputs(graph.nodes.values()))
