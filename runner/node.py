@@ -26,7 +26,10 @@ A node is an ordinary function; its signature is its interface::
   the node's key, never pickled to disk) and its result is passed as the frame
   function's first argument.
 - ``sink=True`` marks a node that writes files (its parameters of type ``OutputPath``);
-  it returns a ``dict`` of what it wrote.
+  it returns a ``dict`` of what it wrote. A sink that writes files of names it only
+  knows as it runs (one per frame) says which names it may write with ``writes=``: a
+  function of its parameters giving ``{OutputPath parameter: [glob pattern, ...]}``, so
+  that a file of such a name that ebdt did not write is refused before any work.
 
 Decorating registers the function and returns it unchanged, so every algorithm stays
 testable with numpy arrays alone, without a graph or a cache.
@@ -123,6 +126,7 @@ class NodeSpec:
     params: dict[str, Param]
     setup: Callable[..., Any] | None = None
     sink: bool = False
+    writes: Callable[[Mapping[str, Any]], Mapping[str, list[str]]] | None = None
     cache: str = "persist"  # or "recompute" / "memory": manifests kept, values recomputed
     doc: str = ""
     setup_inputs: tuple[str, ...] = ()
@@ -239,6 +243,7 @@ def node(
     outputs: Mapping[str, Any] | None = None,
     setup: Callable[..., Any] | None = None,
     sink: bool = False,
+    writes: Callable[[Mapping[str, Any]], Mapping[str, list[str]]] | None = None,
     cache: str = "persist",
 ) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """Register ``function`` as node ``name`` (dotted: ``stage.variant``); see module doc.
@@ -251,9 +256,11 @@ def node(
     """
     if cache not in CACHE_POLICIES:
         raise NodeDefinitionError(f"{name}: cache must be one of {CACHE_POLICIES}, not {cache!r}")
+    if writes is not None and not sink:
+        raise NodeDefinitionError(f"{name}: writes= is for sinks (sink=True)")
 
     def register(function: Callable[..., Any]) -> Callable[..., Any]:
-        spec = _build_spec(name, version, function, outputs, setup, sink, cache)
+        spec = _build_spec(name, version, function, outputs, setup, sink, cache, writes)
         previous = _REGISTRY.get(name)
         if previous is not None and previous.function.__qualname__ != function.__qualname__:
             raise NodeDefinitionError(f"node {name!r} is registered twice")
@@ -321,6 +328,7 @@ def _build_spec(
     setup: Callable[..., Any] | None,
     sink: bool,
     cache: str = "persist",
+    writes: Callable[[Mapping[str, Any]], Mapping[str, list[str]]] | None = None,
 ) -> NodeSpec:
     if "." not in name:
         raise NodeDefinitionError(f"node name {name!r} must be dotted: stage.variant")
@@ -363,6 +371,7 @@ def _build_spec(
         params=params,
         setup=setup,
         sink=sink,
+        writes=writes,
         cache=cache,
         doc=doc.split("\n\n")[0].replace("\n", " "),
         setup_inputs=setup_inputs,

@@ -30,6 +30,7 @@ it writes any, and first removes the temporary files a killed run left there.
 from __future__ import annotations
 
 import contextlib
+import fnmatch
 import json
 import os
 import tempfile
@@ -177,8 +178,27 @@ def check_graph(graph: Graph, *, overwrite: bool = False) -> list[Path]:
         targets.append(Target(output_folder(path), "--out", folder=True))
         if path.suffix:
             targets.append(Target(path, "--out"))
+    targets += [Target(path, "--out") for path in _files_sinks_may_write(graph)]
     write_gate.check(targets, inputs, owned=owned(Path(graph.out)), overwrite=overwrite)
     return inputs
+
+
+def _files_sinks_may_write(graph: Graph) -> list[Path]:
+    """The files already in the sinks' output folders whose names match what the sinks
+    declare they may write there (``writes=``): one per frame, named only as they run."""
+    found = []
+    for graph_node in graph.nodes.values():
+        if graph_node.spec.writes is None:
+            continue
+        for param, patterns in graph_node.spec.writes(graph_node.params).items():
+            folder = Path(graph_node.params[param])
+            with contextlib.suppress(OSError):
+                found += [
+                    folder / entry.name
+                    for entry in os.scandir(folder)
+                    if any(fnmatch.fnmatchcase(entry.name, p) for p in patterns)
+                ]
+    return found
 
 
 def owned(folder: Path) -> write_gate.Owned:

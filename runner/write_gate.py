@@ -199,8 +199,9 @@ def remove_stale(folder: Path, names: Collection[str] = ()) -> list[Path]:
     """Delete the temporary files that killed ebdt processes left in ``folder``.
 
     Removed: ``.<name>-<pid>-XXXXXXXX.tmp`` whose process is gone (never this process's
-    own: another thread of it may be writing one), and ``.<name>-XXXXXXXX.tmp`` for a ``name`` in ``names`` (the files
-    ebdt writes there). Nothing else; returns what was removed.
+    own: another thread of it may be writing one), and ``.<name>-XXXXXXXX.tmp`` for a
+    ``name`` in ``names`` (the files ebdt writes there). Nothing else; returns what was
+    removed.
     """
     removed = []
     with contextlib.suppress(OSError):

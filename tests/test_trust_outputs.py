@@ -151,10 +151,14 @@ def test_a_foreign_file_in_out_is_never_replaced_unless_overwrite(shot, tmp_path
     assert str(mine) in line and "--overwrite" in line
     assert mine.read_text() == "mine"
     assert sorted(p.name for p in out.iterdir()) == ["frame_002.obj"]  # nothing written
+    assert not cache.exists()  # refused before any work: the sink says it writes frame_*.obj
+    other = out / "notes.obj"  # a name the frames sink never writes is no obstacle
+    other.write_text("notes")
     status, err = cli(*transfer(shot, out, "--cache", str(cache), "--overwrite"), cwd=tmp_path)
     assert status == 0, err
     for n in range(3):
         assert vertex_lines(out / f"frame_{n:03d}.obj") == shot["count"]
+    assert other.read_text() == "notes"
     # now ebdt's own file (listed in its manifest): a rerun replaces it without asking
     status, err = cli(*transfer(shot, out, "--cache", str(cache)), cwd=tmp_path)
     assert status == 0, err

@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from collections.abc import Mapping
+from typing import Annotated, Any, Literal
 
 import numpy as np
 
 from ebdt.nodes.io.meshes import read_mesh, write_mesh
 from ebdt.nodes.io.metrics import write_metrics
-from ebdt.nodes.io.sequences import read_frames, read_numbered_frames, write_frames
+from ebdt.nodes.io.sequences import (
+    frame_file_pattern,
+    read_frames,
+    read_numbered_frames,
+    write_frames,
+)
 from ebdt.nodes.types import Mesh, MeshError, Metrics, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frames, InputFile, InputGlob, OutputPath
@@ -62,7 +68,12 @@ def load_frames(
     raise ValueError("io.load_frames: give either pattern or files (frame -> path)")
 
 
-@node("io.write_frames", version=2, sink=True, outputs={"files": list[str]})
+def _frame_files(params: Mapping[str, Any]) -> dict[str, list[str]]:
+    """The names ``io.write_frames`` may write into its folder (``write_frames``)."""
+    return {"folder": [frame_file_pattern(params.get("format", "obj"))]}
+
+
+@node("io.write_frames", version=2, sink=True, writes=_frame_files, outputs={"files": list[str]})
 def write_frames_node(
     frames: Frames[Vertices],
     mesh: Mesh,

@@ -43,6 +43,20 @@ FRAME_SUFFIXES = (".obj", ".ply", ".off")
 FORMATS = ("obj", "ply", "npz", "pc2", "glb", "usd")
 """Output formats of ``write_frames``."""
 
+_ONE_FILE = {
+    "npz": "frames.npz",
+    "pc2": "frames.pc2",
+    "glb": "animation.glb",
+    "usd": "animation.usd",
+}
+"""The file ``write_frames`` writes a whole animation into, for the one-file formats."""
+
+
+def frame_file_pattern(format: str) -> str:
+    """The glob of the names ``write_frames`` writes in ``format``: ``frame_*.obj``, or the
+    one file of a one-file format (``animation.glb``)."""
+    return _ONE_FILE.get(format, f"frame_*.{format}")
+
 
 def write_frames(
     frames: Mapping[int, np.ndarray] | Sequence[np.ndarray] | np.ndarray,
@@ -87,16 +101,16 @@ def write_frames(
     if mesh is not None and surface is not None and not np.array_equal(faces, mesh.faces):
         raise MeshError(f"write_frames: the faces are not those of {mesh.name or 'the mesh'}")
     if format == "npz":
-        return [write_npz(folder / "frames.npz", frames, faces)]
+        return [write_npz(folder / _ONE_FILE["npz"], frames, faces)]
     if format == "pc2":
-        return [write_pc2(folder / "frames.pc2", frames)]
+        return [write_pc2(folder / _ONE_FILE["pc2"], frames)]
     if format == "usd":
         rest = Mesh(get(numbers[0]) if base is None else base, faces) if mesh is None else mesh
-        return [write_usd(folder / "animation.usd", frames, rest, fps)]
+        return [write_usd(folder / _ONE_FILE["usd"], frames, rest, fps)]
     if format == "glb":
         return [
             write_glb(
-                folder / "animation.glb",
+                folder / _ONE_FILE["glb"],
                 frames,
                 faces,
                 fps=fps,
