@@ -20,6 +20,9 @@ from ebdt.nodes.types import Gradients, Mesh, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frame
 
+PIECES = ("ride", "placement")
+"""How ``GradientSolver`` places the target's separate pieces (see its text)."""
+
 
 class GradientSolver:
     """Vertices from per-face gradients on one target mesh, factorized once.
@@ -33,14 +36,24 @@ class GradientSolver:
         Face weights (``ebdt.nodes.transfer.face_weights``; "pairs" = unit weights here).
     solver : {"auto", "cholespy", "splu"}
         Factorization back-end (``ebdt.nodes.transfer.factorize``).
+    pieces : {"ride", "placement"}
+        The target's separate pieces (connected components other than the main body, the
+        one of largest area): ``"ride"`` on the reconstructed body they sit on
+        (``ebdt.nodes.pieces.Layout``), or each at its centroid in ``placement``. Loose
+        vertices (in no face) ride with their nearest face either way.
 
     Raises
     ------
     DegenerateFaceError, UnconstrainedVertexError
     """
 
-    def __init__(self, target: Mesh, *, weighting: str = "area", solver: str = "auto") -> None:
+    def __init__(
+        self, target: Mesh, *, weighting: str = "area", solver: str = "auto", pieces: str = "ride"
+    ) -> None:
+        if pieces not in PIECES:
+            raise ValueError(f"unknown pieces {pieces!r}; choose one of {PIECES}")
         self.target = target
+        self._pieces = "ride" if pieces == "ride" else "centroids"
         # the same system as transfer.sumner's when its weights are (identity pairs, the
         # same weighting): then one factorization serves both (``shared_system``)
         self.system = shared_system(target, face_weights(target, weighting), solver)
@@ -55,8 +68,8 @@ class GradientSolver:
         G : (F, 3, 3) float64
             Target gradient per face, relative to the target reference.
         placement : (V, 3) float64, optional
-            The result's centroid (per connected component) is put at this array's
-            centroid; default: the target reference's centroid.
+            The result's centroid (the main body's, or every component's: ``pieces``) is
+            put at this array's; default: the target reference's.
         where : str
             Name of the frame for error messages.
 
@@ -73,7 +86,8 @@ class GradientSolver:
             raise ValueError(f"{where}: gradient of face {bad} is not finite")
         if placement is not None:
             placement = require_vertices(placement, len(self.target.vertices), where)
-        return self.system.solve(G, placement)  # seed Eq. 9 (unconstrained least squares)
+        # seed Eq. 9 (unconstrained least squares)
+        return self.system.solve(G, placement, pieces=self._pieces)
 
 
 def _poisson_setup(
@@ -83,11 +97,15 @@ def _poisson_setup(
         Literal["area", "pairs"], "face weights: 'area' (surface integral) or 'pairs' (unit)"
     ] = "area",
     solver: Annotated[Literal["auto", "cholespy", "splu"], "sparse factorization"] = "auto",
+    pieces: Annotated[
+        Literal["ride", "placement"],
+        "separate pieces: 'ride' on the body they sit on, or at their 'placement' centroids",
+    ] = "ride",
 ) -> GradientSolver:
-    return GradientSolver(target, weighting=weighting, solver=solver)
+    return GradientSolver(target, weighting=weighting, solver=solver, pieces=pieces)
 
 
-@node("reconstruct.poisson", version=2, setup=_poisson_setup)
+@node("reconstruct.poisson", version=3, setup=_poisson_setup)
 def reconstruct_poisson(
     solver: GradientSolver,
     gradients: Frame[Gradients],
@@ -97,7 +115,8 @@ def reconstruct_poisson(
 ) -> Vertices:
     """Vertices from refined per-face gradients (seed Eq. 9), one back-substitution.
 
-    The result's centroid is put at the centroid of ``placement`` (the transferred
-    frame), so it keeps the translation that deformation transfer's anchor chose.
+    The result's centroid (its main body's) is put at that of ``placement`` (the
+    transferred frame), so it keeps the translation that deformation transfer's anchor
+    chose; separate pieces ride on the body they sit on.
     """
     return solver.solve(gradients, placement, where=f"frame {frame}")

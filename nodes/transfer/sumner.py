@@ -8,7 +8,7 @@ and one back-substitution (``DeformationTransfer.transfer``).
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import numpy as np
 
@@ -20,10 +20,19 @@ from ebdt.nodes.geometry import (
     inverse_frames,
 )
 from ebdt.nodes.geometry import require_vertices as _require_vertices
-from ebdt.nodes.transfer.system import face_weights, per_coordinate, shared_system
+from ebdt.nodes.pieces import note_loose
+from ebdt.nodes.transfer.system import (
+    GradientSystem,
+    face_weights,
+    per_coordinate,
+    shared_system,
+)
 from ebdt.nodes.types import Correspondence, Mesh, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frame
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 # --------------------------------------------------------------------------------------
 # Deformation transfer.
@@ -77,8 +86,16 @@ class DeformationTransfer:
     - ``"vertex:<i>"``: target vertex i stays at its reference position;
     - ``"none"``: the target centroid stays at its reference centroid.
 
-    (A target with several connected components keeps each component's centroid at its
-    reference place before that global translation.)
+    That translation is the main body's (the target's component of largest area). Every
+    other connected component of the target (an eye, a button) is placed by ``pieces``:
+
+    - ``"ride"`` (default): it rides on the larger components it sits closest to: its
+      centroid goes where the local frames of the nearest faces carry it
+      (``ebdt.nodes.pieces.Layout``), its rotation and shape are its own solved ones;
+    - ``"source"``: its centroid moves by the displacement of the centroid of the source
+      vertices paired with it, relative to that of the main body's, times the scale.
+
+    Loose target vertices (in no face) ride with their nearest face either way.
 
     Parameters
     ----------
@@ -91,6 +108,8 @@ class DeformationTransfer:
     anchor : str
         See above.
     weighting : {"area", "pairs"}
+        See above.
+    pieces : {"ride", "source"}
         See above.
     solver : {"auto", "cholespy", "splu"}
 
@@ -107,9 +126,13 @@ class DeformationTransfer:
         anchor: str = "centroid",
         *,
         weighting: str = "area",
+        pieces: str = "ride",
         solver: str = "auto",
     ) -> None:
         import scipy.sparse as sp
+
+        if pieces not in PIECES:
+            raise ValueError(f"unknown pieces {pieces!r}; choose one of {PIECES}")
 
         self.source_ref, self.target = source_ref, target
         self.anchor, self._anchor_vertex = _parse_anchor(anchor, len(target.vertices))
@@ -154,6 +177,11 @@ class DeformationTransfer:
         self._frame_faces = np.ascontiguousarray(source_ref.faces[self.source_faces])
         self._scale = bbox_diagonal(target.vertices) / bbox_diagonal(source_ref.vertices)
         self._source_centroid = source_ref.vertices.mean(axis=0)
+        self.pieces = pieces
+        self._piece_sources = (
+            _paired_source_means(self.system, source_ref, pairs) if pieces == "source" else None
+        )
+        note_loose(len(self.system.loose), target.name)
 
     def source_gradients(self, source_V: np.ndarray) -> np.ndarray:
         """Q_s (S, 3, 3) of the needed source faces ``self.source_faces`` (seed Eq. 1)."""
@@ -178,7 +206,14 @@ class DeformationTransfer:
         displacement = source_V.mean(axis=0) - self._source_centroid
         O = frame_columns(source_V, self._frame_faces)  # V_s(frame), (3, 3, S)
         rhs = (self._columns_to_rhs @ O.reshape(-1)).reshape(-1, 3)  # Eq. 1 + normal eq.
-        return self._place(self.system.solve_reduced(rhs), displacement)
+        if self._piece_sources is None:
+            return self._place(self.system.solve_reduced(rhs, pieces="ride"), displacement)
+        # each component: its paired source vertices' displacement, relative to those of
+        # the main body, scaled; the global translation follows in _place
+        moved = self._piece_sources @ (source_V - self.source_ref.vertices)  # (K, 3)
+        relative = moved - moved[self.system.layout.main]  # the main body stays at its own
+        goal = self.system.component_centroids(self.target.vertices) + self._scale * relative
+        return self._place(self.system.solve_reduced(rhs, centroids=goal), displacement)
 
     def transfer_gradients(
         self, Q: np.ndarray, source_displacement: np.ndarray | None = None
@@ -197,10 +232,10 @@ class DeformationTransfer:
         return self._place(self._solve_sources(Q[self.source_faces]), np.asarray(displacement))
 
     def _solve_sources(self, Q_needed: np.ndarray) -> np.ndarray:
-        # targets = mean of the paired Q_s per target face (one sparse product); each
-        # component's centroid stays at its reference centroid
+        # targets = mean of the paired Q_s per target face (one sparse product); the main
+        # body's centroid stays at its reference centroid, the pieces ride on it
         Q_mean = (self._mean @ Q_needed.reshape(len(Q_needed), 9)).reshape(-1, 3, 3)
-        return self.system.solve(Q_mean)
+        return self.system.solve(Q_mean, pieces="ride" if self.pieces == "ride" else "centroids")
 
     def _place(self, X: np.ndarray, source_displacement: np.ndarray) -> np.ndarray:
         if self.anchor == "centroid":
@@ -209,6 +244,31 @@ class DeformationTransfer:
             i = self._anchor_vertex
             return X + (self.target.vertices[i] - X[i])
         return X
+
+
+PIECES = ("ride", "source")
+"""How ``DeformationTransfer`` places the target's separate pieces (see its text)."""
+
+
+def _paired_source_means(
+    system: GradientSystem, source_ref: Mesh, pairs: np.ndarray
+) -> sp.csr_matrix:
+    """(K, V_s) sparse: the mean of the source vertices paired with each target component.
+
+    A target component's paired source vertices are the corners of the source faces that
+    ``pairs`` pairs with its faces (each vertex counted once).
+    """
+    import scipy.sparse as sp
+
+    component = system.labels[system.mesh.faces[pairs[:, 1], 0]]
+    corners = source_ref.faces[pairs[:, 0]]
+    member = sp.csr_matrix(
+        (np.ones(corners.size), (np.repeat(component, 3), corners.ravel())),
+        shape=(system.component_count, len(source_ref.vertices)),
+    )
+    member.data[:] = 1.0  # duplicates summed by the constructor: each vertex once
+    counts = np.asarray(member.sum(axis=1)).ravel()
+    return (sp.diags(1.0 / counts) @ member).tocsr()
 
 
 def _sumner_setup(
@@ -222,14 +282,24 @@ def _sumner_setup(
     weighting: Annotated[
         Literal["area", "pairs"], "target face weights: 'area' (surface integral) or 'pairs'"
     ] = "area",
+    pieces: Annotated[
+        Literal["ride", "source"],
+        "separate pieces: 'ride' on the body they sit on, or follow their 'source' pieces",
+    ] = "ride",
     solver: Annotated[Literal["auto", "cholespy", "splu"], "sparse factorization"] = "auto",
 ) -> DeformationTransfer:
     return DeformationTransfer(
-        source_ref, target, correspondence.pairs, anchor, weighting=weighting, solver=solver
+        source_ref,
+        target,
+        correspondence.pairs,
+        anchor,
+        weighting=weighting,
+        pieces=pieces,
+        solver=solver,
     )
 
 
-@node("transfer.sumner", version=2, setup=_sumner_setup)
+@node("transfer.sumner", version=3, setup=_sumner_setup)
 def transfer_sumner(
     transfer: DeformationTransfer, source: Frame[Vertices], *, frame: int
 ) -> Vertices:

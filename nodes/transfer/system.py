@@ -26,6 +26,7 @@ from ebdt.nodes.geometry import (
     inverse_frames,
     relative_areas,
 )
+from ebdt.nodes.pieces import Layout
 from ebdt.nodes.types import Mesh, MeshError
 
 if TYPE_CHECKING:
@@ -35,7 +36,7 @@ Solve = Callable[[np.ndarray], np.ndarray]
 
 
 class UnconstrainedVertexError(MeshError):
-    """Some target vertices lie in no face that the least-squares system constrains."""
+    """Some target vertices lie only in faces that the least-squares system leaves out."""
 
 
 # --------------------------------------------------------------------------------------
@@ -170,7 +171,8 @@ class GradientSystem:
     DegenerateFaceError
         A constrained face of ``mesh`` has zero area (named by index).
     UnconstrainedVertexError
-        A vertex lies in no face with w_f > 0, so the system would be singular.
+        A vertex lies in faces, but in none with w_f > 0 (no correspondence reaches it).
+        A vertex in no face at all is loose: it rides with its nearest face.
     """
 
     def __init__(
@@ -188,18 +190,32 @@ class GradientSystem:
         n = len(V_ref)
         touched = np.zeros(n, dtype=bool)
         touched[F[self.faces].ravel()] = True
-        if not touched.all():
-            loose = np.flatnonzero(~touched)
-            shown = ", ".join(map(str, loose[:10])) + (" ..." if len(loose) > 10 else "")
+        in_face = np.zeros(n, dtype=bool)
+        in_face[F.ravel()] = True
+        stranded = np.flatnonzero(in_face & ~touched)
+        if stranded.size:
+            shown = ", ".join(map(str, stranded[:10])) + (" ..." if len(stranded) > 10 else "")
             raise UnconstrainedVertexError(
-                f"{len(loose)} vertices of {mesh.name or 'the target'} lie in no constrained "
-                f"face (unreferenced, or only in faces without correspondence): {shown}"
+                f"{len(stranded)} vertices of {mesh.name or 'the target'} lie in no constrained "
+                f"face (only in faces without correspondence): {shown}"
             )
+        self.loose = np.flatnonzero(~in_face)
+        """(L,) int64 vertices in no face: excluded from the solve, they ride with the
+        nearest face (``ebdt.nodes.pieces.Layout``)."""
         # 1. the gradient operator of the constrained faces (Sumner & Popovic 2004 §4)
         A = gradient_operator(V_ref, F[self.faces], mesh.name, self.faces)
-        # 2. pin the first vertex of every connected component (translation is free)
-        self.component_count, self.labels = components(F[self.faces], n)
-        pinned = np.unique(self.labels, return_index=True)[1]
+        # 2. pin the first vertex of every connected component (translation is free) and
+        # every loose vertex (no face constrains it: it is placed afterwards)
+        _, raw = components(F[self.faces], n)
+        compact = np.unique(raw[touched], return_inverse=True)[1]
+        self.labels = np.full(n, -1, dtype=np.int64)
+        """(V,) int64 connected component of each vertex over the constrained faces, −1
+        for a loose vertex."""
+        self.labels[touched] = compact.ravel()
+        self.component_count = int(compact.max()) + 1
+        surface = np.flatnonzero(touched)
+        first = surface[np.unique(self.labels[surface], return_index=True)[1]]
+        pinned = np.union1d(first, self.loose)
         self._free = np.setdiff1d(np.arange(A.shape[1]), pinned)
         A_free = A[:, self._free].tocsc()
         # 3. weighted normal equations (A^T W A) x = A^T W C (as (sqrt(W) A)^T (sqrt(W) A),
@@ -225,8 +241,10 @@ class GradientSystem:
         """(m, 3C) sparse: B -> the reduced right-hand side of targets B (stacked columns)."""
         self._solve = factorize((normal[:m, :m] - root @ root.T).tocsr(), solver)
         self.unknowns = A.shape[1]
-        self._counts = np.bincount(self.labels, minlength=self.component_count)
+        self._single = self.component_count == 1 and not self.loose.size
         self._ones = np.full(n, 1.0 / n)  # the mean as one product (one component)
+        self.layout = Layout(V_ref, F[self.faces], self.labels, self.component_count)
+        """Where the components and loose vertices go (``ebdt.nodes.pieces``)."""
         # the same reduced right-hand side as a map of the targets' own layout, T.ravel():
         # entry 9f + 3r + c = T_f[r, c], so no transposed copy per frame
         self._targets_to_rhs = per_coordinate(
@@ -235,15 +253,14 @@ class GradientSystem:
         self._reference_centroids = self.component_centroids(V_ref)
 
     def component_centroids(self, X: np.ndarray) -> np.ndarray:
-        """Vertex mean of each connected component, (K, 3), for X (V, 3)."""
-        if self.component_count == 1:
+        """Vertex mean of each connected component, (K, 3), for X (V, 3); loose left out."""
+        if self._single:
             return (self._ones @ X)[None]
-        sums = np.column_stack(
-            [np.bincount(self.labels, X[:, c], self.component_count) for c in range(3)]
-        )
-        return sums / self._counts[:, None]
+        return self.layout.centroids(X)
 
-    def solve(self, targets: np.ndarray, placement: np.ndarray | None = None) -> np.ndarray:
+    def solve(
+        self, targets: np.ndarray, placement: np.ndarray | None = None, *, pieces: str = "centroids"
+    ) -> np.ndarray:
         """Least-squares vertices for per-face target gradients: one back-substitution.
 
         Parameters
@@ -253,6 +270,11 @@ class GradientSystem:
         placement : (V, 3) float64, optional
             Vertices whose per-component centroids the result takes; default the mesh's
             reference vertices (each component's centroid stays where it was).
+        pieces : {"centroids", "ride"}
+            ``"centroids"``: every component takes its centroid in ``placement``;
+            ``"ride"``: only the main body does, and the other components ride on it
+            (``ebdt.nodes.pieces.Layout``). Loose vertices ride with their nearest face
+            either way.
 
         Returns
         -------
@@ -262,7 +284,7 @@ class GradientSystem:
         if targets.shape != (len(self.faces), 3, 3):
             raise ValueError(f"expected ({len(self.faces)}, 3, 3) targets, got {targets.shape}")
         rhs = (self._targets_to_rhs @ targets.reshape(-1)).reshape(-1, 3)
-        return self._vertices(self._solve(rhs), placement)
+        return self._vertices(self._solve(rhs), placement, pieces)
 
     def right_hand_side(self, M: sp.spmatrix) -> sp.csr_matrix:
         """The reduced right-hand side as a sparse map of y, for targets stacked as M y.
@@ -274,30 +296,50 @@ class GradientSystem:
 
         return (self._operator @ sp.csr_matrix(M)).tocsr()
 
-    def solve_reduced(self, rhs: np.ndarray, placement: np.ndarray | None = None) -> np.ndarray:
-        """Back-substitution for a reduced right-hand side (see ``right_hand_side``)."""
-        return self._vertices(self._solve(rhs), placement)
+    def solve_reduced(
+        self,
+        rhs: np.ndarray,
+        placement: np.ndarray | None = None,
+        *,
+        pieces: str = "centroids",
+        centroids: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Back-substitution for a reduced right-hand side (see ``right_hand_side``).
 
-    def solve_normal(self, rhs: np.ndarray, placement: np.ndarray | None = None) -> np.ndarray:
+        ``centroids`` (K, 3), when given, are the components' goal centroids themselves
+        (instead of those of ``placement``).
+        """
+        return self._vertices(self._solve(rhs), placement, pieces, centroids)
+
+    def solve_normal(
+        self, rhs: np.ndarray, placement: np.ndarray | None = None, *, pieces: str = "centroids"
+    ) -> np.ndarray:
         """Back-substitution for a right-hand side A^T W B (N_free, 3); see ``solve``."""
-        return self._vertices(self._solve(self._reduce @ rhs), placement)
+        return self._vertices(self._solve(self._reduce @ rhs), placement, pieces)
 
-    def _vertices(self, X_free: np.ndarray, placement: np.ndarray | None) -> np.ndarray:
-        """(V, 3) vertices from the free ones, each component's centroid placed."""
+    def _vertices(
+        self,
+        X_free: np.ndarray,
+        placement: np.ndarray | None,
+        pieces: str,
+        centroids: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """(V, 3) vertices from the free ones, the components and loose vertices placed."""
         X = np.empty((len(self.mesh.vertices), 3))
-        if self.component_count == 1:  # the pinned vertex is vertex 0
+        if centroids is not None:
+            goal = centroids
+        elif placement is None:
+            goal = self._reference_centroids
+        else:
+            goal = self.component_centroids(placement)
+        if self._single:  # the pinned vertex is vertex 0
             X[0] = 0.0
             X[1:] = X_free
-        else:
-            X[:] = 0.0
-            X[self._free_vertices] = X_free
-        goal = (
-            self._reference_centroids if placement is None else self.component_centroids(placement)
-        )
-        if self.component_count == 1:
             X += goal - self.component_centroids(X)
             return X
-        return X + (goal - self.component_centroids(X))[self.labels]
+        X[:] = 0.0
+        X[self._free_vertices] = X_free
+        return self.layout.place(X, goal, pieces)
 
 
 def per_coordinate(

@@ -1,0 +1,251 @@
+"""Separate pieces and loose vertices of a mesh: where each one goes in a solved pose.
+
+A least-squares gradient solve (``ebdt.nodes.transfer.system``) gives every connected
+component its shape but not its place: the objective is invariant under a translation of
+each component. Real characters have several (eyes, teeth, buttons) and loose vertices
+(in no face at all). ``Layout`` places them, once per frame, from the solved surface:
+
+- the **main body** (the component of largest rest area) takes the given centroid (the
+  transfer's anchor, or the placement of a reconstruction);
+- every other **piece** rides on the larger components it sits closest to (``ride``): its
+  rest centroid is written in the local frame (two edges and the unit normal) of each of
+  the nearest faces of those components, and each frame the piece's centroid goes where
+  these frames carry it, averaged with weights 1 / (distance + ε)². The piece keeps its
+  own solved rotation and shape (an eye that turns in its socket keeps turning); only its
+  translation comes from the carrier. Pieces riding on pieces are placed level by level;
+- every **loose vertex** rides rigidly with its nearest rest face (barycentric position
+  plus normal offset: the same local frame), and keeps its index.
+
+The one-time work (nearest faces, local coordinates) is in the constructor; ``place`` is
+a few vectorized gathers and sparse products per frame, one step per nesting level.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ebdt.nodes.geometry import face_areas
+
+CANDIDATES = 16
+"""Nearest faces (by centroid) among which the closest face of a point is sought."""
+
+SAMPLES = 256
+"""Vertices of a piece (evenly spread over its index range) that pick its anchor faces."""
+
+PLACEMENTS = ("ride", "centroids")
+"""How ``Layout.place`` puts the components: ride on the main body, or every component's
+centroid at the given centroid (a ``GradientSystem``'s own convention)."""
+
+
+def local_frames(X: np.ndarray, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Origin (A, 3) and basis (A, 3, 3) of each face's local frame in positions X (V, 3).
+
+    The basis columns are v2 − v1, v3 − v1 and the unit normal: a rigid motion of the face
+    moves a point with fixed coordinates in this frame rigidly with it; a stretch of the
+    face stretches its in-plane part only. ``corners`` (A, 3) int64 vertex indices.
+    """
+    P = X[corners]  # (A, 3 corners, 3)
+    e1, e2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
+    n = np.cross(e1, e2)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return P[:, 0], np.stack([e1, e2, n], axis=-1)
+
+
+def frame_coordinates(V: np.ndarray, corners: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Coordinates (A, 3) of points (A, 3) in the local frames of faces ``corners`` (A, 3)."""
+    origin, basis = local_frames(V, corners)
+    return np.linalg.solve(basis, (points - origin)[..., None])[..., 0]
+
+
+def carry(X: np.ndarray, corners: np.ndarray, coordinates: np.ndarray) -> np.ndarray:
+    """Positions (A, 3) of the points with ``coordinates`` in the faces' frames in X."""
+    origin, basis = local_frames(X, corners)
+    return origin + np.einsum("aij,aj->ai", basis, coordinates)
+
+
+def nearest_faces(
+    V: np.ndarray, F: np.ndarray, points: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The face of F closest to each point, and the distance to it.
+
+    Candidates are the ``CANDIDATES`` faces with the nearest centroids; the exact
+    point-triangle distance picks among them (trimesh's closest point on a triangle).
+
+    Parameters
+    ----------
+    V : (V, 3) float64; F : (F, 3) int64 (F ≥ 1 faces); points : (P, 3) float64
+
+    Returns
+    -------
+    faces : (P,) int64 indices into F; distances : (P,) float64
+    """
+    from scipy.spatial import cKDTree
+    from trimesh.triangles import closest_point
+
+    k = min(CANDIDATES, len(F))
+    _, candidates = cKDTree(V[F].mean(axis=1)).query(points, k=k)
+    candidates = np.asarray(candidates, dtype=np.int64).reshape(len(points), k)
+    triangles = V[F[candidates.ravel()]]
+    repeated = np.repeat(points, k, axis=0)
+    distance = np.linalg.norm(closest_point(triangles, repeated) - repeated, axis=1)
+    distance = distance.reshape(len(points), k)
+    best = np.argmin(distance, axis=1)
+    rows = np.arange(len(points))
+    return candidates[rows, best], distance[rows, best]
+
+
+@dataclass(frozen=True)
+class _Level:
+    """Pieces placed in one step: their anchors and the sparse maps of one frame."""
+
+    corners: np.ndarray  # (A, 3) anchor faces' vertices
+    coordinates: np.ndarray  # (A, 3) the piece's rest centroid in each anchor's frame
+    weigh: sp.csr_matrix  # (P, A): normalized weights, anchors -> the piece's goal centroid
+    average: sp.csr_matrix  # (P, V): a piece's vertex mean
+    spread: sp.csr_matrix  # (V, P): a piece's shift onto its vertices
+
+
+class Layout:
+    """Where the components and loose vertices of one mesh go, given a solved surface.
+
+    Parameters
+    ----------
+    V_ref : (V, 3) float64
+        Rest positions.
+    F : (C, 3) int64
+        The faces the solve constrains (non-degenerate); the vertices in none of them are
+        loose.
+    labels : (V,) int64
+        Connected component of each vertex over F, 0..K-1; −1 for a loose vertex.
+    count : int
+        K, the number of components (≥ 1).
+    """
+
+    def __init__(self, V_ref: np.ndarray, F: np.ndarray, labels: np.ndarray, count: int) -> None:
+        self.count = count
+        self.labels = labels
+        self.loose = np.flatnonzero(labels < 0)
+        self._surface = np.flatnonzero(labels >= 0)
+        face_label = labels[F[:, 0]]
+        area = np.bincount(face_label, face_areas(V_ref, F), minlength=count)
+        self.order = np.lexsort((np.arange(count), -area))
+        """Components by decreasing rest area; ``order[0]`` is the main body."""
+        self.main = int(self.order[0])
+        self._sizes = np.bincount(labels[self._surface], minlength=count).astype(np.float64)
+        self._levels = self._ride_levels(V_ref, F, face_label) if count > 1 else []
+        self._loose_corners = np.empty((0, 3), dtype=np.int64)
+        self._loose_coordinates = np.empty((0, 3))
+        if self.loose.size:
+            faces, _ = nearest_faces(V_ref, F, V_ref[self.loose])
+            self._loose_corners = F[faces]
+            self._loose_coordinates = frame_coordinates(
+                V_ref, self._loose_corners, V_ref[self.loose]
+            )
+
+    def centroids(self, X: np.ndarray) -> np.ndarray:
+        """Vertex mean of each component, (K, 3), loose vertices left out."""
+        labels, P = self.labels[self._surface], X[self._surface]
+        sums = np.column_stack([np.bincount(labels, P[:, c], self.count) for c in range(3)])
+        return sums / self._sizes[:, None]
+
+    def place(self, X: np.ndarray, goal: np.ndarray, how: str = "ride") -> np.ndarray:
+        """Translate the components of X (V, 3) in place, then carry the loose vertices.
+
+        Parameters
+        ----------
+        X : (V, 3) float64
+            Solved positions: each component right up to a translation; the loose
+            vertices' rows are overwritten.
+        goal : (K, 3) float64
+            Centroids: with ``how="ride"`` only the main body's is used (the pieces ride on
+            it); with ``"centroids"`` every component takes its own.
+        how : {"ride", "centroids"}
+
+        Returns
+        -------
+        X (the same array).
+        """
+        if how not in PLACEMENTS:
+            raise ValueError(f"unknown placement {how!r}; choose one of {PLACEMENTS}")
+        shift = goal - self.centroids(X)
+        if how == "ride":
+            X[self._surface] += shift[self.main]
+            for level in self._levels:
+                goals = level.weigh @ carry(X, level.corners, level.coordinates)
+                X += level.spread @ (goals - level.average @ X)
+        else:
+            X[self._surface] += shift[self.labels[self._surface]]
+        if self.loose.size:
+            X[self.loose] = carry(X, self._loose_corners, self._loose_coordinates)
+        return X
+
+    def _ride_levels(self, V: np.ndarray, F: np.ndarray, face_label: np.ndarray) -> list[_Level]:
+        """Anchors of every piece on the larger components, grouped by nesting depth."""
+        rank = np.empty(self.count, dtype=np.int64)
+        rank[self.order] = np.arange(self.count)
+        depth = np.zeros(self.count, dtype=np.int64)
+        anchors: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        for piece in self.order[1:]:  # setup only: one search per piece
+            vertices = np.flatnonzero(self.labels == piece)
+            sample = vertices[np.linspace(0, len(vertices) - 1, min(SAMPLES, len(vertices)))
+                              .round().astype(np.int64)]
+            carrier = np.flatnonzero(rank[face_label] < rank[piece])
+            faces, distance = nearest_faces(V, F[carrier], V[sample])
+            corners = F[carrier[faces]]
+            centroid = V[vertices].mean(axis=0)
+            radius = np.sqrt(((V[vertices] - centroid) ** 2).sum(axis=1).mean())
+            weight = 1.0 / (distance + 0.1 * radius + 1e-12) ** 2
+            coordinates = frame_coordinates(V, corners, np.broadcast_to(centroid, corners.shape))
+            anchors[int(piece)] = (corners, coordinates, weight / weight.sum())
+            depth[piece] = 1 + depth[face_label[carrier[faces]]].max()
+        levels = []
+        for d in range(1, int(depth.max()) + 1):
+            pieces = np.flatnonzero(depth == d)
+            levels.append(self._level(pieces, [anchors[int(p)] for p in pieces]))
+        return levels
+
+    def _level(
+        self, pieces: np.ndarray, anchors: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+    ) -> _Level:
+        n = len(self.labels)
+        counts = [len(a[0]) for a in anchors]
+        row = np.repeat(np.arange(len(pieces)), counts)
+        weigh = sp.csr_matrix(
+            (np.concatenate([a[2] for a in anchors]), (row, np.arange(len(row)))),
+            shape=(len(pieces), len(row)),
+        )
+        index = np.full(self.count, -1, dtype=np.int64)
+        index[pieces] = np.arange(len(pieces))
+        vertex_piece = np.where(self.labels >= 0, index[np.maximum(self.labels, 0)], -1)
+        members = np.flatnonzero(vertex_piece >= 0)
+        spread = sp.csr_matrix(
+            (np.ones(len(members)), (members, vertex_piece[members])), shape=(n, len(pieces))
+        )
+        average = (sp.diags(1.0 / self._sizes[pieces]) @ spread.T).tocsr()
+        return _Level(
+            corners=np.concatenate([a[0] for a in anchors]),
+            coordinates=np.concatenate([a[1] for a in anchors]),
+            weigh=weigh,
+            average=average,
+            spread=spread,
+        )
+
+
+_NOTED: set[str] = set()
+
+
+def note_loose(count: int, name: str) -> None:
+    """One line on stderr (once per process and mesh) naming a target's loose vertices."""
+    if not count:
+        return
+    line = (
+        f"note: the target{f' ({name})' if name else ''} has {count} "
+        f"vert{'ex' if count == 1 else 'ices'} in no face: they ride with the surface"
+    )
+    if line not in _NOTED:
+        _NOTED.add(line)
+        print(line, file=sys.stderr)
