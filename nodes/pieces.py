@@ -33,7 +33,7 @@ from ebdt.nodes.geometry import face_areas
 CANDIDATES = 16
 """Nearest faces (by centroid) among which the closest face of a point is sought."""
 
-SAMPLES = 256
+SAMPLES = 64
 """Vertices of a piece (evenly spread over its index range) that pick its anchor faces."""
 
 PLACEMENTS = ("ride", "centroids")
@@ -41,30 +41,38 @@ PLACEMENTS = ("ride", "centroids")
 centroid at the given centroid (a ``GradientSystem``'s own convention)."""
 
 
-def local_frames(X: np.ndarray, corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Origin (A, 3) and basis (A, 3, 3) of each face's local frame in positions X (V, 3).
-
-    The basis columns are v2 − v1, v3 − v1 and the unit normal: a rigid motion of the face
-    moves a point with fixed coordinates in this frame rigidly with it; a stretch of the
-    face stretches its in-plane part only. ``corners`` (A, 3) int64 vertex indices.
-    """
+def _edges_and_normal(
+    X: np.ndarray, corners: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """v1, v2 − v1, v3 − v1 and the unit normal of each face ``corners`` (A, 3) in X."""
     P = X[corners]  # (A, 3 corners, 3)
     e1, e2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
-    n = np.cross(e1, e2)
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    return P[:, 0], np.stack([e1, e2, n], axis=-1)
+    n = np.empty_like(e1)  # e1 x e2, written out (np.cross costs more at this size)
+    n[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+    n[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+    n[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    n /= np.sqrt((n * n).sum(axis=1))[:, None]
+    return P[:, 0], e1, e2, n
 
 
 def frame_coordinates(V: np.ndarray, corners: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Coordinates (A, 3) of points (A, 3) in the local frames of faces ``corners`` (A, 3)."""
-    origin, basis = local_frames(V, corners)
+    """Coordinates (A, 3) of points (A, 3) in the local frames of faces ``corners`` (A, 3).
+
+    A face's local frame: origin v1, axes v2 − v1, v3 − v1 and the unit normal. A rigid
+    motion of the face moves a point with fixed coordinates rigidly with it; a stretch of
+    the face stretches the in-plane part only.
+    """
+    origin, e1, e2, n = _edges_and_normal(V, corners)
+    basis = np.stack([e1, e2, n], axis=-1)
     return np.linalg.solve(basis, (points - origin)[..., None])[..., 0]
 
 
 def carry(X: np.ndarray, corners: np.ndarray, coordinates: np.ndarray) -> np.ndarray:
-    """Positions (A, 3) of the points with ``coordinates`` in the faces' frames in X."""
-    origin, basis = local_frames(X, corners)
-    return origin + np.einsum("aij,aj->ai", basis, coordinates)
+    """Positions (A, 3) in X (V, 3) of the points with ``coordinates`` (A, 3) in the local
+    frames of faces ``corners`` (A, 3) (``frame_coordinates``)."""
+    origin, e1, e2, n = _edges_and_normal(X, corners)
+    a, b, c = coordinates[:, :1], coordinates[:, 1:2], coordinates[:, 2:]
+    return origin + a * e1 + b * e2 + c * n
 
 
 def nearest_faces(
@@ -136,6 +144,12 @@ class Layout:
         """Components by decreasing rest area; ``order[0]`` is the main body."""
         self.main = int(self.order[0])
         self._sizes = np.bincount(labels[self._surface], minlength=count).astype(np.float64)
+        self._mean = sp.csr_matrix(
+            (1.0 / self._sizes[labels[self._surface]], (labels[self._surface], self._surface)),
+            shape=(count, len(labels)),
+        )  # (K, V): each component's vertex mean as one sparse product
+        self._main_mean = self._mean[self.main].toarray().ravel()  # (V,) dense: faster
+        self._owner = np.where(labels >= 0, labels, self.main)  # loose rows: rewritten
         self._levels = self._ride_levels(V_ref, F, face_label) if count > 1 else []
         self._loose_corners = np.empty((0, 3), dtype=np.int64)
         self._loose_coordinates = np.empty((0, 3))
@@ -148,9 +162,7 @@ class Layout:
 
     def centroids(self, X: np.ndarray) -> np.ndarray:
         """Vertex mean of each component, (K, 3), loose vertices left out."""
-        labels, P = self.labels[self._surface], X[self._surface]
-        sums = np.column_stack([np.bincount(labels, P[:, c], self.count) for c in range(3)])
-        return sums / self._sizes[:, None]
+        return self._mean @ X
 
     def place(self, X: np.ndarray, goal: np.ndarray, how: str = "ride") -> np.ndarray:
         """Translate the components of X (V, 3) in place, then carry the loose vertices.
@@ -171,14 +183,13 @@ class Layout:
         """
         if how not in PLACEMENTS:
             raise ValueError(f"unknown placement {how!r}; choose one of {PLACEMENTS}")
-        shift = goal - self.centroids(X)
         if how == "ride":
-            X[self._surface] += shift[self.main]
+            X += goal[self.main] - self._main_mean @ X
             for level in self._levels:
                 goals = level.weigh @ carry(X, level.corners, level.coordinates)
                 X += level.spread @ (goals - level.average @ X)
         else:
-            X[self._surface] += shift[self.labels[self._surface]]
+            X += (goal - self.centroids(X))[self._owner]
         if self.loose.size:
             X[self.loose] = carry(X, self._loose_corners, self._loose_coordinates)
         return X
@@ -191,8 +202,11 @@ class Layout:
         anchors: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         for piece in self.order[1:]:  # setup only: one search per piece
             vertices = np.flatnonzero(self.labels == piece)
-            sample = vertices[np.linspace(0, len(vertices) - 1, min(SAMPLES, len(vertices)))
-                              .round().astype(np.int64)]
+            sample = vertices[
+                np.linspace(0, len(vertices) - 1, min(SAMPLES, len(vertices)))
+                .round()
+                .astype(np.int64)
+            ]
             carrier = np.flatnonzero(rank[face_label] < rank[piece])
             faces, distance = nearest_faces(V, F[carrier], V[sample])
             corners = F[carrier[faces]]
@@ -235,17 +249,12 @@ class Layout:
         )
 
 
-_NOTED: set[str] = set()
-
-
 def note_loose(count: int, name: str) -> None:
-    """One line on stderr (once per process and mesh) naming a target's loose vertices."""
+    """One line on stderr naming a target's loose vertices (transfer's setup says it)."""
     if not count:
         return
-    line = (
+    print(
         f"note: the target{f' ({name})' if name else ''} has {count} "
-        f"vert{'ex' if count == 1 else 'ices'} in no face: they ride with the surface"
+        f"vert{'ex' if count == 1 else 'ices'} in no face: they ride with the surface",
+        file=sys.stderr,
     )
-    if line not in _NOTED:
-        _NOTED.add(line)
-        print(line, file=sys.stderr)

@@ -4,6 +4,8 @@
   give those poses back, up to translation: an integrable gradient field is integrated
   exactly.
 - ``placement`` fixes the free translation: the result's centroid is the placement's.
+- A separate piece rides on the reconstructed body, wherever the placement put it, and
+  loose vertices (in no face) ride with their nearest face (``synthetic.pieces``).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import numpy as np
 
 from ebdt.nodes.cases import TOLERANCE, creature_case, translation_free_error
 from ebdt.nodes.geometry import gradients
+from ebdt.nodes.synthetic.pieces import piece_errors, pieced_case
 from ebdt.runner.node import NodeSpec
 from ebdt.runner.stages import call, invariant
 from ebdt.runner.types import Frames
@@ -51,3 +54,27 @@ def puts_the_result_at_the_placement(spec: NodeSpec) -> None:
     for n in out.numbers:
         offset = np.linalg.norm(np.mean(out[n], axis=0) - np.mean(placement[n], axis=0))
         assert offset / case.diagonal < TOLERANCE, f"frame {n}: centroid {offset:.2e} off"
+
+
+@invariant("reconstruct")
+def rides_a_separate_piece_on_the_reconstructed_body(spec: NodeSpec) -> None:
+    """A pose's own gradients, placed with its piece flown off, give the pose back.
+
+    The truth is ``synthetic.pieces``'s (the head bone's rigid motion for the piece and
+    the loose vertices); the placement moves the piece by 30 % of the diagonal and puts
+    the loose vertices at the origin.
+    """
+    case = pieced_case()
+    F = case.target.faces
+    G = Frames({n: gradients(case.target.vertices, T, F) for n, T in enumerate(case.truth)})
+    flown = {}
+    for n, T in enumerate(case.truth):
+        P = T + SHIFT
+        P[case.piece] += 0.3 * case.diagonal
+        P[case.loose] = 0.0
+        flown[n] = P
+    out = call(spec, {"target": case.target, "gradients": G, "placement": Frames(flown)})["out"]
+    for n in out.numbers:
+        piece, loose = piece_errors(case, np.asarray(out[n]), n)
+        assert piece < TOLERANCE, f"frame {n}: the piece's centroid is {piece:.2e} off"
+        assert loose < TOLERANCE, f"frame {n}: a loose vertex is {loose:.2e} off"

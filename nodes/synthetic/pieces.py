@@ -16,6 +16,7 @@ source has none: they need no source).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,7 +26,6 @@ from ebdt.nodes.synthetic.creature import creature
 from ebdt.nodes.synthetic.motion import _local_rotations, forward_kinematics
 from ebdt.nodes.synthetic.shape import PARTS
 from ebdt.nodes.types import Mesh
-
 
 RIGID_PARTS = ("pelvis", "chest", "head", "tail")
 """Bones without a characteristic deformation of their own: their cores move rigidly."""
@@ -88,7 +88,8 @@ def pieced_creature(
     spin : degrees the sphere turns about its own centre (about the head's x axis),
         relative to the head, at the loop's extreme (a sine over the frames)
     loose : number of loose vertices, each at a random face moved by one bone of
-        ``RIGID_PARTS`` alone (skin weight > 0.999), offset along its normal by 0.5-2 % of the diagonal
+        ``RIGID_PARTS`` alone (skin weight > 0.999), offset along its normal by 0.5-2 %
+        of the diagonal
     """
     from scipy.spatial.transform import Rotation
 
@@ -157,3 +158,19 @@ def _loose_vertices(
             R, t = _bone_motion(c.joints["target"], c.angles, i, PARTS[b])  # type: ignore[attr-defined]
             truth[i, bones == b] = R.apply(rest[bones == b]) + t
     return rest, truth
+
+
+@functools.cache
+def pieced_case() -> PiecedCreature:
+    """The small pieced creature of the stage invariants (resolution 1, 4 frames, 5 loose)."""
+    return pieced_creature(seed=0, frames=4, loose=5, spin=30.0, resolution=1)
+
+
+def piece_errors(case: PiecedCreature, X: np.ndarray, i: int) -> tuple[float, float]:
+    """Frame i's piece centroid error and worst loose vertex error, fractions of the
+    diagonal, once the main body's mean offset from the truth is removed."""
+    T = case.truth[i]
+    X = X + (T[case.body] - X[case.body]).mean(axis=0)
+    piece = np.linalg.norm(X[case.piece].mean(axis=0) - T[case.piece].mean(axis=0))
+    loose = np.linalg.norm(X[case.loose] - T[case.loose], axis=1).max() if len(case.loose) else 0.0
+    return float(piece / case.diagonal), float(loose / case.diagonal)

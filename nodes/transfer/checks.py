@@ -5,6 +5,8 @@
 - A source frame that is a rigid motion of the source reference gives the target moved by
   the same rotation (up to translation): deformation gradients carry rigid motions exactly.
 - On the small creature every source frame gives (V, 3) finite target vertices.
+- A separate piece (a sphere on the head) and loose vertices (in no face) follow the
+  head's known rigid motion (``synthetic.pieces``).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 from ebdt.nodes.cases import TOLERANCE, creature_case, rotation, translation_free_error
 from ebdt.nodes.correspondence import identity_pairs
 from ebdt.nodes.geometry import bbox_diagonal
+from ebdt.nodes.synthetic.pieces import piece_errors, pieced_case
 from ebdt.nodes.types import Correspondence
 from ebdt.runner.node import NodeSpec
 from ebdt.runner.stages import call, invariant
@@ -59,3 +62,19 @@ def gives_target_vertices_for_every_frame(spec: NodeSpec) -> None:
         V = np.asarray(out[n])
         assert V.shape == case.target.vertices.shape, f"frame {n}: shape {V.shape}"
         assert np.isfinite(V).all(), f"frame {n}: vertices are not finite"
+
+
+@invariant("transfer")
+def places_a_separate_piece_and_loose_vertices_with_the_body(spec: NodeSpec) -> None:
+    """A sphere on the head (its own component) and loose vertices follow the head's motion.
+
+    The truth is the head bone's rigid motion (``synthetic.pieces``); errors after removing
+    the main body's offset: the piece's centroid within 1 %, loose vertices within 2 % of
+    the diagonal.
+    """
+    case = pieced_case()
+    out = _transfer(spec, case.source_ref, case.target, Frames(dict(enumerate(case.source))))
+    for n in out.numbers:
+        piece, loose = piece_errors(case, np.asarray(out[n]), n)
+        assert piece < 0.01, f"frame {n}: the piece's centroid is {piece:.2%} off"
+        assert loose < 0.02, f"frame {n}: a loose vertex is {loose:.2%} off"
