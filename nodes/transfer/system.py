@@ -197,7 +197,8 @@ class GradientSystem:
             shown = ", ".join(map(str, stranded[:10])) + (" ..." if len(stranded) > 10 else "")
             raise UnconstrainedVertexError(
                 f"{len(stranded)} vertices of {mesh.name or 'the target'} lie in no constrained "
-                f"face (only in faces without correspondence): {shown}"
+                f"face (only in faces without correspondence): {shown}; place markers "
+                "near them, or raise correspondence.params.threshold"
             )
         self.loose = np.flatnonzero(~in_face)
         """(L,) int64 vertices in no face: excluded from the solve, they ride with the
