@@ -51,7 +51,7 @@ def _edges_and_normal(
     n[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
     n[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
     n[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    n /= np.sqrt((n * n).sum(axis=1))[:, None]
+    n /= np.maximum(np.sqrt((n * n).sum(axis=1)), 1e-300)[:, None]  # a collapsed face: 0
     return P[:, 0], e1, e2, n
 
 
@@ -76,16 +76,24 @@ def carry(X: np.ndarray, corners: np.ndarray, coordinates: np.ndarray) -> np.nda
 
 
 def nearest_faces(
-    V: np.ndarray, F: np.ndarray, points: np.ndarray
+    V: np.ndarray,
+    F: np.ndarray,
+    points: np.ndarray,
+    allowed: np.ndarray | None = None,
+    tree: object | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The face of F closest to each point, and the distance to it.
 
-    Candidates are the ``CANDIDATES`` faces with the nearest centroids; the exact
-    point-triangle distance picks among them (trimesh's closest point on a triangle).
+    Candidates are the faces with the nearest centroids (``CANDIDATES``, or 4x as many
+    when some are not ``allowed``); the exact point-triangle distance picks among them
+    (trimesh's closest point on a triangle). Where no candidate is allowed, the search is
+    repeated over the allowed faces alone.
 
     Parameters
     ----------
     V : (V, 3) float64; F : (F, 3) int64 (F ≥ 1 faces); points : (P, 3) float64
+    allowed : (F,) bool, optional: the faces that may be chosen (at least one)
+    tree : a ``scipy.spatial.cKDTree`` of F's centroids, to share between calls
 
     Returns
     -------
@@ -94,16 +102,26 @@ def nearest_faces(
     from scipy.spatial import cKDTree
     from trimesh.triangles import closest_point
 
-    k = min(CANDIDATES, len(F))
-    _, candidates = cKDTree(V[F].mean(axis=1)).query(points, k=k)
+    if tree is None:
+        tree = cKDTree(V[F].mean(axis=1))
+    k = min(CANDIDATES if allowed is None else 4 * CANDIDATES, len(F))
+    _, candidates = tree.query(points, k=k)  # type: ignore[attr-defined]
     candidates = np.asarray(candidates, dtype=np.int64).reshape(len(points), k)
     triangles = V[F[candidates.ravel()]]
     repeated = np.repeat(points, k, axis=0)
     distance = np.linalg.norm(closest_point(triangles, repeated) - repeated, axis=1)
     distance = distance.reshape(len(points), k)
+    if allowed is not None:
+        distance[~allowed[candidates]] = np.inf
     best = np.argmin(distance, axis=1)
     rows = np.arange(len(points))
-    return candidates[rows, best], distance[rows, best]
+    faces, distances = candidates[rows, best], distance[rows, best]
+    missing = ~np.isfinite(distances)
+    if allowed is not None and missing.any():  # none allowed nearby: search those alone
+        subset = np.flatnonzero(allowed)
+        found, distances[missing] = nearest_faces(V, F[subset], points[missing])
+        faces[missing] = subset[found]
+    return faces, distances
 
 
 @dataclass(frozen=True)
@@ -196,10 +214,13 @@ class Layout:
 
     def _ride_levels(self, V: np.ndarray, F: np.ndarray, face_label: np.ndarray) -> list[_Level]:
         """Anchors of every piece on the larger components, grouped by nesting depth."""
+        from scipy.spatial import cKDTree
+
         rank = np.empty(self.count, dtype=np.int64)
         rank[self.order] = np.arange(self.count)
         depth = np.zeros(self.count, dtype=np.int64)
         anchors: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        tree = cKDTree(V[F].mean(axis=1))  # all faces' centroids, one tree for every piece
         for piece in self.order[1:]:  # setup only: one search per piece
             vertices = np.flatnonzero(self.labels == piece)
             sample = vertices[
@@ -207,15 +228,15 @@ class Layout:
                 .round()
                 .astype(np.int64)
             ]
-            carrier = np.flatnonzero(rank[face_label] < rank[piece])
-            faces, distance = nearest_faces(V, F[carrier], V[sample])
-            corners = F[carrier[faces]]
+            carrier = rank[face_label] < rank[piece]
+            faces, distance = nearest_faces(V, F, V[sample], carrier, tree)
+            corners = F[faces]
             centroid = V[vertices].mean(axis=0)
             radius = np.sqrt(((V[vertices] - centroid) ** 2).sum(axis=1).mean())
             weight = 1.0 / (distance + 0.1 * radius + 1e-12) ** 2
             coordinates = frame_coordinates(V, corners, np.broadcast_to(centroid, corners.shape))
             anchors[int(piece)] = (corners, coordinates, weight / weight.sum())
-            depth[piece] = 1 + depth[face_label[carrier[faces]]].max()
+            depth[piece] = 1 + depth[face_label[faces]].max()
         levels = []
         for d in range(1, int(depth.max()) + 1):
             pieces = np.flatnonzero(depth == d)

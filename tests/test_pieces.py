@@ -176,3 +176,49 @@ def test_cli_every_path_and_format(files: dict, method: str, format: str, patter
         assert X.shape == c.truth[i].shape
         e = errors(c, X, i)
         assert e["centroid"] <= 0.01 and e["loose"] <= 0.02, (i, e)
+
+
+def rigid_fit(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R, t minimizing ||A R^T + t − B|| (Kabsch, with numpy's SVD)."""
+    a, b = A.mean(axis=0), B.mean(axis=0)
+    U, _, Wt = np.linalg.svd((A - a).T @ (B - b))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Wt))])
+    R = (U @ D @ Wt).T
+    return R, b - a @ R.T
+
+
+def test_a_piece_on_a_piece_rides_on_it() -> None:
+    # a bead on top of the head's sphere (a piece riding on a piece), both carried by the
+    # head: the bead's truth is the sphere's rigid motion (fitted here) applied to it
+    import trimesh
+
+    c = case(True, 2, loose=0, spin=0.0)
+    bead = trimesh.creation.icosphere(subdivisions=1)
+    rests = {}
+    for who, mesh in (("source", c.source_ref), ("target", c.target)):
+        sphere = mesh.vertices[c.piece]
+        radius = np.ptp(sphere[:, 1]) / 2
+        top = sphere[np.argmax(sphere[:, 1])]
+        rests[who] = top + [0.0, 0.45 * radius, 0.0] + 0.4 * radius * bead.vertices
+    faces = np.vstack([c.target.faces, bead.faces + len(c.target.vertices)])
+
+    def carried(who: str, motion: np.ndarray, rest: Mesh) -> np.ndarray:
+        out = []
+        for i in range(FRAMES):
+            R, t = rigid_fit(rest.vertices[c.piece], motion[i][c.piece])
+            out.append(np.vstack([motion[i], rests[who] @ R.T + t]))
+        return np.array(out)
+
+    source = carried("source", c.source, c.source_ref)
+    truth = carried("target", c.truth, c.target)
+    source_ref = Mesh(np.vstack([c.source_ref.vertices, rests["source"]]), faces)
+    target = Mesh(np.vstack([c.target.vertices, rests["target"]]), faces)
+    transfer = DeformationTransfer(source_ref, target)
+    assert transfer.system.component_count == 3
+    bead_index = np.arange(len(c.target.vertices), len(target.vertices))
+    diagonal = c.diagonal
+    for i in range(FRAMES):
+        X = transfer.transfer(source[i])
+        X = X + (truth[i][c.body] - X[c.body]).mean(axis=0)
+        gap = np.linalg.norm(X[bead_index].mean(0) - truth[i][bead_index].mean(0))
+        assert gap / diagonal <= 0.01, (i, gap / diagonal)

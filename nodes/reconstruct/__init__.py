@@ -6,9 +6,11 @@ Contract (every variant)::
         ->  out: Vertices   (per frame)
 
 ``gradients`` are frame i's per-face gradients [F,3,3] relative to the target reference
-(any blend's output); ``placement`` fixes the free translation (the result's centroid is
-put at its centroid: the transferred frame keeps transfer's anchor). The reconstruction
-of a mesh's own gradients is that mesh.
+(any blend's output); ``placement`` fixes the free translation (the result's main body,
+its component of largest area, is put at the placement's: the transferred frame keeps
+transfer's anchor); separate pieces ride on the reconstructed body and loose vertices
+(in no face) on their nearest face (``ebdt.nodes.pieces``). The reconstruction of a
+mesh's own gradients is that mesh.
 
 Variant: ``reconstruct.poisson`` (``poisson``; seed Eq. 9), factorized once per target.
 The invariants are in ``checks``.

@@ -6,7 +6,8 @@ Contract (every variant)::
     source: Frame[Vertices]  ->  out: Vertices   (per frame)
 
 Frame i's output is the target's vertices [V,3] in the source's pose i (the translation
-fixed by the variant's anchor).
+fixed by the variant's anchor); every connected component of the target is placed (a
+piece rides on the body it sits on) and loose vertices ride with their nearest face.
 
 Variant: ``transfer.sumner`` (``sumner``; Sumner & Popović 2004), factorized once per
 target. ``system`` holds the least-squares gradient system it shares with

@@ -156,6 +156,8 @@ class GradientSystem:
     formulation); faces with w_f = 0 drop out together with their 4th vertex. The
     objective is invariant under translation, so one vertex per connected component is
     pinned (its column removed) and the result is translated afterwards (``solve``).
+    Vertices in no face at all (loose) are no unknowns: they ride with their nearest face
+    (``ebdt.nodes.pieces.Layout``, also the components' placement).
 
     Parameters
     ----------
