@@ -24,11 +24,15 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from ebdt.nodes.geometry import face_areas
+
+if TYPE_CHECKING:  # imported where used: ``import ebdt`` stays quick
+    import scipy.sparse as sp
+    from scipy.spatial import cKDTree
 
 CANDIDATES = 16
 """Nearest faces (by centroid) among which the closest face of a point is sought."""
@@ -80,7 +84,7 @@ def nearest_faces(
     F: np.ndarray,
     points: np.ndarray,
     allowed: np.ndarray | None = None,
-    tree: object | None = None,
+    tree: cKDTree | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The face of F closest to each point, and the distance to it.
 
@@ -105,7 +109,7 @@ def nearest_faces(
     if tree is None:
         tree = cKDTree(V[F].mean(axis=1))
     k = min(CANDIDATES if allowed is None else 4 * CANDIDATES, len(F))
-    _, candidates = tree.query(points, k=k)  # type: ignore[attr-defined]
+    _, candidates = tree.query(points, k=k)
     candidates = np.asarray(candidates, dtype=np.int64).reshape(len(points), k)
     triangles = V[F[candidates.ravel()]]
     repeated = np.repeat(points, k, axis=0)
@@ -152,6 +156,8 @@ class Layout:
     """
 
     def __init__(self, V_ref: np.ndarray, F: np.ndarray, labels: np.ndarray, count: int) -> None:
+        import scipy.sparse as sp
+
         self.count = count
         self.labels = labels
         self.loose = np.flatnonzero(labels < 0)
@@ -246,6 +252,8 @@ class Layout:
     def _level(
         self, pieces: np.ndarray, anchors: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
     ) -> _Level:
+        import scipy.sparse as sp
+
         n = len(self.labels)
         counts = [len(a[0]) for a in anchors]
         row = np.repeat(np.arange(len(pieces)), counts)
