@@ -130,9 +130,9 @@ def match_faces(source: Mesh, target: Mesh) -> FaceMatch:
 
 
 def same_connectivity(source: Mesh, target: Mesh) -> bool:
-    """Whether ``correspondence.identity`` accepts the two meshes: the same vertex count,
-    and the same faces in any order and from any starting corner (``match_faces``)."""
-    if source.faces.shape != target.faces.shape or len(source.vertices) != len(target.vertices):
+    """Whether ``correspondence.identity`` accepts the two meshes: the same faces in any
+    order and from any starting corner (``match_faces``); vertices in no face may differ."""
+    if source.faces.shape != target.faces.shape:
         return False
     if np.array_equal(source.faces, target.faces):
         return True

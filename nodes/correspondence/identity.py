@@ -27,8 +27,9 @@ def correspondence_identity(source: Mesh, target: Mesh) -> dict[str, Corresponde
     whether the target's face order differs (``face_order``: "same", "permuted") and how
     many polygons start at another corner with another fan (``refanned``).
 
-    Raises ``CorrespondenceError`` (one line, with what to do) when the vertex or face
-    counts differ, or a source face is not a face of the target (another vertex order,
+    Raises ``CorrespondenceError`` (one line, with what to do) when the face counts
+    differ (the vertex counts may differ by vertices in no face: they ride with the
+    surface), or a source face is not a face of the target (another vertex order,
     another mesh, or a flipped face).
     """
     _require_counts(source, target)
@@ -50,7 +51,7 @@ def _name(mesh: Mesh, side: str) -> str:
 
 def _require_counts(source: Mesh, target: Mesh) -> None:
     counts = [(len(m.vertices), len(m.faces)) for m in (source, target)]
-    if counts[0] == counts[1]:
+    if counts[0][1] == counts[1][1]:  # vertex counts may differ by vertices in no face
         return
     (sv, sf), (tv, tf) = counts
     raise CorrespondenceError(
