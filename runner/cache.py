@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 import xxhash
 
+from ebdt.runner.nofollow import TEMP_SUFFIX
 from ebdt.runner.store import (
-    TEMP_SUFFIX,
     Cache,
     CacheMissError,
     EntryInfo,

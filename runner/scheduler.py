@@ -176,7 +176,8 @@ def run(
         keep_all=keep_all,
     )
     runner.inputs = inputs
-    return runner.run()
+    with store.session():  # what this run reads is not dropped by another run meanwhile
+        return runner.run()
 
 
 def _check_scheduler(address: str) -> None:
@@ -492,8 +493,7 @@ class _Runner:
         those a kept node's result shares."""
         if not isinstance(self.store, Cache) or self.keep_all:
             return
-        for key in self.dropped - self.kept:
-            self.store.discard(key)
+        self.store.drop(self.dropped - self.kept, keep=self.kept)
 
     def _compute_whole(
         self, key: str, graph_node: GraphNode, inputs: Mapping[str, Any]
@@ -504,7 +504,7 @@ class _Runner:
             params = dict(graph_node.params)
             root = None
             if spec.sink:
-                parent = self.store.folder / "staging" if isinstance(self.store, Cache) else None
+                parent = self.store.staging_folder() if isinstance(self.store, Cache) else None
                 root = stack.enter_context(sink_files.staging(parent))
                 outputs = sink_files.output_params(spec.params, params)
                 params.update(sink_files.stage(outputs, root))
