@@ -24,6 +24,7 @@ from ebdt.runner.types import Frames
 
 if TYPE_CHECKING:  # the rest is imported where it is used: `ebdt --help` stays quick
     from ebdt.runner import node as node_api
+    from ebdt.runner.cache import Cache
     from ebdt.runner.graph import Graph
     from ebdt.runner.results import RunResult
 
@@ -137,9 +138,22 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--png", metavar="PATH", help="also draw the DAG into a PNG file")
     p.set_defaults(handler=_cmd_show)
 
-    p = commands.add_parser("cache", help="inspect or clean the cache folder")
-    p.add_argument("action", choices=("info", "clear", "prune"))
-    p.add_argument("--cache", default=DEFAULT_CACHE, metavar="DIR", help="cache folder")
+    p = commands.add_parser("cache", help="inspect, verify or clean the cache folder")
+    p.add_argument("action", choices=("info", "clear", "prune", "verify"))
+    p.add_argument("folder", nargs="?", metavar="DIR", help="cache folder (or --cache DIR)")
+    p.add_argument("--cache", metavar="DIR", help=f"cache folder (default {DEFAULT_CACHE})")
+    p.add_argument(
+        "--sample",
+        type=_positive,
+        metavar="N",
+        help="verify: N entries at random (and, with --graph, N of its frames)",
+    )
+    p.add_argument(
+        "--graph",
+        metavar="GRAPH",
+        help="verify: also run GRAPH into a fresh folder and compare its results",
+    )
+    graph_options(p)
     p.add_argument("--older-than", type=float, metavar="DAYS", help="prune: unused for DAYS")
     p.add_argument(
         "--keep-runs",
@@ -517,27 +531,23 @@ def _cmd_cache(args: argparse.Namespace) -> int:
     from ebdt.runner.cache import Cache
     from ebdt.runner.store import MARKER
 
-    cache = Cache(args.cache)
+    if args.folder and args.cache and Path(args.folder).resolve() != Path(args.cache).resolve():
+        raise UsageError(f"two cache folders given: {args.folder} and --cache {args.cache}")
+    cache = Cache(args.folder or args.cache or DEFAULT_CACHE)
     if args.older_than is not None and not args.older_than >= 0:  # NaN fails this too
         raise UsageError(f"--older-than must be a number of days >= 0, got {args.older_than}")
     if args.keep_runs is not None and args.keep_runs < 0:
         raise UsageError(f"--keep-runs must be >= 0, got {args.keep_runs}")
+    if (args.graph or args.set) and args.action != "verify":
+        raise UsageError(f"--graph and --set are options of verify, not of {args.action}")
     if not cache.is_cache():
         raise UsageError(
             f"{cache.folder} is not an ebdt cache (no {MARKER} in it); nothing was touched"
         )
     if args.action == "info":
-        info = cache.info()
-        if args.json:
-            print(json.dumps(info, indent=1))
-            return 0
-        print(
-            f"cache {info['folder']}: {info['entries']} entries, {_size(info['bytes'])}, "
-            f"{info['runs']} runs recorded"
-        )
-        for name, record in info["nodes"].items():
-            print(f"  {name:32s} {record['entries']:7d} entries  {_size(record['bytes']):>10s}")
-        return 0
+        return _cache_info(cache, args.json)
+    if args.action == "verify":
+        return _cache_verify(cache, args)
     if args.action == "clear":
         count = cache.clear()
         print(f"cleared {count} entries from {cache.folder}")
@@ -548,6 +558,39 @@ def _cmd_cache(args: argparse.Namespace) -> int:
     count = cache.prune(older_than_days=args.older_than, keep_runs=keep)
     print(f"pruned {count} entries from {cache.folder}")
     return 0
+
+
+def _cache_info(cache: Cache, as_json: bool) -> int:
+    info = cache.info()
+    if as_json:
+        print(json.dumps(info, indent=1))
+        return 0
+    print(
+        f"cache {info['folder']}: {info['entries']} entries, {_size(info['bytes'])}, "
+        f"{info['runs']} runs recorded"
+    )
+    for name, record in info["nodes"].items():
+        print(f"  {name:32s} {record['entries']:7d} entries  {_size(record['bytes']):>10s}")
+    return 0
+
+
+def _cache_verify(cache: Cache, args: argparse.Namespace) -> int:
+    """``ebdt cache verify``: exit 0 if nothing differs, 1 (each finding printed) if not."""
+    from ebdt.runner import plugins, verify
+
+    plugins.registry()  # the nodes' codecs, to decode their values
+    checked, findings = verify.verify_entries(cache, args.sample)
+    print(f"{checked} entries checked in {cache.folder}: {len(findings)} not as written")
+    if args.graph:
+        from ebdt.runner.graph import load_graph
+
+        graph = load_graph(args.graph, args.set)
+        compared, differing = verify.verify_results(cache, graph, args.sample)
+        print(f"{compared} results of {args.graph} recomputed: {len(differing)} differ")
+        findings += differing
+    for finding in findings:
+        print(f"  {finding}")
+    return 1 if findings else 0
 
 
 def _size(count: int) -> str:

@@ -31,7 +31,11 @@ from typing import Annotated, Any, get_args, get_origin
 import numpy as np
 import numpy.lib.format as npy
 
+from ebdt.runner.jsonfile import depth_over, load_json
 from ebdt.runner.types import Frames
+
+MAX_DEPTH = 200
+"""How deeply a value's document may nest (a value nests 2 to 4 levels per list or dict)."""
 
 
 class CodecError(TypeError):
@@ -142,8 +146,13 @@ def dump_chunks(value: Any) -> list[bytes | memoryview]:
     """The bytes of ``dumps(value)`` as a list of chunks, the arrays' data as views of
     the arrays themselves (no copy: a store writes and hashes them as they are)."""
     arrays: list[np.ndarray] = []
-    document = json.dumps(_encode(value, arrays), separators=(",", ":"), allow_nan=True)
+    try:
+        document = json.dumps(_encode(value, arrays), separators=(",", ":"), allow_nan=True)
+    except RecursionError:
+        raise CodecError(f"a value nested more than {MAX_DEPTH} levels deep") from None
     encoded = document.encode()
+    if (depth := depth_over(encoded, MAX_DEPTH)) is not None:
+        raise CodecError(f"a value nested {depth} levels deep (at most {MAX_DEPTH})")
     chunks: list[bytes | memoryview] = [struct.pack("<Q", len(encoded)), encoded]
     for array in arrays:
         header, data = _npy_chunks(np.ascontiguousarray(array))
@@ -220,7 +229,7 @@ def loads(data: bytes | bytearray | memoryview) -> Any:
     view = memoryview(data).cast("B")
     try:
         (length,) = struct.unpack_from("<Q", view, 0)
-        document = json.loads(bytes(view[8 : 8 + length]))
+        document = load_json(bytes(view[8 : 8 + length]), source="a value", max_depth=MAX_DEPTH)
         offset, arrays = 8 + length, []
         while offset < len(view):
             (size,) = struct.unpack_from("<Q", view, offset)

@@ -66,6 +66,7 @@ from functools import partial
 from typing import Any, NamedTuple
 
 from ebdt.runner.cache import canonical, digest
+from ebdt.runner.jsonfile import load_json
 
 FRAMEWORK = "ebdt.runner"
 """The framework's package: never followed."""
@@ -387,8 +388,7 @@ class _Module:
     def load(cls, name: str, path: str, source: str, package: str) -> _Module | None:
         memo = _memo_path(path)
         try:
-            with open(memo, "rb") as handle:  # type: ignore[arg-type]
-                data = json.load(handle)
+            data = load_json(memo, max_depth=32)  # type: ignore[arg-type]
             if (data["format"], data["module"], data["source"], data["package"]) != (
                 MEMO_FORMAT,
                 name,

@@ -11,9 +11,18 @@ from ebdt.runner.cache import (
 
 
 def explain_change(previous: Mapping[str, Any] | None, current: Mapping[str, Any]) -> str:
-    """Why a result's key changed since the recorded ingredients ("" if unknown or same)."""
+    """Why a result's key changed since the recorded ingredients ("" if unknown or same;
+    a record that is not as ebdt writes them, read from a cache folder, is said to be so)."""
     if previous is None:
         return ""
+    try:
+        return _reasons(previous, current)
+    except (AttributeError, TypeError, ValueError):
+        return "the previous run's record of this node is not readable"
+
+
+def _reasons(previous: Mapping[str, Any], current: Mapping[str, Any]) -> str:
+    """The reasons of ``explain_change`` (errors for a malformed ``previous``)."""
     reasons: list[str] = []
     if previous.get("format") != current.get("format"):
         reasons.append("cache format changed")

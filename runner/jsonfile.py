@@ -41,8 +41,7 @@ def load_json(
         data = Path(data).read_bytes()
     raw = data.encode() if isinstance(data, str) else bytes(data)
     where = source or "JSON text"
-    opened = raw.count(b"[") + raw.count(b"{")  # a bound of the depth, found fast
-    if opened > max_depth and (depth := nesting_depth(raw)) > max_depth:
+    if (depth := depth_over(raw, max_depth)) is not None:
         raise JSONFileError(f"{where}: JSON nested {depth} deep (at most {max_depth})")
     try:
         return json.loads(raw)
@@ -50,6 +49,15 @@ def load_json(
         raise JSONFileError(f"{where}: JSON nested too deeply") from None
     except ValueError as error:  # UnicodeDecodeError and JSONDecodeError
         raise JSONFileError(f"{where}: not valid JSON ({error})") from None
+
+
+def depth_over(raw: bytes, limit: int) -> int | None:
+    """The nesting depth of JSON bytes if it is over ``limit``, else None (found at once
+    when the bytes hold at most ``limit`` brackets)."""
+    if raw.count(b"[") + raw.count(b"{") <= limit:
+        return None
+    depth = nesting_depth(raw)
+    return depth if depth > limit else None
 
 
 def nesting_depth(raw: bytes) -> int:

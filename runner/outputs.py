@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from ebdt.runner.cache import TEMP_SUFFIX, expand_files, file_digest
+from ebdt.runner.jsonfile import load_json
 from ebdt.runner.types import InputFile, InputGlob, OutputPath, path_kind
 
 MANIFEST = ".ebdt-outputs.json"
@@ -295,7 +296,7 @@ def _update_manifest(folder: Path, items: Sequence[tuple[Path, str]]) -> None:
 def read_manifest(folder: Path) -> dict[str, str]:
     """``{relative path: content key}`` of the files ebdt last wrote into ``folder``."""
     try:
-        data = json.loads((folder / MANIFEST).read_text())
+        data = load_json(folder / MANIFEST)
     except (OSError, ValueError):
         return {}
     files = data.get("files") if isinstance(data, dict) else None

@@ -54,6 +54,8 @@ MARKER = "ebdt-cache.json"
 MAGIC = "ebdt-cache"
 EXPLAIN_MAGIC = "ebdt-explain"
 ENTRY_SUFFIX = ".entry"
+KINDS = ("result", "value", "file")
+"""Entry kinds: a node result's manifest, a value by content key, a file's bytes."""
 STAGING = "staging"
 _HEADER_LIMIT = 4096  # bytes of an entry's header line, at most
 _MARKER_LIMIT = 4096
@@ -71,6 +73,10 @@ _BOOKKEEPING = ("explain", "runs", sharing.DROPS)
 
 class CacheMissError(KeyError):
     """No valid entry for a key (absent, damaged, or not this key's)."""
+
+
+class BadEntryError(ValueError):
+    """An entry file that is not a valid entry of its key (the reason is the message)."""
 
 
 class NotACacheError(OSError):
@@ -229,7 +235,7 @@ class Cache:
     def _has_entry(self, key: str) -> bool:
         """Whether a valid entry for ``key`` is in the folder (a bad one is deleted)."""
         try:
-            self._payload(key, ("result", "value", "file"))
+            self._payload(key, KINDS)
         except CacheMissError:
             return False
         self.touch(key)
@@ -246,20 +252,26 @@ class Cache:
     def _payload(self, key: str, kinds: tuple[str, ...]) -> memoryview:
         """The verified payload of ``key``'s entry (a view of a buffer of its own); the
         entry is deleted if invalid (one reached through a link is left alone)."""
-        if not _KEY.match(key):
-            raise CacheMissError(key)
         try:
-            descriptor = nofollow.open_file(self.folder, _entry_parts(key))
+            return self.read_entry(key, kinds)[1]
+        except BadEntryError:
+            self.discard(key)
+            raise CacheMissError(key) from None
         except OSError:  # absent, or reached through a link (LinkError): not ours
             raise CacheMissError(key) from None
+
+    def read_entry(
+        self, key: str, kinds: tuple[str, ...] = KINDS
+    ) -> tuple[dict[str, Any], memoryview]:
+        """The header and verified payload of ``key``'s entry, deleting nothing:
+        ``BadEntryError`` says what is wrong with it, ``OSError`` that there is none."""
+        if not _KEY.match(key):
+            raise FileNotFoundError(key)
+        descriptor = nofollow.open_file(self.folder, _entry_parts(key))
         try:
-            payload = _read_entry(descriptor, key, kinds)
+            return _read_entry(descriptor, key, kinds)
         finally:
             os.close(descriptor)
-        if payload is None:
-            self.discard(key)
-            raise CacheMissError(key)
-        return payload
 
     def discard(self, key: str) -> None:
         """Remove the entry of ``key`` from the folder (if there is one; a held value stays)."""
@@ -557,10 +569,12 @@ def _digest_chunks(chunks: list[bytes | memoryview]) -> str:
     return h.hexdigest()
 
 
-def _read_entry(descriptor: int, key: str, kinds: tuple[str, ...]) -> memoryview | None:
-    """The payload of the entry file open at ``descriptor`` if it is a valid entry of
-    ``key`` of one of ``kinds`` (None otherwise), read straight into a new buffer (the GIL
-    is released while the system reads; no copy).
+def _read_entry(
+    descriptor: int, key: str, kinds: tuple[str, ...]
+) -> tuple[dict[str, Any], memoryview]:
+    """The header and payload of the entry file open at ``descriptor``, read straight
+    into a new buffer (the GIL is released while the system reads; no copy);
+    ``BadEntryError`` unless it is a valid entry of ``key`` of one of ``kinds``.
 
     Nothing is allocated before the header's payload size is checked against the file's
     real size, so a grown or truncated entry costs one small read. The buffer is placed so
@@ -570,11 +584,15 @@ def _read_entry(descriptor: int, key: str, kinds: tuple[str, ...]) -> memoryview
     head = os.pread(descriptor, min(size, 8192), 0)
     end = head.find(b"\n", 0, _HEADER_LIMIT)
     header = _parse_header(head[:end]) if end >= 0 else None
-    if header is None or header.get("key") != key or header.get("kind") not in kinds:
-        return None
+    if header is None:
+        raise BadEntryError("no entry header")
+    if header.get("key") != key:
+        raise BadEntryError(f"its header names another key ({str(header.get('key'))[:40]})")
+    if header.get("kind") not in kinds:
+        raise BadEntryError(f"an entry of kind {str(header.get('kind'))[:20]!r}")
     length = header.get("size")
     if type(length) is not int or end + 1 + length != size:
-        return None
+        raise BadEntryError(f"{size} bytes where its header says {end + 1}+{length}")
     first = codec.data_offset(head[end + 1 :])
     buffer = np.empty(length + 64, np.uint8)
     shift = 0 if first is None else -(buffer.ctypes.data + first) % 64
@@ -582,10 +600,12 @@ def _read_entry(descriptor: int, key: str, kinds: tuple[str, ...]) -> memoryview
     done = 0
     while done < length:
         count = os.preadv(descriptor, [view[done:]], end + 1 + done)
-        if not count:  # cut short while being read
-            return None
+        if not count:
+            raise BadEntryError("cut short while being read")
         done += count
-    return view if header.get("xxh3") == _checksum(key, view) else None
+    if header.get("xxh3") != _checksum(key, view):
+        raise BadEntryError("its checksum does not match its bytes")
+    return header, view
 
 
 def _parse_header(line: bytes) -> dict[str, Any] | None:
