@@ -83,7 +83,7 @@ class NotACacheError(OSError):
     """A folder given as a cache that is not one (no ``ebdt-cache.json``)."""
 
 
-def digest(data: bytes | str) -> str:
+def digest(data: bytes | memoryview | str) -> str:
     """xxh3-128 hex digest of bytes (or of UTF-8 text)."""
     if isinstance(data, str):
         data = data.encode()

@@ -70,8 +70,8 @@ def entry_problem(cache: Cache, entry: EntryInfo) -> str:
     except OSError as error:
         return f"cannot be read: {error.strerror or error}"
     kind = header.get("kind")
-    if kind in ("value", "file") and digest(payload) != entry.key:
-        return f"its bytes hash to {digest(payload)}: not the {kind} its key names"
+    if kind in ("value", "file") and (content := digest(payload)) != entry.key:
+        return f"its bytes hash to {content}: not the {kind} its key names"
     if kind == "file":
         return ""
     try:

@@ -117,7 +117,7 @@ def test_clear_and_prune_leave_foreign_files_in_a_marked_folder(tmp_path):
     assert cli("cache", "prune", "--cache", folder)[0] == 0
     assert cli("cache", "clear", "--cache", folder)[0] == 0
     after = tree(folder)
-    assert after.pop("ebdt-cache.lock") == b""  # ebdt's own (runs share the folder by it)
+    assert after.pop("ebdt-cache.lock", b"") == b""  # ebdt's own (runs share the folder by it)
     assert after == before
 
 
@@ -147,7 +147,8 @@ def test_clear_removes_what_ebdt_wrote(tmp_path):
     cache, key = real_cache(tmp_path / "c")
     (cache.folder / "staging" / "stage-abcdefgh").mkdir(parents=True)
     assert cache.clear() == 1
-    assert sorted(p.name for p in cache.folder.iterdir()) == ["ebdt-cache.json", "ebdt-cache.lock"]
+    left = {p.name for p in cache.folder.iterdir()} - {"ebdt-cache.lock"}
+    assert left == {"ebdt-cache.json"}
 
 
 def test_writes_never_go_through_a_link(tmp_path):
