@@ -23,11 +23,12 @@ from pathlib import Path
 METHODS = ("dt", "ebdt", "pyun", "ebdt")
 
 
-def write_creature(folder: Path, frames: int = 8) -> Path:
-    """The synthetic creature as the files ``--data`` names; returns ``folder``."""
+def write_creature(folder: Path, frames: int = 8, examples: list[int] | None = None) -> Path:
+    """The synthetic creature (``frames`` frames, examples at the given frames or its
+    default ones) as the files ``--data`` names; returns ``folder``."""
     from ebdt.nodes import io, synthetic
 
-    c = synthetic.creature(frames=frames, resolution=1)
+    c = synthetic.creature(frames=frames, resolution=1, examples=examples)
     io.write_mesh(folder / "source_ref.obj", c.source_ref)
     io.write_mesh(folder / "target.obj", c.target)
     for n in c.source:

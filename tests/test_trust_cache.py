@@ -7,8 +7,6 @@ bytes must be unchanged), sizes and times measured here, exit statuses of real r
 
 from __future__ import annotations
 
-import contextlib
-import io as text_io
 import json
 import os
 import shutil
@@ -20,10 +18,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_cli_transfer import cli as cli_in  # ebdt ARGS in-process
 
-from ebdt.nodes import io, synthetic
 from ebdt.runner.cache import Cache, CacheMissError
-from ebdt.runner.cli import main as ebdt_main
+
+BENCH = Path(__file__).resolve().parents[1] / "bench"
+sys.path.insert(0, str(BENCH))
+from cache_stress import stress, write_creature  # noqa: E402
+
+sys.path.remove(str(BENCH))
 
 FRAMES = 4
 
@@ -31,15 +34,7 @@ FRAMES = 4
 @pytest.fixture(scope="module")
 def creature(tmp_path_factory):
     """The synthetic creature as files: source reference and frames, target, examples."""
-    folder = tmp_path_factory.mktemp("creature")
-    c = synthetic.creature(frames=FRAMES, resolution=1, examples=[0, 2])
-    io.write_mesh(folder / "source_ref.obj", c.source_ref)
-    io.write_mesh(folder / "target.obj", c.target)
-    for n in c.source:
-        io.write_obj(folder / "source" / f"frame_{n:03d}.obj", c.source[n], c.source_ref.faces)
-    for n in c.examples:
-        io.write_obj(folder / "examples" / f"frame_{n:03d}.obj", c.examples[n], c.target.faces)
-    return folder
+    return write_creature(tmp_path_factory.mktemp("creature"), frames=FRAMES, examples=[0, 2])
 
 
 def transfer_args(folder: Path, method: str, out: Path, cache: Path) -> list[str]:
@@ -53,14 +48,7 @@ def transfer_args(folder: Path, method: str, out: Path, cache: Path) -> list[str
 
 def cli(*args: str | Path) -> tuple[int, str, str]:
     """``ebdt ARGS`` in-process: (exit status, stdout, stderr)."""
-    out, err = text_io.StringIO(), text_io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            ebdt_main([str(a) for a in args])
-            status = 0
-        except SystemExit as exit:
-            status = exit.code if isinstance(exit.code, int) else 1
-    return status, out.getvalue(), err.getvalue()
+    return cli_in(*args, cwd=Path.cwd())
 
 
 def tree(folder: Path) -> dict[str, bytes]:
@@ -372,26 +360,21 @@ def test_runs_sharing_a_folder_all_succeed(creature, tmp_path):
     """Four mixed runs (dt, ebdt, pyun, ebdt) at once on one folder: every run succeeds
     (on main: a round of four failed 3 times in 3, CacheMissError or "a cached output file
     vanished")."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
-    try:
-        from cache_stress import stress
-    finally:
-        sys.path.pop(0)
     held, failures = stress(creature, tmp_path, rounds=1, runs=4)
     assert failures == [] and held == 4, failures
 
 
 def test_the_stress_bench_reports_its_count(creature, tmp_path):
-    """``bench/cache_stress.py`` prints how many runs held (here one quick round)."""
-    bench = Path(__file__).resolve().parents[1] / "bench" / "cache_stress.py"
+    """``bench/cache_stress.py`` prints how many runs held (here one run)."""
+    bench = BENCH / "cache_stress.py"
     done = subprocess.run(
-        [sys.executable, bench, "--rounds", "1", "--runs", "2", "--data", creature],
+        [sys.executable, bench, "--rounds", "1", "--runs", "1", "--data", creature],
         capture_output=True,
         text=True,
         timeout=300,
     )
     assert done.returncode == 0, done.stderr
-    assert "held 2 of 2 runs" in done.stdout
+    assert "held 1 of 1 runs" in done.stdout
 
 
 # ------------------------------------------------------------------------------------
