@@ -63,6 +63,7 @@ import textwrap
 import types
 from collections.abc import Callable, Iterable, Iterator
 from functools import partial
+from pathlib import Path
 from typing import Any, NamedTuple
 
 from ebdt.runner.cache import canonical, digest
@@ -388,7 +389,7 @@ class _Module:
     def load(cls, name: str, path: str, source: str, package: str) -> _Module | None:
         memo = _memo_path(path)
         try:
-            data = load_json(memo, max_depth=32)  # type: ignore[arg-type]
+            data = load_json(Path(memo), max_depth=32)  # type: ignore[arg-type]  # (None: TypeError)
             if (data["format"], data["module"], data["source"], data["package"]) != (
                 MEMO_FORMAT,
                 name,
