@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from ebdt.runner import write_gate
 from ebdt.runner.cache import file_digest
+from ebdt.runner.jsonfile import load_json
 from ebdt.runner.types import OutputPath, path_kind
 from ebdt.runner.write_gate import Target
 
@@ -304,7 +305,7 @@ def _update_manifest(folder: Path, items: Sequence[tuple[Path, str]]) -> None:
 def read_manifest(folder: Path) -> dict[str, str]:
     """``{relative path: content key}`` of the files ebdt last wrote into ``folder``."""
     try:
-        data = json.loads((folder / MANIFEST).read_text())
+        data = load_json(folder / MANIFEST)
     except (OSError, ValueError):
         return {}
     files = data.get("files") if isinstance(data, dict) else None

@@ -294,8 +294,8 @@ def drop_unkept(cache: Cache, points: Sequence[Point]) -> None:
     once and stays there until the sweep ends, instead of a finished point deleting it
     under one still reading it."""
     kept = set().union(*(p.kept for p in points))
-    for key in set().union(*(p.transient for p in points)) - kept:
-        cache.discard(key)
+    cache.drop(set().union(*(p.transient for p in points)) - kept, keep=kept)  # once no run
+    # holds the folder (another run sharing it may still read them)
 
 
 @contextlib.contextmanager
