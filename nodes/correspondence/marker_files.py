@@ -18,6 +18,9 @@ from ebdt.nodes.types import Mesh, excerpt
 MIN_MARKERS = 3
 """Fewest marker pairs accepted: fewer cannot fix a rotation of the source."""
 
+MAX_MARKER_BYTES = 64 * 2**20
+"""Largest marker file read (64 MiB: a pair per line for millions of vertices)."""
+
 
 class MarkerError(ValueError):
     """A marker file is malformed or does not fit the meshes; the message names file:line."""
@@ -61,9 +64,16 @@ def read_markers(
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        size = path.stat().st_size
+        if size > MAX_MARKER_BYTES:
+            raise MarkerError(
+                f"{path}: {size} bytes, more than a marker file's {MAX_MARKER_BYTES} "
+                "(is it the right file?)"
+            )
+        data = path.read_bytes()
     except OSError as error:
         raise MarkerError(f"{path}: cannot read marker file ({error.strerror})") from None
+    text = _decoded(data, path)
     if path.suffix.lower() in (".yaml", ".yml", ".json"):
         rows = _parse_structured(text, path)
     else:
@@ -100,6 +110,19 @@ def write_markers(
 _INTEGER = re.compile(r"[+-]?\d+")
 
 
+def _decoded(data: bytes, path: Path) -> str:
+    """A marker file's UTF-8 text; ``MarkerError`` names the line of the first byte that
+    is not UTF-8 (a binary file given as markers)."""
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        line = data.count(b"\n", 0, error.start) + 1
+        raise MarkerError(
+            f"{path}:{line}: not a text file (byte 0x{data[error.start]:02x} at offset "
+            f"{error.start} is not UTF-8)"
+        ) from None
+
+
 def _parse_text(text: str, path: Path) -> list[tuple[int, int, int]]:
     """(source, target, line) per marker line of a plain-text marker file."""
     rows = []
@@ -121,6 +144,8 @@ def _parse_structured(text: str, path: Path) -> list[tuple[int, int, int]]:
     """(source, target, line) per marker of a YAML / JSON marker file."""
     try:
         root = yaml.compose(text)
+    except RecursionError:
+        raise MarkerError(f"{path}: nested too deeply for a list of markers") from None
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f"{path}:{mark.line + 1}" if mark is not None else str(path)

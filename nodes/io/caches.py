@@ -5,11 +5,14 @@ Both are read lazily, one frame per access (an uncompressed NPZ member is read i
 
 from __future__ import annotations
 
+import math
+import os
 import struct
 import tokenize
 import zipfile
 import zlib
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -17,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ebdt.nodes.io.files import (
+    MAX_FRAME_NUMBER,
     FrameNameError,
     PathLike,
     as_frames,
@@ -24,9 +28,11 @@ from ebdt.nodes.io.files import (
     check_mesh_arrays,
     frame_access,
     frame_vertices,
+    integer_frame_numbers,
+    require_coordinates,
     stack_frames,
 )
-from ebdt.nodes.types import MeshError, require_finite
+from ebdt.nodes.types import MeshError
 from ebdt.runner.types import Frames
 
 PC2_MAGIC = b"POINTCACHE2\0"
@@ -115,7 +121,7 @@ class _BinaryFrames:
         if len(values) != self.count * 3:
             raise MeshError(f"{self.path} is truncated (frame index {index})")
         V = values.reshape(self.count, 3).astype(np.float64)
-        require_finite(V, f"{self.path} (frame index {index})")
+        require_coordinates(V, f"{self.path} (frame index {index})")
         return V
 
 
@@ -134,7 +140,10 @@ def read_pc2(path: PathLike, lazy: bool = True) -> Frames[np.ndarray]:
 
     Raises
     ------
-    MeshError : not a PC2 file, unknown version, or the file size does not match.
+    MeshError : not a PC2 file, unknown version, no points or no frames, a size that
+        does not match the file's, or a start frame and rate that give no integer frame
+        numbers within ``MAX_FRAME_NUMBER``. The header is checked against the file's size
+        before anything is allocated.
     """
     path = Path(path)
     with path.open("rb") as handle:
@@ -144,17 +153,28 @@ def read_pc2(path: PathLike, lazy: bool = True) -> Frames[np.ndarray]:
     _, version, points, start, rate, samples = _PC2_HEADER.unpack(header)
     if version != 1:
         raise MeshError(f"{path}: PC2 version {version} (only 1 is known)")
-    expected = _PC2_HEADER.size + points * samples * 12
-    if path.stat().st_size != expected:
+    if points < 1 or samples < 1:
         raise MeshError(
-            f"{path}: {path.stat().st_size} bytes, expected {expected} for {samples} "
-            f"frames of {points} points"
+            f"{path}: the PC2 header claims {samples} frames of {points} points "
+            "(both must be at least 1)"
         )
-    numbers = [round(start + k * rate) for k in range(samples)]
-    if len(set(numbers)) != len(numbers):
+    size = path.stat().st_size
+    expected = _PC2_HEADER.size + points * samples * 12
+    if size != expected:
+        raise MeshError(
+            f"{path}: {size} bytes, expected {expected} for {samples} frames of {points} points"
+        )
+    where = f"{path}: PC2 startFrame {start} and sampleRate {rate}"
+    if not (math.isfinite(start) and math.isfinite(rate)):
+        raise MeshError(f"{where} must be finite numbers")
+    numbers = np.round(start + np.arange(samples) * rate)  # as Python's round: half to even
+    if np.abs(numbers).max() > MAX_FRAME_NUMBER:
+        raise MeshError(f"{where} give frame numbers beyond ±{MAX_FRAME_NUMBER}")
+    if len(np.unique(numbers)) != samples:
         raise FrameNameError(f"{path}: sampleRate {rate} gives repeated frame numbers")
     store = _BinaryFrames(path, _PC2_HEADER.size, "<f4", points)
-    return as_frames({n: partial(store.load, k) for k, n in enumerate(numbers)}, lazy)
+    loaders = {int(n): partial(store.load, k) for k, n in enumerate(numbers.tolist())}
+    return as_frames(loaders, lazy)
 
 
 _UNREADABLE = (
@@ -169,6 +189,9 @@ _UNREADABLE = (
     tokenize.TokenError,
 )
 """What reading a damaged NPZ file raises (numpy, zipfile, zlib)."""
+
+_MAX_DEFLATE_RATIO = 1032
+"""Deflate's largest expansion: uncompressed bytes per compressed byte (RFC 1951 blocks)."""
 
 
 def read_npz(path: PathLike, lazy: bool = True) -> Frames[np.ndarray]:
@@ -187,66 +210,143 @@ def read_npz(path: PathLike, lazy: bool = True) -> Frames[np.ndarray]:
 
     Raises
     ------
-    MeshError : no ``vertices``, wrong shapes, or repeated frame numbers.
+    MeshError : not an NPZ file, no ``vertices``, wrong shapes (N or V zero), frame
+        numbers that are not distinct integers (an integer-valued float such as 2.0 is
+        taken), or a member whose ``.npy`` header claims more data than the file holds
+        (checked against the file's size before anything is allocated).
     """
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as archive:
-            if "vertices" not in archive.files:
-                raise MeshError(f"{path} has no 'vertices' array (has {archive.files})")
-            member = archive.zip.getinfo("vertices.npy")
-            header_shape, stored = _npy_layout(path, member)
-            numbers = archive["frames"] if "frames" in archive.files else None
-            vertices = None if stored is not None else archive["vertices"]
+        with zipfile.ZipFile(path) as archive:
+            names = archive.namelist()
+            if "vertices.npy" not in names:
+                arrays = [n.removesuffix(".npy") for n in names]
+                raise MeshError(f"{path} has no 'vertices' array (has {arrays})")
+            layout = _npy_member(path, archive, "vertices.npy")
+            shape = layout.shape
+            if len(shape) != 3 or shape[2] != 3 or 0 in shape:
+                raise MeshError(
+                    f"{path}: 'vertices' must be [N,V,3] with N, V ≥ 1, got {list(shape)}"
+                )
+            numbers = list(range(shape[0]))
+            if "frames.npy" in names:
+                values = _read_member(path, archive, "frames.npy")
+                numbers = integer_frame_numbers(values, shape[0], f"{path}: 'frames'")
+            vertices = None
+            if layout.offset is None:  # compressed, or not float: read whole
+                vertices = _read_member(path, archive, "vertices.npy")
     except MeshError:
         raise
     except _UNREADABLE as error:  # not an NPZ, or a damaged one
         raise MeshError(f"cannot read {path}: {type(error).__name__}: {error}") from None
-    shape = header_shape if vertices is None else vertices.shape
-    if len(shape) != 3 or shape[2] != 3:
-        raise MeshError(f"{path}: 'vertices' must be [N,V,3], got {list(shape)}")
-    numbers = np.arange(shape[0]) if numbers is None else np.asarray(numbers)
-    if numbers.shape != (shape[0],) or len(np.unique(numbers)) != shape[0]:
-        raise MeshError(f"{path}: 'frames' must be {shape[0]} distinct numbers")
     if vertices is not None:
-        items = {int(n): vertices[k].astype(np.float64) for k, n in enumerate(numbers)}
+        items = {n: vertices[k].astype(np.float64) for k, n in enumerate(numbers)}
         for n, V in items.items():
-            require_finite(V, f"{path} (frame {n})")
+            require_coordinates(V, f"{path} (frame {n})")
         return Frames(dict(sorted(items.items())))
-    assert stored is not None  # read whole (vertices) or in place (stored), one of the two
-    offset, dtype = stored
-    store = _BinaryFrames(path, offset, dtype, shape[1])
-    return as_frames({int(n): partial(store.load, k) for k, n in enumerate(numbers)}, lazy)
+    assert layout.offset is not None  # read whole (vertices) or in place (offset)
+    store = _BinaryFrames(path, layout.offset, layout.dtype.str, shape[1])
+    return as_frames({n: partial(store.load, k) for k, n in enumerate(numbers)}, lazy)
 
 
 def read_npz_faces(path: PathLike) -> np.ndarray | None:
-    """The ``faces`` (F, 3) int64 array of an NPZ animation, or None if it has none."""
-    with np.load(path, allow_pickle=False) as archive:
-        return archive["faces"].astype(np.int64) if "faces" in archive.files else None
+    """The ``faces`` (F, 3) int64 array of an NPZ animation, or None if it has none.
+
+    Raises
+    ------
+    MeshError : an unreadable file, or a ``faces`` member claiming more than it holds.
+    """
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as archive:
+            if "faces.npy" not in archive.namelist():
+                return None
+            return _read_member(path, archive, "faces.npy").astype(np.int64)
+    except MeshError:
+        raise
+    except _UNREADABLE as error:
+        raise MeshError(f"cannot read {path}: {type(error).__name__}: {error}") from None
 
 
-def _npy_layout(
-    path: Path, member: zipfile.ZipInfo
-) -> tuple[tuple[int, ...], tuple[int, str] | None]:
-    """Shape of an NPZ member and, if stored uncompressed in C order, (data offset, dtype)."""
+@dataclass(frozen=True)
+class _Member:
+    """An NPZ member's ``.npy`` header: shape, dtype and, if it can be read in place
+    (stored uncompressed, C order, floats), the file offset of its data."""
+
+    shape: tuple[int, ...]
+    dtype: np.dtype
+    offset: int | None
+
+
+def _npy_member(path: Path, archive: zipfile.ZipFile, name: str) -> _Member:
+    """The header of member ``name``, checked against the bytes the member really holds.
+
+    The zip entry must lie within the file (``os.stat``); its ``.npy`` header's shape
+    times item size must equal the member's data bytes: its stored size, or for a
+    deflated member its uncompressed size, which deflate bounds by ``_MAX_DEFLATE_RATIO``
+    times its compressed size. Nothing is read past the header.
+    """
+    info = archive.getinfo(name)
+    where = f"{path}: '{name.removesuffix('.npy')}'"
     with path.open("rb") as handle:
-        handle.seek(member.header_offset)
+        handle.seek(info.header_offset)
         local = handle.read(30)  # the zip local file header
+        if len(local) < 30 or local[:4] != b"PK\x03\x04":
+            raise MeshError(f"{where}: no zip entry at offset {info.header_offset}")
         name_length, extra_length = struct.unpack("<HH", local[26:30])
-        handle.seek(member.header_offset + 30 + name_length + extra_length)
-        if member.compress_type != zipfile.ZIP_STORED:
-            return (), None
-        version = np.lib.format.read_magic(handle)
-        read_header = {
-            (1, 0): np.lib.format.read_array_header_1_0,
-            (2, 0): np.lib.format.read_array_header_2_0,
-        }.get(version)
-        if read_header is None:
-            return (), None
-        shape, fortran, dtype = read_header(handle)
-        if fortran or dtype.hasobject or dtype.kind != "f":
-            return shape, None
-        return shape, (handle.tell(), dtype.str)
+        start = info.header_offset + 30 + name_length + extra_length
+        size = os.fstat(handle.fileno()).st_size
+        if start + info.compress_size > size:
+            raise MeshError(f"{where} runs past the end of the file ({size} bytes)")
+        if info.compress_type == zipfile.ZIP_STORED:
+            handle.seek(start)
+            shape, fortran, dtype = _npy_header(handle, where)
+            offset: int | None = handle.tell()
+            held = info.compress_size - (handle.tell() - start)
+        elif info.compress_type == zipfile.ZIP_DEFLATED:
+            if info.file_size > _MAX_DEFLATE_RATIO * info.compress_size + 64:
+                raise MeshError(
+                    f"{where} claims {info.file_size} bytes from {info.compress_size} "
+                    "compressed bytes, more than deflate can expand"
+                )
+            with archive.open(info) as stream:
+                shape, fortran, dtype = _npy_header(stream, where)
+                held = info.file_size - stream.tell()
+            offset = None
+        else:
+            raise MeshError(
+                f"{where} is compressed with zip method {info.compress_type}: "
+                "ebdt reads stored or deflated members (numpy.savez / savez_compressed)"
+            )
+    claimed = math.prod(shape) * dtype.itemsize
+    if claimed != held:
+        raise MeshError(
+            f"{where}: its header claims shape {list(shape)} of {dtype} ({claimed} bytes), "
+            f"but it holds {held} bytes"
+        )
+    if dtype.hasobject:
+        raise MeshError(f"{where} holds Python objects (ebdt reads no pickles)")
+    in_place = not fortran and dtype.kind == "f"
+    return _Member(tuple(shape), dtype, offset if in_place else None)
+
+
+def _npy_header(handle: Any, where: str) -> tuple[tuple[int, ...], bool, np.dtype]:
+    """(shape, fortran order, dtype) of the ``.npy`` header at ``handle``'s position."""
+    version = np.lib.format.read_magic(handle)
+    read_header = {
+        (1, 0): np.lib.format.read_array_header_1_0,
+        (2, 0): np.lib.format.read_array_header_2_0,
+    }.get(version)
+    if read_header is None:
+        raise MeshError(f"{where}: .npy format version {version} (1.0 and 2.0 are known)")
+    return read_header(handle)
+
+
+def _read_member(path: Path, archive: zipfile.ZipFile, name: str) -> np.ndarray:
+    """Member ``name`` as an array, once ``_npy_member`` found its header true to its size."""
+    _npy_member(path, archive, name)
+    with archive.open(name) as stream:
+        return np.lib.format.read_array(stream, allow_pickle=False)
 
 
 # --------------------------------------------------------------------------- helpers

@@ -16,7 +16,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from ebdt.nodes.types import Mesh, MeshError, Surface
+from ebdt.nodes.types import Mesh, MeshError, Surface, require_finite
 from ebdt.runner.types import Frames
 
 
@@ -25,6 +25,63 @@ class FrameNameError(ValueError):
 
 
 PathLike = str | os.PathLike[str]
+
+MAX_FRAME_NUMBER = 2**31 - 1
+"""Largest frame number (in magnitude) a point cache may give: PC2 counts its frames in an
+int32, and a larger number is a damaged header, not an animation."""
+
+MAX_COORDINATE = 1e30
+"""Largest vertex coordinate (in magnitude) read from a file. The computation multiplies
+coordinates up to their sixth power (squared areas, 3x3 determinants of edge vectors,
+their squares in the normal equations); below 1e30 that stays far from float64's 1.8e308,
+above it numpy overflows to inf and NaN."""
+
+
+def require_coordinates(V: np.ndarray, where: str) -> None:
+    """``MeshError`` naming ``where`` (a file) and the first vertex of ``V`` (V, 3) that is
+    NaN, infinite, or has a coordinate beyond ``MAX_COORDINATE`` in magnitude."""
+    require_finite(V, where)
+    large = np.abs(V) > MAX_COORDINATE
+    if large.any():
+        bad = int(np.flatnonzero(large.any(axis=1))[0])
+        raise MeshError(
+            f"{where}: vertex {bad} is {V[bad].tolist()}: coordinates beyond "
+            f"{MAX_COORDINATE:g} are too large for the computation (rescale the mesh)"
+        )
+
+
+def integer_frame_numbers(values: Any, count: int, where: str) -> list[int]:
+    """``count`` distinct frame numbers as ints, from a file's array of them.
+
+    Parameters
+    ----------
+    values : (count,) numbers (an integer-valued float such as 2.0 is an integer)
+    count : how many frames the file holds
+    where : the file and array, for the message (``"anim.npz: 'frames'"``)
+
+    Raises
+    ------
+    MeshError : another shape, a value that is no integer or beyond ``MAX_FRAME_NUMBER``
+        (names its index and value), or repeated numbers.
+    """
+    values = np.asarray(values)
+    if values.shape != (count,):
+        raise MeshError(f"{where} must be {count} distinct numbers, got shape {list(values.shape)}")
+    if values.dtype.kind not in "iuf":
+        raise MeshError(f"{where} must be integers, got {values.dtype}")
+    with np.errstate(invalid="ignore"):
+        whole = np.isfinite(values) & (np.round(values) == values)
+        bad = ~whole | (np.abs(values) > MAX_FRAME_NUMBER)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise MeshError(
+            f"{where}: index {k} is {values[k].item()!r}, but frame numbers must be "
+            f"integers within ±{MAX_FRAME_NUMBER}"
+        )
+    numbers = [int(n) for n in values.tolist()]
+    if len(set(numbers)) != count:
+        raise MeshError(f"{where} must be {count} distinct numbers")
+    return numbers
 
 
 # --------------------------------------------------------------------------- writing

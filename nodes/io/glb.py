@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,8 +20,11 @@ from ebdt.nodes.io.files import (
     check_mesh_arrays,
     frame_access,
     frame_vertices,
+    integer_frame_numbers,
+    require_coordinates,
     stack_frames,
 )
+from ebdt.nodes.io.gltf_check import check_gltf
 from ebdt.nodes.types import Mesh, MeshError, Surface
 from ebdt.runner.types import Frames
 
@@ -316,6 +319,8 @@ def read_glb_faces(path: PathLike) -> np.ndarray:
     vertices ``read_glb_animation`` returns (the mesh's own where ``write_glb`` split them)."""
     gltf, blob = _load(path)
     primitive = gltf.meshes[0].primitives[0]
+    if primitive.indices is None or gltf.accessors[primitive.indices].count % 3:
+        raise MeshError(f"{path}: its first primitive has no triangle indices")
     faces = _read_accessor(gltf, blob, primitive.indices).reshape(-1, 3).astype(np.int64)
     split = _vertex_map(gltf, blob, path)
     return faces if split is None else split[0][faces]
@@ -326,17 +331,40 @@ def read_glb_frames(path: Path, lazy: bool = True) -> Frames[np.ndarray]:
     frame number -> (V, 3) float64 positions, as ``read_glb_animation``'s targets."""
     gltf, blob = _load(path)
     targets = _read_animation(gltf, blob, path)[1]
-    extras = gltf.meshes[0].extras or {}
-    numbers = extras.get("frames", list(range(len(targets))))
-    return Frames(dict(zip((int(n) for n in numbers), targets, strict=True)))
+    extras = gltf.meshes[0].extras if isinstance(gltf.meshes[0].extras, Mapping) else {}
+    where = f"{path}: mesh extras.frames"
+    numbers = integer_frame_numbers(extras.get("frames", range(len(targets))), len(targets), where)
+    return Frames(dict(zip(numbers, targets, strict=True)))
 
 
 def _load(path: PathLike) -> tuple[pygltflib.GLTF2, bytes]:
-    """The document of a ``.glb`` file and its binary chunk."""
+    """The document of a ``.glb`` file and its binary chunk, its sizes checked
+    (``check_gltf``) and its first mesh primitive's accessors named in range."""
     import pygltflib
 
+    check_gltf(path)
     gltf = pygltflib.GLTF2.load_binary(str(path))
-    return gltf, gltf.binary_blob()
+    blob = gltf.binary_blob() or b""
+    if not gltf.meshes or not gltf.meshes[0].primitives:
+        raise MeshError(f"{path} holds no mesh primitive")
+    primitive = gltf.meshes[0].primitives[0]
+    points = [primitive.attributes.POSITION, *(_position(t) for t in primitive.targets or [])]
+    named = points if primitive.indices is None else [*points, primitive.indices]
+    for index in named:
+        if not isinstance(index, int) or not 0 <= index < len(gltf.accessors):
+            raise MeshError(f"{path}: its first primitive names accessor {index!r}, which is none")
+        if gltf.accessors[index].bufferView is None:
+            raise MeshError(f"{path}: accessor {index} has no bufferView (sparse: not read)")
+    count = gltf.accessors[points[0]].count
+    for index in points:
+        accessor = gltf.accessors[index]
+        kind = (accessor.type, accessor.componentType, accessor.count)
+        if kind != (pygltflib.VEC3, pygltflib.FLOAT, count):
+            raise MeshError(
+                f"{path}: accessor {index} holds {accessor.count} {accessor.type} of component "
+                f"type {accessor.componentType}, {count} float VEC3 positions expected"
+            )
+    return gltf, blob
 
 
 def _read_animation(
@@ -350,7 +378,11 @@ def _read_animation(
     if split is not None:  # the first copy of each mesh vertex
         first = split[1]
         base, moves = base[first], [move[first] for move in moves]
-    return base.astype(np.float64), [(base + move).astype(np.float64) for move in moves]
+    base, frames = base.astype(np.float64), [(base + move).astype(np.float64) for move in moves]
+    require_coordinates(base, f"{path} (base)")
+    for k, frame in enumerate(frames):
+        require_coordinates(frame, f"{path} (morph target {k})")
+    return base, frames
 
 
 def _vertex_map(
@@ -391,10 +423,11 @@ def _vertex_map(
     return source, first.astype(np.int64)
 
 
-def _position(attributes: pygltflib.Attributes | Mapping[str, int]) -> int:
-    """The POSITION accessor of a primitive's attributes or morph target (object or dict)."""
+def _position(attributes: pygltflib.Attributes | Mapping[str, int]) -> Any:
+    """The POSITION accessor of a primitive's attributes or morph target (object or dict;
+    None if it has none: ``_load`` checks it)."""
     if isinstance(attributes, Mapping):
-        return attributes["POSITION"]
+        return attributes.get("POSITION")
     return attributes.POSITION
 
 

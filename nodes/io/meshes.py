@@ -16,11 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ebdt.nodes.io.files import PathLike, atomic_write
+from ebdt.nodes.io.files import PathLike, atomic_write, require_coordinates
+from ebdt.nodes.io.gltf_check import check_gltf
 from ebdt.nodes.io.obj import read_obj, read_obj_faces, read_obj_vertices, write_obj
 from ebdt.nodes.io.ply import read_ply, read_ply_faces, read_ply_vertices, write_ply
 from ebdt.nodes.io.usd import USD_SUFFIXES
-from ebdt.nodes.types import Mesh, MeshError, require_finite
+from ebdt.nodes.types import Mesh, MeshError
 
 __all__ = [
     "MESH_SUFFIXES",
@@ -108,16 +109,26 @@ def read_mesh(path: PathLike, prim: str | None = None) -> Mesh:
         raise FileNotFoundError(f"mesh file not found: {path}")
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise MeshError(f"cannot read {path}: unknown mesh suffix (one of {MESH_SUFFIXES})")
-    if path.suffix.lower() in USD_SUFFIXES:
+    if prim is not None and path.suffix.lower() not in USD_SUFFIXES:
+        raise MeshError(f"{path}: prim {prim!r} given, but only a USD stage has prims")
+    mesh = _read_by_suffix(path, prim)
+    require_coordinates(mesh.vertices, str(path))  # before any computation overflows
+    return mesh
+
+
+def _read_by_suffix(path: Path, prim: str | None) -> Mesh:
+    """``read_mesh`` without its checks: the reader of the file's suffix."""
+    suffix = path.suffix.lower()
+    if suffix in USD_SUFFIXES:
         from ebdt.nodes.io.usd import read_usd_mesh
 
         return read_usd_mesh(path, prim)
-    if prim is not None:
-        raise MeshError(f"{path}: prim {prim!r} given, but only a USD stage has prims")
-    if path.suffix.lower() == ".obj":  # ebdt's own reader: polygons, UVs, groups kept
+    if suffix == ".obj":  # ebdt's own reader: polygons, UVs, groups kept
         return read_obj(path)
-    if path.suffix.lower() == ".ply":  # ebdt's own reader: polygons of any size, UVs kept
+    if suffix == ".ply":  # ebdt's own reader: polygons of any size, UVs kept
         return read_ply(path)
+    if suffix in (".glb", ".gltf"):  # its sizes, before trimesh allocates by them
+        check_gltf(path)
     import trimesh  # the other formats (0.5 s of imports an OBJ does not need)
 
     try:
@@ -125,13 +136,13 @@ def read_mesh(path: PathLike, prim: str | None = None) -> Mesh:
             warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"trimesh\.")
             loaded = trimesh.load(path, process=False, maintain_order=True, force="mesh")
     except Exception as error:  # trimesh raises many kinds; name the file
-        raise MeshError(f"cannot read mesh {path}: {error}") from error
+        reason = str(error) or type(error).__name__
+        raise MeshError(f"cannot read mesh {path}: {reason}") from error
     vertices = np.asarray(getattr(loaded, "vertices", np.empty((0, 3))))
     faces = np.asarray(getattr(loaded, "faces", np.empty((0, 3))))
     if faces.ndim != 2 or len(faces) == 0:
         what = "an empty mesh" if len(vertices) == 0 else f"{len(vertices)} vertices"
         raise MeshError(f"{path} has no triangles ({what})")
-    require_finite(vertices, str(path))
     return Mesh(vertices, faces, str(path))
 
 

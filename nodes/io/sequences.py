@@ -23,11 +23,12 @@ from ebdt.nodes.io.files import (
     as_frames,
     frame_access,
     frame_vertices,
+    require_coordinates,
 )
 from ebdt.nodes.io.glb import read_glb_frames, write_glb
 from ebdt.nodes.io.meshes import check_faces, read_faces, read_vertices, write_obj, write_ply
 from ebdt.nodes.io.usd import USD_SUFFIXES, read_usd_frames, write_usd
-from ebdt.nodes.types import Mesh, MeshError, require_finite
+from ebdt.nodes.types import Mesh, MeshError
 from ebdt.runner.types import Frames
 
 FRAME_SUFFIXES = (".obj", ".ply", ".off")
@@ -195,7 +196,7 @@ class FileSequence:
         """(V, 3) float64 positions of frame ``number``; MeshError names file and frame."""
         path = self.files[number]
         V = read_vertices(path)
-        require_finite(V, str(path))
+        require_coordinates(V, str(path))
         if self.faces is not None:
             check_faces(path, read_faces(path), self.faces, "the reference")
         if len(V) != self.vertex_count:
