@@ -1,9 +1,13 @@
-"""Optional libraries in tests: skipped locally when missing, required in CI."""
+"""Helpers of the tests: optional libraries (skipped locally when missing, required in
+CI), and the bench scripts the tests measure through."""
 
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import os
+import sys
+from pathlib import Path
 from types import ModuleType
 from typing import NoReturn
 
@@ -31,3 +35,14 @@ def missing_tool(message: str) -> NoReturn:
     if os.environ.get("EBDT_REQUIRE_TOOLS") == "1":
         pytest.fail(f"{message} (EBDT_REQUIRE_TOOLS=1)", pytrace=False)
     pytest.skip(message)
+
+
+def load_bench(name: str) -> ModuleType:
+    """The script ``bench/NAME.py`` as a module (``ebdt_bench_NAME``), to test through."""
+    path = Path(__file__).resolve().parents[1] / "bench" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"ebdt_bench_{name}", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module

@@ -142,8 +142,8 @@ def _parse_text(text: str, path: Path) -> list[tuple[int, int, int]]:
 
 def _parse_structured(text: str, path: Path) -> list[tuple[int, int, int]]:
     """(source, target, line) per marker of a YAML / JSON marker file."""
-    try:
-        root = yaml.compose(text)
+    try:  # libyaml: fast, and it refuses nesting deeper than 1000 (PyYAML's own is slow)
+        root = yaml.compose(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except RecursionError:
         raise MarkerError(f"{path}: nested too deeply for a list of markers") from None
     except yaml.YAMLError as error:
