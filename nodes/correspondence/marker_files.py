@@ -148,8 +148,14 @@ def _parse_structured(text: str, path: Path) -> list[tuple[int, int, int]]:
         raise MarkerError(f"{path}: nested too deeply for a list of markers") from None
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
-        where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
-        problem = getattr(error, "problem", None) or error
+        line = mark.line + 1 if mark is not None else None
+        if isinstance(error, yaml.reader.ReaderError):  # a character YAML does not allow
+            line = text.count("\n", 0, error.position) + 1
+            code = error.character
+            error = f"character U+{code:04X}" if isinstance(code, int) else f"byte {code!r}"
+            error += " is not allowed"
+        where = f"{path}:{line}" if line is not None else str(path)
+        problem = " ".join(str(getattr(error, "problem", None) or error).split())
         raise MarkerError(f"{where}: not valid YAML/JSON ({problem})") from None
     if root is None:
         return []
