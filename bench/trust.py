@@ -331,17 +331,14 @@ CASES: list[Case] = [
         transfer("--source"),
         "too large for the computation",
     ),
-    Case(
-        "glb source: bufferView byteOffset 10^15",
-        lambda d: triangle_glb(d / "offset.glb", view={"byteOffset": 10**15}),
-        transfer("--source"),
-        "bufferView 0 (byteOffset 1000000000000000",
-    ),
-    Case(
-        "glb target: bufferView byteOffset 10^15",
-        lambda d: triangle_glb(d / "offset.glb", view={"byteOffset": 10**15}),
-        transfer("--target"),
-        "bufferView 0 (byteOffset 1000000000000000",
+    *(
+        Case(
+            f"glb {flag[2:]}: bufferView byteOffset 10^15",
+            lambda d: triangle_glb(d / "offset.glb", view={"byteOffset": 10**15}),
+            transfer(flag),
+            "bufferView 0 (byteOffset 1000000000000000",
+        )
+        for flag in ("--source", "--target")  # ebdt's GLB reader, then trimesh's
     ),
     Case(
         "glb target: accessor count 10^12",
