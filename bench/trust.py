@@ -162,9 +162,12 @@ def glb(path: Path, document: dict, binary: bytes) -> Path:
     return path
 
 
-def triangle_glb(path: Path, view: dict | None = None, accessor: dict | None = None) -> Path:
-    """One triangle (float VEC3 positions, uint indices) with a morph target; ``view`` and
-    ``accessor`` override fields of the POSITION's buffer view and accessor."""
+def triangle_glb(
+    path: Path, view: dict | None = None, accessor: dict | None = None, buffer: dict | None = None
+) -> Path:
+    """One triangle (float VEC3 positions, uint indices) with a morph target; ``view``,
+    ``accessor`` and ``buffer`` override fields of the POSITION's buffer view and accessor
+    and of the buffer. A ``.gltf`` path gets the JSON alone (its buffer needs a uri)."""
     positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], "<f4").tobytes()
     indices = np.array([0, 1, 2], "<u4").tobytes()
     binary = positions + positions + indices
@@ -186,10 +189,12 @@ def triangle_glb(path: Path, view: dict | None = None, accessor: dict | None = N
         "scenes": [{"nodes": [0]}],
         "nodes": [{"mesh": 0}],
         "meshes": [{"primitives": [primitive], "weights": [0.0]}],
-        "buffers": [{"byteLength": len(binary)}],
+        "buffers": [{"byteLength": len(binary), **(buffer or {})}],
         "bufferViews": views,
         "accessors": accessors,
     }
+    if path.suffix == ".gltf":
+        return written(path, json.dumps(document))
     return glb(path, document, binary)
 
 
@@ -207,12 +212,12 @@ def scaled_obj(path: Path, scale: float) -> Path:
     return write_obj(path, V * [1.5, 1.0, 1.0] * scale, F)
 
 
-def huge_ply_header(path: Path) -> Path:
-    """A binary PLY claiming 10^12 vertices, holding three."""
+def huge_ply_header(path: Path, vertices: int = 10**12, faces: int = 1) -> Path:
+    """A binary PLY claiming ``vertices`` and ``faces``, holding three and one."""
     header = (
-        "ply\nformat binary_little_endian 1.0\nelement vertex 1000000000000\n"
+        f"ply\nformat binary_little_endian 1.0\nelement vertex {vertices}\n"
         "property float x\nproperty float y\nproperty float z\n"
-        "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+        f"element face {faces}\nproperty list uchar int vertex_indices\nend_header\n"
     )
     data = np.eye(3, dtype="<f4").tobytes() + b"\3" + np.arange(3, dtype="<i4").tobytes()
     path.write_bytes(header.encode() + data)
@@ -353,6 +358,18 @@ CASES: list[Case] = [
         "byteLength 1000000000000",
     ),
     Case(
+        "glb target: header claims more bytes than the file",
+        lambda d: written(d / "cut.glb", triangle_glb(d / "cut.glb").read_bytes()[:-8]),
+        transfer("--target"),
+        "the GLB header claims",
+    ),
+    Case(
+        "gltf target: buffer uri /dev/zero",
+        lambda d: triangle_glb(d / "zero.gltf", buffer={"uri": "/dev/zero"}),
+        transfer("--target"),
+        "buffer 0 claims byteLength 84, but holds 0 bytes",
+    ),
+    Case(
         "glb source: JSON nested 10^5 deep",
         lambda d: nested_glb(d / "nested.glb"),
         transfer("--source"),
@@ -372,9 +389,15 @@ CASES: list[Case] = [
     ),
     Case(
         "ply target claims 10^12 vertices",
-        lambda d: huge_ply_header(d / "huge.ply"),
+        lambda d: huge_ply_header(d / "huge.ply", vertices=10**12),
         transfer("--target"),
         "",  # any one-line refusal (ply.py's own message)
+    ),
+    Case(
+        "ply target claims 10^12 faces",
+        lambda d: huge_ply_header(d / "faces.ply", vertices=3, faces=10**12),
+        transfer("--target"),
+        "",
     ),
     Case(
         "binary markers file",

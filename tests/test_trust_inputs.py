@@ -256,6 +256,13 @@ def test_glb_target_with_a_huge_byte_offset_is_one_named_line(inputs):
     assert status == 1 and str(path) in line and "runs past the end of buffer 0" in line
 
 
+def test_a_gltf_buffer_on_a_device_file_is_refused_unread(tmp_path):
+    path = trust.triangle_glb(tmp_path / "zero.gltf", buffer={"uri": "/dev/zero"})
+    with allocating_at_most(SMALL), pytest.raises(MeshError) as error:
+        io.read_mesh(path)
+    assert str(error.value) == f"{path}: buffer 0 claims byteLength 84, but holds 0 bytes"
+
+
 # --------------------------------------------------------------------------- markers
 
 
