@@ -60,34 +60,40 @@ def check_gltf(path: str | os.PathLike[str]) -> None:
         _check_accessor(path, k, accessor, views, sum(sizes))
 
 
-def _document(path: Path) -> tuple[Mapping[str, Any], bytes | None]:
-    """The JSON document of a glTF or GLB file, and the GLB's BIN chunk (None: none)."""
-    data = path.read_bytes()
+def _document(path: Path) -> tuple[Mapping[str, Any], int | None]:
+    """The JSON document of a glTF or GLB file, and the size of the GLB's BIN chunk (None:
+    none). Of a GLB only the header, the chunk headers and the JSON chunk are read."""
     if path.suffix.lower() != ".glb":
-        return _parse_json(path, data), None
-    if len(data) < _GLB_HEADER.size:
-        raise MeshError(f"{path}: {len(data)} bytes, too short for a GLB header")
-    magic, _, length = _GLB_HEADER.unpack_from(data)
-    if magic != b"glTF":
-        raise MeshError(f"{path} is not a GLB file (no glTF magic)")
-    if length > len(data):
-        raise MeshError(f"{path}: the GLB header claims {length} bytes, the file has {len(data)}")
-    chunks: list[tuple[int, bytes]] = []
-    offset = _GLB_HEADER.size
-    while offset + _CHUNK_HEADER.size <= length:
-        size, kind = _CHUNK_HEADER.unpack_from(data, offset)
-        start = offset + _CHUNK_HEADER.size
-        if start + size > length:
-            raise MeshError(
-                f"{path}: GLB chunk {len(chunks)} claims {size} bytes at offset {start}, "
-                f"past the end of the file ({length} bytes)"
-            )
-        chunks.append((kind, data[start : start + size]))
-        offset = start + size
-    if not chunks or chunks[0][0] != _JSON_CHUNK:
-        raise MeshError(f"{path}: a GLB file's first chunk must be JSON")
-    binary = chunks[1][1] if len(chunks) > 1 and chunks[1][0] == _BIN_CHUNK else None
-    return _parse_json(path, chunks[0][1]), binary
+        return _parse_json(path, path.read_bytes()), None
+    with path.open("rb") as handle:
+        size = os.fstat(handle.fileno()).st_size
+        header = handle.read(_GLB_HEADER.size)
+        if len(header) < _GLB_HEADER.size:
+            raise MeshError(f"{path}: {size} bytes, too short for a GLB header")
+        magic, _, length = _GLB_HEADER.unpack(header)
+        if magic != b"glTF":
+            raise MeshError(f"{path} is not a GLB file (no glTF magic)")
+        if length > size:
+            raise MeshError(f"{path}: the GLB header claims {length} bytes, the file has {size}")
+        chunks: list[tuple[int, int, int]] = []  # (type, offset, length)
+        offset = _GLB_HEADER.size
+        while len(chunks) < 2 and offset + _CHUNK_HEADER.size <= length:  # JSON, then BIN
+            handle.seek(offset)
+            chunk, kind = _CHUNK_HEADER.unpack(handle.read(_CHUNK_HEADER.size))
+            start = offset + _CHUNK_HEADER.size
+            if start + chunk > length:
+                raise MeshError(
+                    f"{path}: GLB chunk {len(chunks)} claims {chunk} bytes at offset {start}, "
+                    f"past the end of the file ({length} bytes)"
+                )
+            chunks.append((kind, start, chunk))
+            offset = start + chunk
+        if not chunks or chunks[0][0] != _JSON_CHUNK:
+            raise MeshError(f"{path}: a GLB file's first chunk must be JSON")
+        handle.seek(chunks[0][1])
+        text = handle.read(chunks[0][2])
+    binary = chunks[1][2] if len(chunks) > 1 and chunks[1][0] == _BIN_CHUNK else None
+    return _parse_json(path, text), binary
 
 
 def _parse_json(path: Path, text: bytes) -> Mapping[str, Any]:
@@ -118,7 +124,7 @@ def _integer(entry: Mapping[str, Any], key: str, where: str, default: int | None
     return value
 
 
-def _buffer_size(path: Path, index: int, buffer: Mapping[str, Any], binary: bytes | None) -> int:
+def _buffer_size(path: Path, index: int, buffer: Mapping[str, Any], binary: int | None) -> int:
     """The bytes buffer ``index`` really has, no fewer than its ``byteLength`` claims."""
     where = f"{path}: buffer {index}"
     claimed = _integer(buffer, "byteLength", where)
@@ -126,7 +132,7 @@ def _buffer_size(path: Path, index: int, buffer: Mapping[str, Any], binary: byte
     if uri is None:
         if index != 0 or binary is None:
             raise MeshError(f"{where} has no uri and is not the GLB's binary chunk")
-        real = len(binary)
+        real = binary
     elif not isinstance(uri, str):
         raise MeshError(f"{where}: uri is {uri!r}, not a string")
     elif uri.startswith("data:"):
