@@ -24,11 +24,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import struct
 import sys
 import tempfile
-import time
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -424,43 +422,55 @@ CASES: list[Case] = [
 # --------------------------------------------------------------------------- running
 
 
+LAUNCHER = """
+import json, os, resource, sys, time
+argv, cap, timeout = json.loads(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+start = time.perf_counter()
+pid = os.fork()
+if pid == 0:
+    resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    os.execv(argv[0], argv)
+while True:
+    done, status, usage = os.wait4(pid, os.WNOHANG)
+    if done:
+        break
+    if time.perf_counter() - start > timeout:
+        os.kill(pid, 9)
+        done, status, usage = os.wait4(pid, 0)
+        break
+    time.sleep(0.005)
+seconds = time.perf_counter() - start
+cpu = usage.ru_utime + usage.ru_stime
+report = [os.waitstatus_to_exitcode(status), seconds, cpu, usage.ru_maxrss / 1024]
+print(json.dumps(report))
+"""
+"""Runs a command as its own child, from a process that imported nothing: the child's
+``ru_maxrss`` then counts no memory of the process that forked it (a fork shares the
+parent's resident pages until ``exec``, and Linux keeps their count as the child's peak)."""
+
+
 def measure(
     argv: list[str], cwd: Path, timeout: float = 60.0, address_space_gb: float = 4.0
 ) -> Outcome:
     """Run ``argv`` in a fresh process; its exit status, wall and CPU seconds, peak
-    resident MB (``ru_maxrss`` of that child alone, from ``os.wait4``) and standard error.
+    resident MB (``ru_maxrss`` of that child alone, from ``os.wait4`` in ``LAUNCHER``)
+    and standard error.
 
     The child may use at most ``address_space_gb`` of address space (``RLIMIT_AS``) and
     ``timeout`` seconds, so that a regression fails fast instead of filling the machine.
     """
-    import resource
     import subprocess
 
-    def limit() -> None:
-        cap = int(address_space_gb * 2**30)
-        resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
-
+    cap = int(address_space_gb * 2**30)
+    launcher = [sys.executable, "-S", "-c", LAUNCHER, json.dumps(argv), str(cap), str(timeout)]
     with tempfile.TemporaryFile() as err:
-        start = time.perf_counter()
-        child = subprocess.Popen(
-            argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=err, preexec_fn=limit
-        )
-        deadline = start + timeout
-        while True:
-            pid, status, usage = os.wait4(child.pid, os.WNOHANG)
-            if pid:
-                break
-            if time.perf_counter() > deadline:
-                child.kill()
-                pid, status, usage = os.wait4(child.pid, 0)
-                break
-            time.sleep(0.005)
-        seconds = time.perf_counter() - start
-        child.returncode = os.waitstatus_to_exitcode(status)  # reaped: Popen must not wait
+        done = subprocess.run(launcher, cwd=cwd, stdout=subprocess.PIPE, stderr=err, check=True)
         err.seek(0)
         text = err.read().decode(errors="replace")
-    cpu = usage.ru_utime + usage.ru_stime
-    return Outcome(child.returncode, seconds, cpu, usage.ru_maxrss / 1024, text)
+    status, seconds, cpu, peak = json.loads(done.stdout)
+    return Outcome(status, seconds, cpu, peak, text)
 
 
 def verdict(case: Case, path: Path, outcome: Outcome, limit_mb: float, limit_s: float) -> str:

@@ -354,8 +354,10 @@ def test_coordinates_just_under_the_limit_transfer_without_warnings(inputs):
 
 def test_bench_measures_the_pc2_claim_in_a_fresh_process():
     case = next(c for c in trust.CASES if c.name.startswith("pc2 claims 2^31-1 frames of 0"))
+    ballast = np.ones(256 * 2**20 // 8)  # a big parent: the child's peak must not count it
     # the time limit is loose here: the suite shares its cores (bench/trust.py's is 2 s)
     outcome, verdict, line = trust.run_case(case, limit_mb=200, limit_s=20)
+    del ballast
     assert verdict == "held", (verdict, outcome)
     assert outcome.status == 2 and "2147483647 frames of 0 points" in line
     assert 10 < outcome.peak_mb < 200  # a real interpreter's resident memory was measured
