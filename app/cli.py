@@ -36,6 +36,7 @@ TRANSFER_OVERRIDES: dict[str, list[str]] = {
     "examples": ["load_examples.params.pattern={}"],
     "example": ["load_examples.params.files={}"],
     "markers": ["correspondence.node=correspondence.markers", "correspondence.params.markers={}"],
+    "pin": ["contacts.params.pin_file={}"],
     "out": ["write.params.folder={}"],
     "format": ["write.params.format={}"],
     "fps": ["write.params.fps={}"],
@@ -96,6 +97,11 @@ def register(commands: Any) -> list[tuple[str, str]]:
         help="target example for source frame N, any file name (repeatable)",
     )
     p.add_argument("--markers", metavar="FILE", help="marker file: correspondence.markers")
+    p.add_argument(
+        "--pin",
+        metavar="FILE",
+        help="pin file: target vertices that stay still, one 'VERTEX [FIRST:LAST]' a line",
+    )
     p.add_argument(
         "--format",
         choices=("obj", "npz", "ply", "pc2", "glb", "usd"),
@@ -180,11 +186,12 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
         "target_prim": args.target_prim,
         "examples": args.examples,
         "markers": args.markers,
+        "pin": args.pin,
         "out": args.out,
         "format": args.format,
         "fps": args.fps,
     }
-    for option in ("source_ref", "source", "target", "examples", "markers", "out"):
+    for option in ("source_ref", "source", "target", "examples", "markers", "pin", "out"):
         if values[option] is not None:
             values[option] = str(Path(values[option]).expanduser().absolute())
     if values["examples"] is not None and Path(values["examples"]).is_dir():
@@ -202,6 +209,7 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
             examples[int(number)] = str(Path(path).expanduser().absolute())
         values["example"] = examples
     _check_transfer(values, examples, method, cli.frame_selection(args))
+    _check_pins(values)
     overrides = []
     for option, templates in TRANSFER_OVERRIDES.items():
         value = values.get(option)
@@ -337,6 +345,27 @@ def _check_transfer(
                 f"example {path} (frame {number}) has {example} vertices, but the target "
                 f"{values['target']} has {count}"
             )
+
+
+def _check_pins(values: Mapping[str, Any]) -> None:
+    """``--pin FILE``, read before any work: ``cli.UsageError`` naming the file and line of
+    a malformed pin or of a vertex the target does not have."""
+    if values["pin"] is None:
+        return
+    from ebdt.nodes import io
+    from ebdt.nodes.contacts.pins import PinError, check_pins, read_pins
+
+    try:
+        pins = read_pins(values["pin"])
+        if _is_usd(values["target"]):
+            count = len(io.read_usd_mesh(values["target"], values["target_prim"]).vertices)
+        else:
+            count = len(io.read_vertices(values["target"]))
+        check_pins(pins, count)
+    except PinError as error:
+        raise cli.UsageError(f"--pin {error}") from None
+    except (OSError, ValueError) as error:
+        raise cli.UsageError(f"target {values['target']}: {error}") from None
 
 
 def _usd_hint(error: Exception, option: str) -> str:

@@ -3,7 +3,8 @@
 #   ebdt run dt --set load_source_ref.params.path=cat-reference.obj \
 #               --set load_source.params.pattern='cat-*.obj' \
 #               --set load_target.params.path=lion-reference.obj --out lion
-# or use `ebdt transfer`, which does exactly that.
+# or use `ebdt transfer`, which does exactly that. The last step, `contacts`, keeps still
+# what stays still in the source (a planted foot) and the pinned vertices.
 nodes:
   load_source_ref:
     node: io.load_mesh
@@ -24,8 +25,16 @@ nodes:
       source: load_source
       target: load_target
       correspondence: correspondence.correspondence
+  contacts:
+    node: contacts.auto                # what stays still in the source stays still on the
+    inputs:                            # target (and pins); contacts.none: the result as is
+      source_ref: load_source_ref
+      source: load_source
+      target: load_target
+      correspondence: correspondence.correspondence
+      result: transfer
   write:
     node: io.write_frames
     cache: recompute                   # formatting the files again beats storing them
     params: {folder: "${OUT}", format: obj}
-    inputs: {frames: transfer, mesh: load_target}
+    inputs: {frames: contacts, mesh: load_target}

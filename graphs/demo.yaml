@@ -21,7 +21,7 @@ nodes:
     inputs: {result: transfer, truth: creature.truth, reference: creature.target}
   evaluate_ebdt:
     node: evaluate.truth
-    inputs: {result: reconstruct, truth: creature.truth, reference: creature.target}
+    inputs: {result: contacts, truth: creature.truth, reference: creature.target}
   write_metrics_dt:
     node: io.write_metrics
     params: {path: "${OUT}/metrics-dt.json"}
@@ -32,7 +32,7 @@ nodes:
     inputs: {metrics: evaluate_ebdt}
   quality:
     node: evaluate.quality
-    inputs: {result: reconstruct, reference: creature.target, examples: creature.examples}
+    inputs: {result: contacts, reference: creature.target, examples: creature.examples}
   write_quality:
     node: io.write_metrics
     params: {path: "${OUT}/quality-ebdt.json"}
@@ -44,7 +44,7 @@ nodes:
       source: creature.source
       source_mesh: creature.source_ref
       transferred: transfer
-      result: reconstruct
+      result: contacts
       target: creature.target
       truth: creature.truth
   picture_error_dt:
@@ -54,7 +54,7 @@ nodes:
   picture_error_ebdt:
     node: render.error_heatmap
     params: {path: "${OUT}/error-ebdt.png", vmax: 0.012, up: z}
-    inputs: {result: reconstruct, truth: creature.truth, target: creature.target}
+    inputs: {result: contacts, truth: creature.truth, target: creature.target}
   picture_segmentation:
     node: render.segmentation
     params: {path: "${OUT}/segmentation.png", up: z}

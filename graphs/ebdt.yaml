@@ -21,5 +21,11 @@ nodes:
   reconstruct:
     node: reconstruct.poisson
     inputs: {target: load_target, gradients: blend, placement: transfer}
+  contacts:                          # the examples are key frames of the result, translation
+    inputs:                            # included; planted contacts stay still in between
+      result: reconstruct
+      examples: load_examples
+      weights: weights                 # the examples' offsets blend like their shapes
+      segmentation: segmentation
   write:
-    inputs: {frames: reconstruct}
+    inputs: {frames: contacts}

@@ -1,0 +1,114 @@
+"""Per-frame translations, solved smoothly over the shot, that keep contacts still.
+
+Unknowns: one translation d_t (3,) per frame t (frames in order) and, per contact j (a
+target vertex v_j over its frames S_j), the point p_j where it stays. Per coordinate, the
+least-squares problem (the same matrix for x, y and z)::
+
+    min  PIN Σ_j w_j Σ_{t∈S_j} |Y_t(v_j) + d_t − p_j|²     (contacts stay at p_j)
+       + Σ_t |d_{t−1} − 2 d_t + d_{t+1}|²                   (no pops: smooth acceleration)
+       + FLAT Σ_t |d_t − d_{t−1}|² + TINY Σ_t |d_t|²        (held, not extrapolated, away)
+    s.t. d_t = 0 at the fixed frames (the key frames: the result is the example there)
+
+PIN is large (near-hard pins; w_j is the contact's own weight, up to ``STILLEST``: a
+vertex exactly still in the source outweighs its nearly still neighbours), FLAT makes
+a correction fade to a constant over about sqrt(1 / FLAT) = 10 frames away from the
+constraints instead of growing linearly, TINY
+only makes the problem unique when nothing pins a frame (then d = 0). A frame with no
+contact and no key frame near moves by the smooth interpolation of its neighbours'
+corrections. One sparse factorization of a (T + J)² matrix.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+PIN = 1e4
+"""Weight of a contact's residual per frame, against unit smoothness."""
+FLAT = 1e-2
+"""Weight of the first differences (the correction is held beyond its constraints)."""
+TINY = 1e-9
+"""Weight of the translations themselves (uniqueness)."""
+STILLEST = 100.0
+"""Largest weight w_j of one contact (an explicit pin, or a vertex exactly still)."""
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Target vertex ``vertex`` stays at one point over ``frames`` (indices into the
+    animation's frames), with weight ``weight`` (<= ``STILLEST``) against other contacts."""
+
+    vertex: int
+    frames: np.ndarray
+    weight: float = STILLEST
+
+
+def contact_translations(
+    frames: np.ndarray,
+    contacts: Sequence[Contact],
+    fixed: Sequence[int] = (),
+) -> np.ndarray:
+    """The smooth per-frame translations that keep every contact still (module text).
+
+    Parameters
+    ----------
+    frames : (T, V, 3) float64, the animation, frames in order
+    contacts : the contacts (their frames index ``frames``)
+    fixed : frame indices whose translation is 0 (hard)
+
+    Returns
+    -------
+    (T, 3) float64 translations d_t: ``frames[t] + d[t]`` keeps each contact at one point
+    over its frames (exactly for one contact at a time; in the least-squares sense for
+    several at once).
+    """
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    T = len(frames)
+    contacts = [c for c in contacts if len(c.frames)]
+    if not contacts or T == 0:
+        return np.zeros((T, 3))
+    J = len(contacts)
+    rows, cols, vals, rhs = [], [], [], []
+    row = 0
+    for j, contact in enumerate(contacts):  # w (d_t − p_j) = −w Y_t(v)
+        v, span = contact.vertex, np.asarray(contact.frames, dtype=np.int64)
+        w = np.sqrt(PIN * min(contact.weight, STILLEST))
+        n = len(span)
+        r = row + np.arange(n)
+        rows += [r, r]
+        cols += [span, np.full(n, T + j)]
+        vals += [np.full(n, w), np.full(n, -w)]
+        rhs.append(-w * frames[span, v])
+        row += n
+    for order, weight in ((2, 1.0), (1, FLAT)):
+        stencil = np.array([1.0, -2.0, 1.0]) if order == 2 else np.array([-1.0, 1.0])
+        count = T - order
+        if count <= 0:
+            continue
+        r = row + np.arange(count)
+        for k, c in enumerate(stencil):
+            rows.append(r)
+            cols.append(np.arange(count) + k)
+            vals.append(np.full(count, np.sqrt(weight) * c))
+        rhs.append(np.zeros((count, 3)))
+        row += count
+    r = row + np.arange(T + J)
+    rows.append(r)
+    cols.append(np.arange(T + J))
+    vals.append(np.full(T + J, np.sqrt(TINY)))
+    rhs.append(np.zeros((T + J, 3)))
+    row += T + J
+    A = sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(row, T + J)
+    )
+    b = np.concatenate(rhs)
+    free = np.setdiff1d(np.arange(T + J), np.asarray(fixed, dtype=np.int64))
+    A = A[:, free]  # fixed translations are 0: their columns drop out
+    solve = spla.splu((A.T @ A).tocsc())
+    x = np.zeros((T + J, 3))
+    x[free] = solve.solve(np.asarray(A.T @ b))
+    return x[:T]
