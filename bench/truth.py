@@ -158,8 +158,10 @@ class Measured:
 def _variant_overrides(graph: Graph, method: Method) -> list[str]:
     """``--set`` strings adding ``method`` as nodes wired like the graph's ``blend``.
 
-    Adds ``blend_<slug>`` and ``reconstruct_<slug>`` (every blend outputs gradients) and
-    ``evaluate_<slug>`` (``evaluate.truth`` wired like ``evaluate_ebdt``).
+    Adds ``blend_<slug>`` and ``reconstruct_<slug>`` (every blend outputs gradients),
+    ``contacts_<slug>`` when the graph's result goes through ``contacts`` (the examples as
+    key frames, planted contacts), and ``evaluate_<slug>`` (``evaluate.truth`` wired like
+    ``evaluate_ebdt``).
     """
     blend, reconstruct, evaluate = (
         graph.nodes[n] for n in ("blend", "reconstruct", "evaluate_ebdt")
@@ -181,9 +183,16 @@ def _variant_overrides(graph: Graph, method: Method) -> list[str]:
         sets.append(f"{result}.node={reconstruct.variant}")
         for port, wire in reconstruct.inputs.items():
             sets.append(f"{result}.inputs.{port}={name if wire.node == 'blend' else wire}")
+    placed = evaluate.inputs["result"].node
+    if placed == "contacts":  # the graph's last step (key frames, planted contacts) too
+        contacts = f"contacts_{method.slug}"
+        sets.append(f"{contacts}.node={graph.nodes['contacts'].variant}")
+        for port, wire in graph.nodes["contacts"].inputs.items():
+            sets.append(f"{contacts}.inputs.{port}={result if port == 'result' else wire}")
+        result = contacts
     sets.append(f"evaluate_{method.slug}.node={evaluate.variant}")
     for port, wire in evaluate.inputs.items():
-        source = result if wire.node == "reconstruct" else wire
+        source = result if wire.node == placed else wire
         sets.append(f"evaluate_{method.slug}.inputs.{port}={source}")
     return sets
 

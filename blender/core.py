@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ebdt.nodes.contacts.pins import Pin
 from ebdt.nodes.types import Mesh
 
 from . import apply, gather, run
@@ -51,6 +52,7 @@ class TransferOptions:
     object_motion : include the source object's own transform (``gather.source_animation``)
     correspondence : "AUTO", "IDENTITY" or "MARKERS" (``CORRESPONDENCES``)
     marker_prefix : vertex group prefix of markers (``ebdt_marker_<name>``)
+    pin_group : target vertex group of pins (``ebdt_pin``; ``ebdt_pin_<a>-<b>``: frames)
     example_source : "SHAPE_KEYS" (``example_prefix + N``) or "FRAMES" (``example_frames``)
     example_prefix : shape key prefix of examples (``frame_<N>``)
     example_frames : frames whose evaluated target is an example (``example_source="FRAMES"``)
@@ -71,6 +73,7 @@ class TransferOptions:
     object_motion: bool = False
     correspondence: str = "AUTO"
     marker_prefix: str = gather.MARKER_PREFIX
+    pin_group: str = gather.PIN_GROUP
     example_source: str = "SHAPE_KEYS"
     example_prefix: str = gather.EXAMPLE_PREFIX
     example_frames: list[int] = field(default_factory=list)
@@ -95,6 +98,7 @@ class TransferInputs:
     examples : frame number -> (V_t, 3) float64 target examples (empty for ``dt``)
     markers : (M, 2) int64 (source vertex, target vertex), or None: identity
     marker_names : the M marker names
+    pins : the target's pins (vertex groups ``pin_group``)
     """
 
     source_ref: Mesh
@@ -103,6 +107,7 @@ class TransferInputs:
     examples: dict[int, np.ndarray]
     markers: np.ndarray | None
     marker_names: list[str]
+    pins: list[Pin] = field(default_factory=list)
 
 
 @dataclass
@@ -136,9 +141,10 @@ class TransferReport:
         markers = self.inputs.markers
         how = f"{len(markers)} markers" if markers is not None else "same connectivity"
         examples = f", {len(self.inputs.examples)} examples" if self.inputs.examples else ""
+        pinned = f", {len(self.inputs.pins)} pins" if self.inputs.pins else ""
         return (
             f"ebdt: frames {numbers[0]}..{numbers[-1]} ({len(numbers)}) onto "
-            f"{self.inputs.target.name!r} as {where} ({how}{examples})"
+            f"{self.inputs.target.name!r} as {where} ({how}{examples}{pinned})"
         )
 
 
@@ -212,7 +218,8 @@ def gather_inputs(
                 f"example(s) of frame(s) {missing} on {target.name!r} are not among the "
                 f"transferred frames {frames[0]}..{frames[-1]} (step {options.frame_step})"
             )
-    return TransferInputs(source_ref, animation, target_mesh, examples, markers, names)
+    pins = gather.pins(target, options.pin_group)
+    return TransferInputs(source_ref, animation, target_mesh, examples, markers, names, pins)
 
 
 def transfer_objects(
@@ -256,6 +263,7 @@ def transfer_objects(
         method=options.method,
         examples=inputs.examples,
         markers=inputs.markers,
+        pins=inputs.pins,
         backend=options.backend,
         jobs=options.jobs,
         cache=options.cache_folder or None,

@@ -19,6 +19,8 @@ Conventions (docs/blender.md):
   added as shape keys or a first modifier, so the target's own modifiers act on top.
 - **Markers.** Vertex groups ``ebdt_marker_<name>`` on both objects, one vertex each,
   matched by ``<name>``.
+- **Pins.** Vertex groups of the target named ``ebdt_pin`` (its vertices stay still over
+  the whole shot) or ``ebdt_pin_<first>-<last>`` (over frames first..last, inclusive).
 - **Examples.** Shape keys of the target named ``frame_<N>`` (``frame_12``, ``frame_012``):
   the target's pose at source frame ``N``; muted keys are left out. Or the evaluated target
   at chosen frames.
@@ -32,11 +34,15 @@ from typing import Any
 
 import numpy as np
 
+from ebdt.nodes.contacts.pins import Pin
 from ebdt.nodes.correspondence.marker_files import MIN_MARKERS
 from ebdt.nodes.types import Mesh, Surface
 
 MARKER_PREFIX = "ebdt_marker_"
 """Vertex groups named ``MARKER_PREFIX + name`` are markers, matched by ``name``."""
+PIN_GROUP = "ebdt_pin"
+"""Target vertex groups named ``PIN_GROUP`` (whole shot) or ``PIN_GROUP + "_<a>-<b>"``
+(frames a..b) are pins: their vertices stay still."""
 EXAMPLE_PREFIX = "frame_"
 """Target shape keys named ``EXAMPLE_PREFIX + N`` are the examples of source frame N."""
 REFERENCES = ("BASE", "FRAME")
@@ -354,6 +360,38 @@ def marker_pairs(
     return pairs, names
 
 
+def pin_groups(obj: Any, name: str = PIN_GROUP) -> dict[str, tuple[int, int] | None]:
+    """The pin vertex groups of a mesh object: group name -> (first, last) frames, or None
+    for ``name`` itself (the whole shot); ``BlenderInputError`` for a malformed range."""
+    _mesh_object(obj, "target")
+    pattern = re.compile(re.escape(name) + r"_(-?\d+)-(-?\d+)")
+    groups: dict[str, tuple[int, int] | None] = {}
+    for group in obj.vertex_groups:
+        if group.name == name:
+            groups[group.name] = None
+        elif group.name.startswith(name + "_"):
+            match = pattern.fullmatch(group.name)
+            if match is None or int(match.group(2)) < int(match.group(1)):
+                raise BlenderInputError(
+                    f"pin vertex group {group.name!r} of {obj.name!r}: name it {name!r} "
+                    f"(the whole shot) or {name}_<first>-<last> (frames, e.g. {name}_12-30)"
+                )
+            groups[group.name] = (int(match.group(1)), int(match.group(2)))
+    return groups
+
+
+def pins(obj: Any, name: str = PIN_GROUP) -> list[Pin]:
+    """The pins of the target: every vertex of its pin groups (``pin_groups``), over the
+    group's frames; [] when it has none."""
+    groups = pin_groups(obj, name)
+    members = vertex_group_members(obj, groups)
+    found = []
+    for group, frames in groups.items():
+        first, last = frames if frames is not None else (None, None)
+        found += [Pin(v, first, last, f"vertex group {group!r}") for v in members[group]]
+    return found
+
+
 def shape_key_examples(obj: Any, prefix: str = EXAMPLE_PREFIX) -> dict[int, np.ndarray]:
     """Target examples from shape keys named ``prefix + N`` (``frame_12``, ``frame_012``).
 
@@ -425,6 +463,7 @@ def frame_examples(
 __all__ = [
     "EXAMPLE_PREFIX",
     "MARKER_PREFIX",
+    "PIN_GROUP",
     "REFERENCES",
     "BlenderInputError",
     "base_vertices",
@@ -435,6 +474,8 @@ __all__ = [
     "marker_pairs",
     "object_mesh",
     "parse_frames",
+    "pin_groups",
+    "pins",
     "polygon_corners",
     "shape_key_examples",
     "source_animation",

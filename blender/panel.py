@@ -37,6 +37,8 @@ class EBDT_PT_transfer(bpy.types.Panel):  # noqa: N801 (Blender's class naming)
         column.prop(settings, "correspondence")
         if settings.correspondence != "IDENTITY":
             column.prop(settings, "marker_prefix")
+        column.prop(settings, "pin_group")
+        column.label(text=pin_summary(settings.target, settings.pin_group), icon="PINNED")
         column.prop(settings, "method")
         if settings.method != "dt":
             column.prop(settings, "example_source")
@@ -56,6 +58,22 @@ class EBDT_PT_transfer(bpy.types.Panel):  # noqa: N801 (Blender's class naming)
         row.scale_y = 1.4
         row.operator("ebdt.transfer", icon="ARMATURE_DATA")
         layout.operator("ebdt.clear_results", icon="X")
+
+
+def pin_summary(target: Any, name: str) -> str:
+    """The panel's pin indicator: the target's pin groups, by name (drawn on every redraw,
+    so it reads the groups' names, not their vertices)."""
+    from . import gather
+
+    if target is None or target.type != "MESH":
+        return "Pins: no target"
+    try:
+        groups = gather.pin_groups(target, name)
+    except gather.BlenderInputError as error:
+        return f"Pins: {error}"
+    if not groups:
+        return f"Pins: none (no vertex group {name!r})"
+    return f"Pins: {', '.join(sorted(groups))}"
 
 
 CLASSES = (EBDT_PT_transfer,)

@@ -70,6 +70,12 @@ class EBDT_PG_settings(bpy.types.PropertyGroup):  # noqa: N801 (Blender's class 
     marker_prefix: StringProperty(  # type: ignore[valid-type]
         name="Marker Prefix", default=TransferOptions.marker_prefix
     )
+    pin_group: StringProperty(  # type: ignore[valid-type]
+        name="Pins",
+        default=TransferOptions.pin_group,
+        description="Target vertex group whose vertices stay still (<name>_<first>-<last>: "
+        "over those frames only)",
+    )
     example_source: EnumProperty(  # type: ignore[valid-type]
         name="Examples",
         items=list(EXAMPLE_SOURCE_ITEMS),

@@ -5,7 +5,8 @@
 meshes and frames given as in-memory values (``load_graph(values=...)``) instead of the
 files the ``io.load_*`` nodes would read, and the sink ``write`` given an empty value so
 that it formats no files. Only the markers travel through a (temporary) file, because
-``correspondence.markers`` takes a marker file as its parameter.
+``correspondence.markers`` takes a marker file as its parameter, and the pins (as
+``ebdt transfer --pin FILE`` passes them to ``contacts.auto``).
 
 This module imports no ``bpy``: it can be tested, and used from scripts, anywhere.
 """
@@ -21,6 +22,7 @@ import numpy as np
 
 from ebdt.app.cli import MIN_EXAMPLES, TRANSFER_OVERRIDES
 from ebdt.app.cli import TRANSFER_METHODS as METHODS
+from ebdt.nodes.contacts.pins import Pin, write_pins
 from ebdt.nodes.correspondence.marker_files import write_markers
 from ebdt.nodes.types import Mesh
 
@@ -98,6 +100,7 @@ def transfer_frames(
     method: str = "dt",
     examples: Mapping[int, np.ndarray] | None = None,
     markers: np.ndarray | None = None,
+    pins: Sequence[Pin] = (),
     backend: str = "threading",
     jobs: int | None = None,
     cache: str | Path | None = None,
@@ -116,6 +119,7 @@ def transfer_frames(
     markers : (M, 2) int (source vertex, target vertex) pairs, M >= 3, for meshes of
         different connectivity (``correspondence.markers``); None: the meshes share their
         connectivity (``correspondence.identity``)
+    pins : target vertices that stay still (over their frames), as ``--pin FILE``
     backend : runner backend, one of ``BACKENDS``
     jobs : worker count (default: the number of CPUs)
     cache : a cache folder (a rerun with unchanged inputs reuses the correspondence, the
@@ -153,6 +157,10 @@ def transfer_frames(
             written = write_markers(Path(folder) / "markers.txt", markers, origin="ebdt.blender")
             path = json.dumps(str(written))
             overrides[:0] = [t.replace("{}", path) for t in TRANSFER_OVERRIDES["markers"]]
+        if pins:  # the overrides of `ebdt transfer --pin FILE`
+            written = write_pins(Path(folder) / "pins.txt", pins, origin="ebdt.blender")
+            path = json.dumps(str(written))
+            overrides[:0] = [t.replace("{}", path) for t in TRANSFER_OVERRIDES["pin"]]
         # The frames are those the sink `write` would write; the sink itself is given a
         # value, so that it does not format the whole animation for nothing.
         wire = load_graph(method, overrides, missing_ok=True).nodes["write"].inputs["frames"]

@@ -304,11 +304,13 @@ def test_swapping_blend_recomputes_blend_and_descendants_only(data, tmp_path):
     first = run("first")
     assert all(s["computed"] > 0 for s in first.values())
     second = run("second", "--set", "blend.node=blend.linear")
-    # graphs/ebdt.yaml: reconstruct reads blend, write reads reconstruct; nothing else does,
-    # but what blend reads and the graph does not keep (cache: recompute) is computed again
-    # for it: the examples, and transfer's frames (from the source frames).
+    # graphs/ebdt.yaml: reconstruct reads blend, contacts reads reconstruct, write reads
+    # contacts; nothing else does, but what blend reads and the graph does not keep (cache:
+    # recompute) is computed again for it: transfer's frames (from the source frames). The
+    # examples (cache: memory) come back cached: the result's key frames are the examples
+    # bit for bit, and the cache is content-addressed (identical values share one entry).
     recomputed = {n for n, s in second.items() if s["computed"] > 0}
-    assert recomputed == {"blend", "reconstruct", "write", "load_examples"} | {
+    assert recomputed == {"blend", "reconstruct", "contacts", "write"} | {
         "transfer",
         "load_source",
     }

@@ -128,31 +128,43 @@ def obj_vertices(path: Path) -> np.ndarray:
     return np.array(rows, dtype=np.float64)
 
 
-def test_ebdt_transfer_gives_the_example_files_back_at_their_frames(tmp_path) -> None:
-    """`ebdt transfer --method ebdt`: frame k's file holds example k's vertices, translation
-    included (the examples here are the truth moved off the transfer's placement)."""
-    c = synthetic.creature(frames=12, resolution=1)
-    data = tmp_path / "data"
-    io.write_mesh(data / "source_ref.obj", c.source_ref)
-    io.write_mesh(data / "target.obj", c.target)
+def write_creature(folder: Path, frames: int) -> synthetic.Creature:
+    """The creature as ``ebdt transfer`` input files in ``folder``: ``source_ref.obj``,
+    ``source/s_NN.obj`` (one a frame) and ``target.obj``."""
+    c = synthetic.creature(frames=frames, resolution=1)
+    io.write_mesh(folder / "source_ref.obj", c.source_ref)
+    io.write_mesh(folder / "target.obj", c.target)
     for n in c.source.numbers:
-        io.write_obj(data / "source" / f"s_{n:02d}.obj", c.source[n], c.source_ref.faces)
-    shift = np.array([0.3, -0.2, 0.1])  # a sculpt moved as a whole
-    for k in c.key_frames:
-        io.write_obj(data / "examples" / f"key_{k:02d}.obj", c.truth[k] + shift, c.target.faces)
-    out = tmp_path / "out"
+        io.write_obj(folder / "source" / f"s_{n:02d}.obj", c.source[n], c.source_ref.faces)
+    return c
+
+
+def transfer(folder: Path, out: Path, *more: str | Path, quiet: bool = True) -> int:
+    """``ebdt transfer`` on ``write_creature``'s files; its exit status."""
+    args = [
+        "transfer", "--source-ref", folder / "source_ref.obj",
+        "--source", folder / "source" / "s_*.obj", "--target", folder / "target.obj",
+        "--out", out, "--no-cache", "--quiet", *more,
+    ]  # fmt: skip
+    if not quiet:
+        return ebdt([str(a) for a in args])
     with (
         contextlib.redirect_stderr(text_io.StringIO()),
         contextlib.redirect_stdout(text_io.StringIO()),
     ):
-        code = ebdt(
-            [
-                "transfer", "--source-ref", str(data / "source_ref.obj"),
-                "--source", str(data / "source" / "s_*.obj"), "--target", str(data / "target.obj"),
-                "--examples", str(data / "examples"), "--out", str(out), "--no-cache", "--quiet",
-            ]
-        )  # fmt: skip
-    assert code == 0
+        return ebdt([str(a) for a in args])
+
+
+def test_ebdt_transfer_gives_the_example_files_back_at_their_frames(tmp_path) -> None:
+    """`ebdt transfer --method ebdt`: frame k's file holds example k's vertices, translation
+    included (the examples here are the truth moved off the transfer's placement)."""
+    data = tmp_path / "data"
+    c = write_creature(data, 12)
+    shift = np.array([0.3, -0.2, 0.1])  # a sculpt moved as a whole
+    for k in c.key_frames:
+        io.write_obj(data / "examples" / f"key_{k:02d}.obj", c.truth[k] + shift, c.target.faces)
+    out = tmp_path / "out"
+    assert transfer(data, out, "--examples", data / "examples") == 0
     diagonal = bbox_diagonal(c.target.vertices)
     for k in c.key_frames:
         example = obj_vertices(data / "examples" / f"key_{k:02d}.obj")
@@ -165,28 +177,13 @@ def test_pin_file_holds_target_vertices_over_their_frames(tmp_path) -> None:
     """`ebdt transfer --pin FILE` (plain DT): a moving hand vertex pinned over frames 2..5
     and a foot vertex over 7..9 stay where they are (one translation a frame holds one
     contact at a time exactly)."""
-    c = synthetic.creature(frames=10, resolution=1)
     data = tmp_path / "data"
-    io.write_mesh(data / "source_ref.obj", c.source_ref)
-    io.write_mesh(data / "target.obj", c.target)
-    for n in c.source.numbers:
-        io.write_obj(data / "src" / f"s_{n:02d}.obj", c.source[n], c.source_ref.faces)
+    c = write_creature(data, 10)
     hand = int(np.argmax(c.source_ref.vertices[:, 0]))
     pins = data / "pins.txt"
     pins.write_text(f"# the hand, then a foot\n{hand} 2:5\n\n{foot(c.target)} 7:9  # late\n")
     out = tmp_path / "out"
-    with (
-        contextlib.redirect_stderr(text_io.StringIO()),
-        contextlib.redirect_stdout(text_io.StringIO()),
-    ):
-        code = ebdt(
-            [
-                "transfer", "--source-ref", str(data / "source_ref.obj"),
-                "--source", str(data / "src" / "s_*.obj"), "--target", str(data / "target.obj"),
-                "--pin", str(pins), "--out", str(out), "--no-cache", "--quiet",
-            ]
-        )  # fmt: skip
-    assert code == 0
+    assert transfer(data, out, "--pin", pins) == 0
     frames = {n: obj_vertices(out / f"frame_{n:03d}.obj") for n in range(10)}
     diagonal = bbox_diagonal(c.target.vertices)
     for vertex, span in ((hand, (2, 5)), (foot(c.target), (7, 9))):
@@ -204,19 +201,10 @@ def test_pin_file_holds_target_vertices_over_their_frames(tmp_path) -> None:
     ],
 )
 def test_pin_errors_name_the_file_and_line(tmp_path, capsys, text, message) -> None:
-    c = synthetic.creature(frames=3, resolution=1)
-    io.write_mesh(tmp_path / "s.obj", c.source_ref)
-    io.write_mesh(tmp_path / "t.obj", c.target)
-    for n in c.source.numbers:
-        io.write_obj(tmp_path / "src" / f"s_{n}.obj", c.source[n], c.source_ref.faces)
-    (tmp_path / "pins.txt").write_text(text)
-    code = ebdt(
-        [
-            "transfer", "--source-ref", str(tmp_path / "s.obj"),
-            "--source", str(tmp_path / "src" / "s_*.obj"), "--target", str(tmp_path / "t.obj"),
-            "--pin", str(tmp_path / "pins.txt"), "--out", str(tmp_path / "out"), "--quiet",
-        ]
-    )  # fmt: skip
+    data = tmp_path / "data"
+    write_creature(data, 3)
+    (data / "pins.txt").write_text(text)
+    code = transfer(data, tmp_path / "out", "--pin", data / "pins.txt", quiet=False)
     err = capsys.readouterr().err
     assert code == 2, err
     assert message in err and "Traceback" not in err
@@ -267,3 +255,30 @@ def test_translations_hold_a_contact_without_pops() -> None:
 def test_hat_weights_interpolate_the_key_frames() -> None:
     W = hat_weights([0, 2, 4, 7, 10], [2, 7])
     np.testing.assert_allclose(W, np.array([[1, 0], [1, 0], [0.6, 0.4], [0, 1], [0, 1]]))
+
+
+def test_each_piece_takes_its_examples_offset_between_key_frames() -> None:
+    """A target of two pieces (the creature and a copy beside it) and a loose vertex,
+    whose result is the truth with each piece moved by its own constant: with the examples
+    (the truth at the key frames) and no weights, every frame comes back to the truth
+    exactly (the time weights sum to 1), each piece by its own translation."""
+    from ebdt.nodes.contacts import place
+    from ebdt.runner.types import Frames
+
+    c = synthetic.creature(frames=10, resolution=1)
+    V0, F = c.target.vertices, c.target.faces
+    n = len(V0)
+    apart = np.array([5.0, 0.0, 0.0])
+    target = Mesh(np.vstack([V0, V0 + apart, [[0.0, 0.0, 9.0]]]), np.vstack([F, F + n]))
+    truth = {
+        k: np.vstack([c.truth[k], c.truth[k] + apart, [[0.0, 0.0, 9.0]]]) for k in c.truth.numbers
+    }
+    shift = np.zeros((2 * n + 1, 3))
+    shift[:n], shift[n : 2 * n], shift[-1] = [0.3, 0, 0], [0, -0.7, 0.2], [1.0, 1.0, 1.0]
+    result = Frames({k: truth[k] + shift for k in truth})
+    examples = Frames({k: truth[k] for k in c.key_frames})
+    out, keys = place(target, result, [], examples)
+    assert keys == sorted(c.key_frames)
+    diagonal = bbox_diagonal(target.vertices)
+    worst = max(np.abs(out[k] - truth[k]).max() for k in truth) / diagonal
+    assert worst < 1e-12, worst

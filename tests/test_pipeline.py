@@ -19,6 +19,7 @@ SMALL = ["creature.params.frames=8"]
 BLEND_AND_DESCENDANTS = {
     "blend",
     "reconstruct",
+    "contacts",
     "evaluate_ebdt",
     "write",
     "write_metrics_ebdt",

@@ -50,7 +50,8 @@ def detected_contacts(
     """The contacts of every still source vertex's span (frame indices into ``numbers``),
     carried to the target vertices that correspond to it (``stills``). A contact's weight
     grows as its vertex is stiller: 1 / (extent / radius + 1 / sqrt(STILLEST))², extent its
-    largest distance from its first position, radius ``tolerance`` x the diagonal."""
+    largest distance from its first position, radius ``tolerance`` x the diagonal
+    (``solve`` weighs the detected contacts of a frame together as at most one pin)."""
     mapped = vertex_map(source_ref, target, correspondence.pairs)
     used = np.unique(mapped[mapped >= 0])
     if not len(used) or len(numbers) < 2:
@@ -74,7 +75,8 @@ def detected_contacts(
         relative = extent / radius if radius > 0 else 0.0
         weight = 1.0 / (relative + 1.0 / np.sqrt(STILLEST)) ** 2
         frames = np.arange(a, b + 1)
-        contacts.extend(Contact(int(v), frames, weight) for v in order[first[u] : last[u]])
+        targets = order[first[u] : last[u]]
+        contacts.extend(Contact(int(v), frames, weight, detected=True) for v in targets)
     return contacts
 
 

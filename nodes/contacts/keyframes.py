@@ -57,47 +57,37 @@ class KeyOffsets:
     def __init__(self, target: Mesh, keys: Sequence[int], offsets: np.ndarray) -> None:
         V, F = len(target.vertices), target.faces
         self.keys = list(keys)
-        _, self.component = components(F, V)
-        count = int(self.component.max()) + 1 if V else 0
-        sizes = np.bincount(self.component, minlength=count).astype(np.float64)
-        means = (
-            np.stack(
-                [
-                    np.stack([np.bincount(self.component, o[:, a], count) for a in range(3)], 1)
-                    for o in offsets
-                ]
-            )
-            / sizes[None, :, None]
-        )  # (K, C, 3) T_{k,c}
-        self.translations = means
-        self.residuals = offsets - means[:, self.component]  # (K, V, 3) r_k
-        self.areas = face_areas(target.vertices, F) if len(F) else np.zeros(0)
-        self.face_component = self.component[F[:, 0]] if len(F) else np.zeros(0, np.int64)
-        incidence = vertex_faces(F, V)
-        degree = np.asarray(incidence.sum(axis=1)).ravel()
-        self._incidence = incidence
-        self._degree = degree
-        self._count = count
+        self.offsets = offsets
+        self.count, self.component = components(F, V)
+        sizes = np.bincount(self.component, minlength=self.count).astype(np.float64)
+        sums = [
+            np.stack([np.bincount(self.component, o[:, a], self.count) for a in range(3)], 1)
+            for o in offsets
+        ]
+        self.translations = np.stack(sums) / sizes[None, :, None]  # (K, C, 3) T_{k,c}
+        self.residuals = offsets - self.translations[:, self.component]  # (K, V, 3) r_k
+        self.areas = face_areas(target.vertices, F)
+        self.face_component = self.component[F[:, 0]]
+        self.component_area = np.bincount(self.face_component, self.areas, self.count)
+        self.incidence = vertex_faces(F, V)
+        self.degree = np.asarray(self.incidence.sum(axis=1)).ravel()
 
     def offset(self, face_weights: np.ndarray) -> np.ndarray:
         """(V, 3) offset of a frame whose key weights are ``face_weights`` (F, K), or (K,)
         for the same weights everywhere."""
-        K = len(self.keys)
         if face_weights.ndim == 1:
-            w = face_weights
-            return np.einsum("k,kva->va", w, self.translations[:, self.component] + self.residuals)
-        areas = self.areas[:, None]
-        total = np.sum(areas * face_weights, axis=0) / max(self.areas.sum(), np.finfo(float).tiny)
-        by_component = np.zeros((self._count, K))
-        np.add.at(by_component, self.face_component, areas * face_weights)
-        component_area = np.bincount(self.face_component, self.areas, self._count)
-        has = component_area > 0
-        by_component[has] /= component_area[has, None]
-        by_component[~has] = total  # a component of loose vertices: the overall weights
-        by_vertex = np.asarray(self._incidence @ face_weights)
-        has = self._degree > 0
-        by_vertex[has] /= self._degree[has, None]
-        by_vertex[~has] = total
+            return np.einsum("k,kva->va", face_weights, self.offsets)
+        weighted = self.areas[:, None] * face_weights
+        overall = weighted.sum(axis=0) / max(self.areas.sum(), np.finfo(float).tiny)
+        by_component = np.zeros((self.count, len(self.keys)))
+        np.add.at(by_component, self.face_component, weighted)
+        has = self.component_area > 0
+        by_component[has] /= self.component_area[has, None]
+        by_component[~has] = overall  # a component of loose vertices: the overall weights
+        by_vertex = np.asarray(self.incidence @ face_weights)
+        has = self.degree > 0
+        by_vertex[has] /= self.degree[has, None]
+        by_vertex[~has] = overall
         placed = np.einsum("ck,kca->ca", by_component, self.translations)[self.component]
         return placed + np.einsum("vk,kva->va", by_vertex, self.residuals)
 
@@ -156,7 +146,7 @@ def keyed_offsets(
     hats = hat_weights(numbers, keys)
     F = len(target.faces)
     for i, n in enumerate(numbers):
-        if n in index and n in keys:
+        if n in keys:
             offsets[i] = key_offsets[keys.index(n)]  # exact at its own key frame
         elif weights is not None and n in weights:
             where = f"frame {n}"

@@ -9,8 +9,12 @@ least-squares problem (the same matrix for x, y and z)::
        + FLAT Σ_t |d_t − d_{t−1}|² + TINY Σ_t |d_t|²        (held, not extrapolated, away)
     s.t. d_t = 0 at the fixed frames (the key frames: the result is the example there)
 
-PIN is large (near-hard pins; w_j is the contact's own weight, up to ``STILLEST``: a
-vertex exactly still in the source outweighs its nearly still neighbours), FLAT makes
+PIN is large (near-hard pins). w_j is a contact's own weight: ``STILLEST`` for an
+explicit pin; for a detected contact its stillness (up to ``STILLEST``: a vertex exactly
+still in the source outweighs its nearly still neighbours), divided per frame by the
+detected contacts' total when that exceeds 1, so that all the contacts detected at a
+frame weigh at most one pin; at a frame with an explicit pin the detected contacts are
+left out (the artist's pin overrides what was detected). FLAT makes
 a correction fade to a constant over about sqrt(1 / FLAT) = 10 frames away from the
 constraints instead of growing linearly, TINY
 only makes the problem unique when nothing pins a frame (then d = 0). A frame with no
@@ -38,11 +42,13 @@ STILLEST = 100.0
 @dataclass(frozen=True)
 class Contact:
     """Target vertex ``vertex`` stays at one point over ``frames`` (indices into the
-    animation's frames), with weight ``weight`` (<= ``STILLEST``) against other contacts."""
+    animation's frames), with weight ``weight`` (<= ``STILLEST``) against other contacts;
+    ``detected``: found in the source (weighed down per frame), else an explicit pin."""
 
     vertex: int
     frames: np.ndarray
     weight: float = STILLEST
+    detected: bool = False
 
 
 def contact_translations(
@@ -72,17 +78,29 @@ def contact_translations(
     if not contacts or T == 0:
         return np.zeros((T, 3))
     J = len(contacts)
+    detected = np.zeros(T)  # the detected contacts' total weight per frame
+    pinned = np.zeros(T, dtype=bool)  # frames with an explicit pin
+    for contact in contacts:
+        if contact.detected:
+            detected[contact.frames] += min(contact.weight, STILLEST)
+        else:
+            pinned[contact.frames] = True
     rows, cols, vals, rhs = [], [], [], []
     row = 0
     for j, contact in enumerate(contacts):  # w (d_t − p_j) = −w Y_t(v)
         v, span = contact.vertex, np.asarray(contact.frames, dtype=np.int64)
-        w = np.sqrt(PIN * min(contact.weight, STILLEST))
+        if contact.detected:
+            span = span[~pinned[span]]
+        weight = np.full(len(span), min(contact.weight, STILLEST))
+        if contact.detected:
+            weight /= np.maximum(detected[span], 1.0)
+        w = np.sqrt(PIN * weight)
         n = len(span)
         r = row + np.arange(n)
         rows += [r, r]
         cols += [span, np.full(n, T + j)]
-        vals += [np.full(n, w), np.full(n, -w)]
-        rhs.append(-w * frames[span, v])
+        vals += [w, -w]
+        rhs.append(-w[:, None] * frames[span, v])
         row += n
     for order, weight in ((2, 1.0), (1, FLAT)):
         stencil = np.array([1.0, -2.0, 1.0]) if order == 2 else np.array([-1.0, 1.0])

@@ -618,6 +618,9 @@ class _Layout:
     def operator(self, idname: str, **_: object) -> None:
         self.record.append(("operator", idname))
 
+    def label(self, text: str = "", **_: object) -> None:
+        self.record.append(("label", text))
+
     def column(self, **_: object) -> _Layout:
         return self
 
@@ -654,3 +657,61 @@ def test_panel_draws_every_setting_and_operator(scene):
     assert operators == {"ebdt.transfer", "ebdt.clear_results"}
     for name in operators:  # registered (bpy.ops answers any name; its RNA type does not)
         getattr(bpy.ops.ebdt, name.split(".")[1]).get_rna_type()
+
+
+def test_pin_vertex_groups_hold_and_match_ebdt_transfer_pin(scene, tmp_path):
+    """Target vertex groups ``ebdt_pin_1-2`` and ``ebdt_pin_4-5`` (frames 1..2, 4..5):
+    their vertices stay still over their frames, and the result is ``ebdt transfer --pin
+    FILE``'s with the same vertices written by hand."""
+    from ebdt.blender import core, panel
+
+    scene, source, target = build_scene()
+    top = [8 * 12 + 3]  # a vertex of the top ring: it moves with the bend
+    middle = [4 * 12 + 9]
+    target.vertex_groups.new(name="ebdt_pin_1-2").add(top, 1.0, "REPLACE")
+    target.vertex_groups.new(name="ebdt_pin_4-5").add(middle, 1.0, "REPLACE")
+    assert panel.pin_summary(target, "ebdt_pin") == "Pins: ebdt_pin_1-2, ebdt_pin_4-5"
+    options = core.TransferOptions(frame_start=1, frame_end=5, method="dt")
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    report = core.transfer_objects(scene, depsgraph, source, target, options)
+    assert "2 pins" in str(report)
+    frames = report.frames
+    scale = size(frames[1])
+    for vertex, span in ((top[0], [1, 2]), (middle[0], [4, 5])):
+        P = np.stack([frames[n][vertex] for n in span])
+        assert np.linalg.norm(P - P[0], axis=1).max() <= 1e-3 * scale, vertex
+    folder = export(tmp_path, source, target)
+    pins = folder / "pins.txt"  # beside the inputs: --out may not hold an input's folder
+    pins.write_text(f"{top[0]} 1:2\n{middle[0]} 4:5  # by hand\n")
+    expected = transfer_cli(folder, tmp_path / "out", "--pin", pins)
+    for n in FRAMES:
+        assert np.abs(frames[n] - expected[n]).max() <= EXACT * scale, n
+    plain = transfer_cli(folder, tmp_path / "plain", "--set", "contacts.node=contacts.none")
+    for vertex, span in ((top[0], [1, 2]), (middle[0], [4, 5])):
+        P = np.stack([plain[n][vertex] for n in span])
+        assert np.linalg.norm(P - P[0], axis=1).max() > 0.01 * scale  # unpinned, it moves
+
+
+def test_a_single_pin_group_holds_its_vertex_exactly(scene):
+    from ebdt.blender import core
+
+    scene, source, target = build_scene()
+    vertex = 8 * 12 + 3
+    target.vertex_groups.new(name="ebdt_pin").add([vertex], 1.0, "REPLACE")
+    options = core.TransferOptions(frame_start=1, frame_end=5, method="dt")
+    report = core.transfer_objects(
+        scene, bpy.context.evaluated_depsgraph_get(), source, target, options
+    )
+    P = np.stack([report.frames[n][vertex] for n in FRAMES])
+    assert np.linalg.norm(P - P[0], axis=1).max() <= 1e-3 * size(report.frames[1])
+
+
+def test_a_malformed_pin_group_is_named(scene):
+    from ebdt.blender import core, gather, panel
+
+    scene, source, target = build_scene()
+    target.vertex_groups.new(name="ebdt_pin_late").add([0], 1.0, "REPLACE")
+    options = core.TransferOptions(frame_start=1, frame_end=5, method="dt")
+    with pytest.raises(gather.BlenderInputError, match=r"'ebdt_pin_late' of 'Target'.*12-30"):
+        core.transfer_objects(scene, bpy.context.evaluated_depsgraph_get(), source, target, options)
+    assert "ebdt_pin_late" in panel.pin_summary(target, "ebdt_pin")
