@@ -473,7 +473,7 @@ def _clone(graph: Graph, names: list[str], suffix: str, rewire: dict[str, str]) 
         copy = f"{name}_{suffix}"
         sets.append(f"{copy}.node={node_.variant}")
         for key, value in node_.params.items():
-            sets.append(f"{copy}.params.{key}={value}")
+            sets.append(f"{copy}.params.{key}={'null' if value is None else value}")
         for port, wire in node_.inputs.items():
             target = str(wire)
             if wire.node in names:
@@ -490,7 +490,7 @@ def measure_broad(
     """The broad benchmark on one seed (see the module text).
 
     One graph run: graphs/demo.yaml with the creature's ``variety`` on, plus a copy of
-    the pose pipeline (features, weights, blend, reconstruct, evaluate) per other
+    the pose pipeline (features, weights, blend, reconstruct, contacts, evaluate) per other
     feature variant, and one whose examples are the truth at ``examples.suggest``'s
     frames (``examples.select`` of ``creature.truth``). ``overrides``: extra ``--set``
     strings, applied before the copies are made (so the copies take them too).
@@ -508,6 +508,8 @@ def measure_broad(
     plain = load_graph(GRAPH, case)
     default = plain.nodes["features"].variant
     pipeline = ["features", "weights", "blend", "reconstruct", "evaluate_ebdt"]
+    if plain.nodes["evaluate_ebdt"].inputs["result"].node == "contacts":
+        pipeline.insert(-1, "contacts")  # the graph's last step (key frames, contacts) too
     sets = list(case)
     evaluators = {"dt": "evaluate_dt", default: "evaluate_ebdt"}
     for k, variant in enumerate(v for v in FEATURE_VARIANTS if v != default):

@@ -102,7 +102,7 @@ def contact_translations(
         vals += [w, -w]
         rhs.append(-w[:, None] * frames[span, v])
         row += n
-    for order, weight in ((2, 1.0), (1, FLAT)):
+    for order, strength in ((2, 1.0), (1, FLAT)):
         stencil = np.array([1.0, -2.0, 1.0]) if order == 2 else np.array([-1.0, 1.0])
         count = T - order
         if count <= 0:
@@ -111,7 +111,7 @@ def contact_translations(
         for k, c in enumerate(stencil):
             rows.append(r)
             cols.append(np.arange(count) + k)
-            vals.append(np.full(count, np.sqrt(weight) * c))
+            vals.append(np.full(count, np.sqrt(strength) * c))
         rhs.append(np.zeros((count, 3)))
         row += count
     r = row + np.arange(T + J)
