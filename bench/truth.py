@@ -158,8 +158,10 @@ class Measured:
 def _variant_overrides(graph: Graph, method: Method) -> list[str]:
     """``--set`` strings adding ``method`` as nodes wired like the graph's ``blend``.
 
-    Adds ``blend_<slug>`` and ``reconstruct_<slug>`` (every blend outputs gradients) and
-    ``evaluate_<slug>`` (``evaluate.truth`` wired like ``evaluate_ebdt``).
+    Adds ``blend_<slug>`` and ``reconstruct_<slug>`` (every blend outputs gradients),
+    ``contacts_<slug>`` when the graph's result goes through ``contacts`` (the examples as
+    key frames, planted contacts), and ``evaluate_<slug>`` (``evaluate.truth`` wired like
+    ``evaluate_ebdt``).
     """
     blend, reconstruct, evaluate = (
         graph.nodes[n] for n in ("blend", "reconstruct", "evaluate_ebdt")
@@ -181,9 +183,16 @@ def _variant_overrides(graph: Graph, method: Method) -> list[str]:
         sets.append(f"{result}.node={reconstruct.variant}")
         for port, wire in reconstruct.inputs.items():
             sets.append(f"{result}.inputs.{port}={name if wire.node == 'blend' else wire}")
+    placed = evaluate.inputs["result"].node
+    if placed == "contacts":  # the graph's last step (key frames, planted contacts) too
+        contacts = f"contacts_{method.slug}"
+        sets.append(f"{contacts}.node={graph.nodes['contacts'].variant}")
+        for port, wire in graph.nodes["contacts"].inputs.items():
+            sets.append(f"{contacts}.inputs.{port}={result if port == 'result' else wire}")
+        result = contacts
     sets.append(f"evaluate_{method.slug}.node={evaluate.variant}")
     for port, wire in evaluate.inputs.items():
-        source = result if wire.node == "reconstruct" else wire
+        source = result if wire.node == placed else wire
         sets.append(f"evaluate_{method.slug}.inputs.{port}={source}")
     return sets
 
@@ -464,7 +473,7 @@ def _clone(graph: Graph, names: list[str], suffix: str, rewire: dict[str, str]) 
         copy = f"{name}_{suffix}"
         sets.append(f"{copy}.node={node_.variant}")
         for key, value in node_.params.items():
-            sets.append(f"{copy}.params.{key}={value}")
+            sets.append(f"{copy}.params.{key}={'null' if value is None else value}")
         for port, wire in node_.inputs.items():
             target = str(wire)
             if wire.node in names:
@@ -481,7 +490,7 @@ def measure_broad(
     """The broad benchmark on one seed (see the module text).
 
     One graph run: graphs/demo.yaml with the creature's ``variety`` on, plus a copy of
-    the pose pipeline (features, weights, blend, reconstruct, evaluate) per other
+    the pose pipeline (features, weights, blend, reconstruct, contacts, evaluate) per other
     feature variant, and one whose examples are the truth at ``examples.suggest``'s
     frames (``examples.select`` of ``creature.truth``). ``overrides``: extra ``--set``
     strings, applied before the copies are made (so the copies take them too).
@@ -499,6 +508,8 @@ def measure_broad(
     plain = load_graph(GRAPH, case)
     default = plain.nodes["features"].variant
     pipeline = ["features", "weights", "blend", "reconstruct", "evaluate_ebdt"]
+    if plain.nodes["evaluate_ebdt"].inputs["result"].node == "contacts":
+        pipeline.insert(-1, "contacts")  # the graph's last step (key frames, contacts) too
     sets = list(case)
     evaluators = {"dt": "evaluate_dt", default: "evaluate_ebdt"}
     for k, variant in enumerate(v for v in FEATURE_VARIANTS if v != default):
