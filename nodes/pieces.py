@@ -22,13 +22,13 @@ a few vectorized gathers and sparse products per frame, one step per nesting lev
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ebdt.nodes.geometry import face_areas
+from ebdt.runner.notes import note
 
 if TYPE_CHECKING:  # imported where used: ``import ebdt`` stays quick
     import scipy.sparse as sp
@@ -279,11 +279,10 @@ class Layout:
 
 
 def note_loose(count: int, name: str) -> None:
-    """One line on stderr naming a target's loose vertices (transfer's setup says it)."""
-    if not count:
-        return
-    print(
-        f"note: the target{f' ({name})' if name else ''} has {count} "
-        f"vert{'ex' if count == 1 else 'ices'} in no face: they ride with the surface",
-        file=sys.stderr,
-    )
+    """Tell the user about a target's loose vertices (transfer's setup says it; the run's
+    summary, report and ``--summary-json`` show it)."""
+    if count:
+        note(
+            f"the target{f' ({name})' if name else ''} has {count} "
+            f"vert{'ex' if count == 1 else 'ices'} in no face: they ride with the surface"
+        )

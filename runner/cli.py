@@ -372,6 +372,7 @@ def execute(graph: Graph, args: argparse.Namespace, *, report: str | None = None
     graph's own outputs before any work (``write_gate.WriteRefusedError``, exit status 2).
     """
     from ebdt.runner import write_gate
+    from ebdt.runner.results import all_notes
     from ebdt.runner.scheduler import run
     from ebdt.runner.summary import format_summary
 
@@ -397,6 +398,9 @@ def execute(graph: Graph, args: argparse.Namespace, *, report: str | None = None
     )
     if not args.quiet or args.explain:
         print(format_summary(result, explain=args.explain), file=sys.stderr)
+    else:  # what a node told the user is said even when quiet
+        for text in all_notes(result.summary):
+            print(f"note: {text}", file=sys.stderr)
     if args.summary_json:
         with write_gate.atomic(Path(args.summary_json)) as handle:
             handle.write((json.dumps(result.summary_json(), indent=1) + "\n").encode())

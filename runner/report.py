@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from ebdt.runner.graph import Graph
+from ebdt.runner.results import all_notes
 from ebdt.runner.scheduler import NodeSummary, RunResult
 from ebdt.runner.types import Frames
 from ebdt.runner.write_gate import atomic
@@ -281,7 +282,9 @@ def _summary_table(summary: Mapping[str, NodeSummary]) -> str:
         f'<td class="n">{computed}</td><td class="n">{cached}</td>'
         f'<td class="n">{total:.2f}</td><td></td></tr>'
     )
-    return f'<table class="summary">{head}{"".join(rows)}</table>'
+    notes = "".join(f"<li>{_e(text)}</li>" for text in all_notes(summary))
+    notes_list = f'<ul class="notes">{notes}</ul>' if notes else ""
+    return f'<table class="summary">{head}{"".join(rows)}</table>{notes_list}'
 
 
 # --------------------------------------------------------------------------------------

@@ -35,6 +35,8 @@ class NodeSummary:
     setup_seconds: float = 0.0
     """A per-frame node's one-time setup: the longest any process spent on it (included
     in ``seconds``; with workers, their setups overlap the main process's frames)."""
+    notes: list[str] = field(default_factory=list)
+    """What the node told the user (``ebdt.runner.notes.note``), a line each."""
 
 
 @dataclass
@@ -82,13 +84,22 @@ class RunResult:
         return value
 
     def summary_json(self) -> dict[str, Any]:
-        """``{"nodes": {name: {"computed": int, "cached": int, "seconds": float}}}``."""
-        return {
+        """``{"nodes": {name: {"computed": int, "cached": int, "seconds": float}}}``, and
+        ``"notes"`` (a list of ``"node: text"``) when a node left any."""
+        summary: dict[str, Any] = {
             "nodes": {
                 s.name: {"computed": s.computed, "cached": s.cached, "seconds": round(s.seconds, 6)}
                 for s in self.summary.values()
             }
         }
+        if notes := all_notes(self.summary):
+            summary["notes"] = notes
+        return summary
+
+
+def all_notes(summary: Mapping[str, NodeSummary]) -> list[str]:
+    """Every node's notes, as ``"node: text"``, in the order the nodes ran."""
+    return [f"{s.name}: {text}" for s in summary.values() for text in s.notes]
 
 
 # --------------------------------------------------------------------------------------

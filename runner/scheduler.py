@@ -41,7 +41,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any, get_origin
 
-from ebdt.runner import forks
+from ebdt.runner import forks, notes
 from ebdt.runner import outputs as sink_files
 from ebdt.runner.backends import BACKENDS, DEFAULT_BACKEND, STARTUP_SECONDS
 from ebdt.runner.batches import (
@@ -265,6 +265,7 @@ class _Runner:
                         raise
                     finally:
                         summary.seconds = time.perf_counter() - start
+                        summary.notes = notes.drain()
                     self._release_held(name)
         finally:
             self._release_pool()

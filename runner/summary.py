@@ -6,7 +6,7 @@ import sys
 from collections.abc import Mapping
 from typing import Any
 
-from ebdt.runner.results import NodeSummary, RunResult
+from ebdt.runner.results import NodeSummary, RunResult, all_notes
 
 PROGRESS_DELAY = 1.0
 """Seconds of work before a progress bar appears."""
@@ -50,4 +50,5 @@ def format_summary(result: RunResult | Mapping[str, NodeSummary], *, explain: bo
         lines.append("  ".join(cells).rstrip())
     total = sum(s.seconds for s in summary.values())
     lines.append(f"{len(summary)} nodes, {total:.2f} s")
+    lines += [f"note: {text}" for text in all_notes(summary)]
     return "\n".join(lines)

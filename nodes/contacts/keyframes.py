@@ -8,8 +8,10 @@ the target, into its mean T_{k,c} (the component's translation) and a residual r
     O_t(v) = Σ_k wc_t[c(v), k] T_{k,c(v)} + Σ_k wv_t[v, k] r_k(v)
 
 with the key frames' blend weights (``weights``: per patch [P,K], the RBF weights the
-blend used): wc is their area-weighted mean over the component's faces (a component moves
-rigidly), wv their mean over the faces around the vertex. The weights are cardinal
+blend used): wc is their area-weighted mean over all the target's faces, the same for
+every component (a component moves rigidly, and a piece keeps its place on the body it
+rides on: weights of its own would move it by another blend than the body's), wv their
+mean over the faces around the vertex. The weights are cardinal
 (row e_k at key frame k), so O_k = o_k: the result equals the example there. Without
 weights the key frames are interpolated linearly in time (held beyond the first and the
 last).
@@ -67,8 +69,6 @@ class KeyOffsets:
         self.translations = np.stack(sums) / sizes[None, :, None]  # (K, C, 3) T_{k,c}
         self.residuals = offsets - self.translations[:, self.component]  # (K, V, 3) r_k
         self.areas = face_areas(target.vertices, F)
-        self.face_component = self.component[F[:, 0]]
-        self.component_area = np.bincount(self.face_component, self.areas, self.count)
         self.incidence = vertex_faces(F, V)
         self.degree = np.asarray(self.incidence.sum(axis=1)).ravel()
 
@@ -77,18 +77,12 @@ class KeyOffsets:
         for the same weights everywhere."""
         if face_weights.ndim == 1:
             return np.einsum("k,kva->va", face_weights, self.offsets)
-        weighted = self.areas[:, None] * face_weights
-        overall = weighted.sum(axis=0) / max(self.areas.sum(), np.finfo(float).tiny)
-        by_component = np.zeros((self.count, len(self.keys)))
-        np.add.at(by_component, self.face_component, weighted)
-        has = self.component_area > 0
-        by_component[has] /= self.component_area[has, None]
-        by_component[~has] = overall  # a component of loose vertices: the overall weights
+        overall = self.areas @ face_weights / max(self.areas.sum(), np.finfo(float).tiny)
         by_vertex = np.asarray(self.incidence @ face_weights)
         has = self.degree > 0
         by_vertex[has] /= self.degree[has, None]
         by_vertex[~has] = overall
-        placed = np.einsum("ck,kca->ca", by_component, self.translations)[self.component]
+        placed = np.einsum("k,kca->ca", overall, self.translations)[self.component]
         return placed + np.einsum("vk,kva->va", by_vertex, self.residuals)
 
 

@@ -13,6 +13,7 @@ from typing import Annotated, Literal
 import numpy as np
 
 from ebdt.runner.node import node
+from ebdt.runner.notes import note
 from ebdt.runner.types import Frame, Frames, InputFile, InputGlob, OutputPath, port_type
 
 Number = port_type("Number", float, "a number")
@@ -26,6 +27,14 @@ EVENTS: list[tuple[str, object]] = []
 @node("toy.constant")
 def constant(*, value: Annotated[float, "the value"] = 1.0) -> Number:
     """A constant number."""
+    return value
+
+
+@node("toy.noted")
+def noted(*, value: Annotated[float, "the value"] = 1.0) -> Number:
+    """A constant that tells the user about itself (twice: kept once)."""
+    note(f"the value is {value}")
+    note(f"the value  is {value}")
     return value
 
 
