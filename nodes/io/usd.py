@@ -597,6 +597,7 @@ def read_usd_frames(
         count than the default points (the earliest sample without them; raised when the
         frame is read).
     """
+    from ebdt.nodes.io import usd_skel  # it imports this module
     from ebdt.nodes.io.meshes import check_faces  # meshes imports this module
 
     path = Path(path)
@@ -604,6 +605,9 @@ def read_usd_frames(
     prim_path = str(usd_mesh.GetPath())  # keep its stage alive
     points = usd_mesh.GetPointsAttr()
     samples = list(points.GetTimeSamples())
+    skinned = not samples and usd_skel.is_skinned(usd_mesh)  # a rig: baked by pxr's UsdSkel
+    if skinned:
+        samples = usd_skel.skinned_times(stage, usd_mesh, where)
     if not samples:
         raise UsdTimeError(
             f"{where}: the points have no time samples (a still mesh, not an animation; "
@@ -623,7 +627,7 @@ def read_usd_frames(
     mesh = _mesh(usd_mesh, where, rest_only=False)  # the reference read_usd_mesh gives
     if faces is not None:
         check_faces(where, mesh.faces, faces, "the reference")
-    store = UsdPoints(path, prim_path, len(mesh.vertices))
+    store = (usd_skel.SkinnedPoints if skinned else UsdPoints)(path, prim_path, len(mesh.vertices))
     return as_frames(
         {n: partial(store.load, n, t) for n, t in zip(numbers, samples, strict=True)}, lazy
     )

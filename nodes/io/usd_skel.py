@@ -1,0 +1,211 @@
+"""Rigged USD sources: a UsdSkel-skinned mesh baked to points per frame by pxr's UsdSkel.
+
+Blender (Armatures on, its default), Maya and Houdini write a character's rig as UsdSkel: a
+``Skeleton`` with a ``SkelAnimation`` and, on the mesh, joint indices and weights and a
+``geomBindTransform``. The mesh's points then have no time samples. ``read_usd_frames``
+bakes such a mesh here: pxr skins it (``UsdSkel.Cache`` -> ``SkinningQuery``,
+``SkeletonQuery.ComputeSkinningTransforms``, ``ComputeSkinnedPoints``; blend shapes with
+``UsdSkel.BlendShapeQuery``), ebdt does no skinning of its own.
+
+Conventions
+-----------
+- **Frames are the animation's time codes**: the union of the time samples of the
+  ``SkelAnimation`` (joint transforms and blend-shape weights) and of the mesh's skinning
+  inputs (``SkinningQuery.GetTimeSamples``), kept as their numbers.
+- **Points in the mesh's own space**, as for time-sampled points (``usd.py``): UsdSkel
+  skins into the skeleton's space (``geomBindTransform`` included), then this module
+  maps that into the mesh prim's space with ``skeleton local-to-world(t) @ inverse(mesh
+  local-to-world(t))``. The result is what ``UsdSkel.BakeSkinning`` writes into the
+  points of the same stage (tested), so a rig read here and its stage baked beforehand
+  give the same frames, and the mesh's transforms apply to both alike.
+- **The rest pose** stays the points' authored value (the bind pose, in the mesh's space).
+- Rigid skinning (constant joint influences) is baked into the points as well.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ebdt.nodes.io.usd import UsdError, _find_mesh, _open_stage, _pxr
+from ebdt.nodes.types import require_finite
+
+USD_RIG_SETTINGS = (
+    "USD export: keep Armatures on and turn Animation on (ebdt bakes UsdSkel), or turn "
+    "Armatures off with Animation on to write the deformed points per frame "
+    "(Blender: export_armatures, export_animation)"
+)
+"""The exporter settings that give ebdt a rig it bakes (or points it reads), as every
+refusal of a rig names them (Blender 5.0's ``wm.usd_export`` option labels and names)."""
+
+SKIN_SETTINGS = (
+    "ebdt does not evaluate glTF / FBX skins: send the deformed points instead: the "
+    "ebdt Blender add-on, a USD export (Animation on, Armatures on: ebdt bakes UsdSkel), "
+    "or an OBJ sequence (OBJ export: Animation on)"
+)
+"""What a refusal of a skinned glTF / FBX source says to do."""
+
+
+class UsdSkelError(UsdError):
+    """A skinned mesh that pxr cannot bake (no skeleton, no joint weights, no animation);
+    the message names the prim and the exporter setting that fixes it."""
+
+
+def is_skinned(usd_mesh: Any) -> bool:
+    """True when the ``UsdGeom.Mesh`` is bound to a rig: ``SkelBindingAPI`` applied, a
+    (possibly inherited) ``skel:skeleton``, or authored ``primvars:skel:joint*``."""
+    UsdSkel = _usd_skel()
+    prim = usd_mesh.GetPrim()
+    binding = UsdSkel.BindingAPI(prim)
+    if prim.HasAPI(UsdSkel.BindingAPI) or binding.GetInheritedSkeleton():
+        return True
+    return any(
+        prim.GetAttribute(name).HasAuthoredValue()
+        for name in ("primvars:skel:jointIndices", "primvars:skel:jointWeights")
+    )
+
+
+def _usd_skel() -> Any:
+    _pxr()  # the import error that names usd-core
+    from pxr import UsdSkel
+
+    return UsdSkel
+
+
+class Skinning:
+    """pxr's skinning of one mesh prim, its queries built once; ``points(time)`` bakes.
+
+    Raises ``UsdSkelError`` (naming ``where`` and ``USD_RIG_SETTINGS``) when the rig cannot
+    be baked: no ``SkelRoot`` above the mesh, no ``Skeleton`` bound, no ``SkelAnimation``
+    or one without time samples, no joint weights (and no blend shapes).
+    """
+
+    def __init__(self, stage: Any, usd_mesh: Any, where: str) -> None:
+        pxr = _pxr()
+        UsdSkel, Usd = _usd_skel(), pxr.Usd
+        self.where, self.mesh = where, usd_mesh
+        prim = usd_mesh.GetPrim()
+        root = UsdSkel.Root.Find(prim)
+        if not root:
+            self._refuse("is bound to a skeleton but is under no SkelRoot")
+        self.cache = UsdSkel.Cache()
+        self.cache.Populate(root, Usd.TraverseInstanceProxies())
+        skeleton = UsdSkel.BindingAPI(prim).GetInheritedSkeleton()
+        if not skeleton:
+            self._refuse("has joint weights but its skel:skeleton names no Skeleton")
+        self.skeleton = skeleton
+        self.skel_query = self.cache.GetSkelQuery(skeleton)
+        self.query = self.cache.GetSkinningQuery(prim)
+        if not (self.skel_query and self.query):
+            self._refuse(f"cannot be skinned by its skeleton {skeleton.GetPath()}")
+        blend_shapes = self.query.HasBlendShapes()
+        if not (self.query.HasJointInfluences() or blend_shapes):
+            self._refuse(
+                "has no joint weights (primvars:skel:jointIndices / jointWeights) and no "
+                "blend shapes"
+            )
+        self.anim = self.skel_query.GetAnimQuery()
+        if not self.anim:
+            self._refuse(f"its skeleton {skeleton.GetPath()} has no SkelAnimation")
+        self.blend = UsdSkel.BindingAPI(prim) if blend_shapes else None
+        rest = usd_mesh.GetPointsAttr().Get(Usd.TimeCode.Default())
+        if rest is None:
+            self._refuse("is rigged but has no rest points (points without a default value)")
+        self.rest = np.asarray(rest, dtype=np.float32).reshape(-1, 3)
+
+    def _refuse(self, what: str) -> Any:
+        raise UsdSkelError(f"{self.where}: the mesh {what}; {USD_RIG_SETTINGS}")
+
+    def times(self) -> list[float]:
+        """The time codes of the animation, ascending (``UsdSkelError`` without any)."""
+        times = set(self.anim.GetJointTransformTimeSamples())
+        times |= set(self.anim.GetBlendShapeWeightTimeSamples())
+        times |= set(self.query.GetTimeSamples())
+        if not times:
+            self._refuse(
+                f"is rigged, but its SkelAnimation {self.anim.GetPrim().GetPath()} has no time samples"
+            )
+        return sorted(times)
+
+    def points(self, time: float) -> np.ndarray:
+        """(V, 3) float64 skinned points at time code ``time``, in the mesh's own space
+        (pxr skins in float32: the values are float32 ones mapped in float64)."""
+        pxr = _pxr()
+        Vt, UsdGeom = pxr.Vt, pxr.UsdGeom
+        points = Vt.Vec3fArray.FromNumpy(self.rest)
+        if self.blend is not None:
+            self._blend_shapes(points, time)
+        if self.query.HasJointInfluences():
+            transforms = self.skel_query.ComputeSkinningTransforms(time)
+            if not self.query.ComputeSkinnedPoints(transforms, points, time):
+                self._refuse(f"could not be skinned at time code {time:g} (pxr's UsdSkel)")
+        V = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        xforms = UsdGeom.XformCache(time)
+        skeleton = np.asarray(xforms.GetLocalToWorldTransform(self.skeleton.GetPrim()))
+        mesh = np.asarray(xforms.GetLocalToWorldTransform(self.mesh.GetPrim()))
+        M = skeleton @ np.linalg.inv(mesh)  # row vectors, as Gf: p' = p @ M
+        return V @ M[:3, :3] + M[3, :3]
+
+    def _blend_shapes(self, points: Any, time: float) -> None:
+        """Apply the blend shapes at ``time`` to ``points`` (Vt.Vec3fArray) in place."""
+        UsdSkel = _usd_skel()
+        query = UsdSkel.BlendShapeQuery(self.blend)
+        weights = self.anim.ComputeBlendShapeWeights(time)
+        mapper = self.query.GetBlendShapeMapper()
+        if mapper is not None and weights is not None:
+            weights = mapper.Remap(weights)
+        sub_weights, shapes, sub_shapes = query.ComputeSubShapeWeights(weights)
+        query.ComputeDeformedPoints(
+            sub_weights,
+            shapes,
+            sub_shapes,
+            query.ComputeBlendShapePointIndices(),
+            query.ComputeSubShapePointOffsets(),
+            points,
+        )
+
+
+def bake_skinned_points(stage: Any, usd_mesh: Any, times: list[float]) -> np.ndarray:
+    """(T, V, 3) float64 points of a skinned ``UsdGeom.Mesh`` at each time code of
+    ``times``, baked by pxr's UsdSkel in the mesh's own space (see the module's notes);
+    ``UsdSkelError`` when the rig cannot be baked."""
+    skinning = Skinning(stage, usd_mesh, f"{stage.GetRootLayer().identifier}:{usd_mesh.GetPath()}")
+    V = len(skinning.rest)
+    return np.stack([skinning.points(t) for t in times]) if times else np.empty((0, V, 3))
+
+
+def skinned_times(stage: Any, usd_mesh: Any, where: str) -> list[float]:
+    """The time codes of a skinned mesh's animation (``Skinning.times``): the frames
+    ``read_usd_frames`` reads; ``UsdSkelError`` names the prim and the fix otherwise."""
+    return Skinning(stage, usd_mesh, where).times()
+
+
+class SkinnedPoints:
+    """The baked frames of one skinned mesh; ``load(number, time)`` skins frame ``number``
+    (as ``usd.UsdPoints``: picklable, the stage opened again in each process)."""
+
+    def __init__(self, path: Path, prim: str, count: int) -> None:
+        self.path, self.prim, self.count = path, prim, count
+        self._skinning: tuple[Any, Skinning] | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"path": self.path, "prim": self.prim, "count": self.count}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state, _skinning=None)
+
+    def load(self, number: int, time: float | None = None) -> np.ndarray:
+        """(V, 3) float64 skinned points of frame ``number`` (at time code ``time``,
+        default ``number``)."""
+        where = f"{self.path}:{self.prim}"
+        if self._skinning is None:
+            stage = _open_stage(self.path)  # held with the queries: they need it
+            self._skinning = (
+                stage,
+                Skinning(stage, _find_mesh(stage, self.path, self.prim), where),
+            )
+        V = self._skinning[1].points(float(number if time is None else time))
+        require_finite(V, f"{where} (time code {number})")
+        return V

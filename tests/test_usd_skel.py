@@ -1,0 +1,294 @@
+"""Rigged (UsdSkel) USD sources baked to points per frame (``ebdt.nodes.io.usd_skel``).
+
+Each stage is built here with ``pxr`` directly: a tube mesh of a few hundred vertices
+bound to a three-joint skeleton whose ``SkelAnimation`` rotates the joints at several time
+codes, two joint influences per vertex and a ``geomBindTransform``. Two truths, neither
+through the module under test:
+
+- the same stage baked beforehand by pxr (``UsdSkel.BakeSkinning`` into a copy of the
+  file, whose points then have time samples, read as any animated stage);
+- linear-blend skinning computed here with numpy from the animation's joint rotations and
+  translations, the skeleton's bind transforms and the weights the test authored.
+
+Skinned points are float32 (pxr skins in float32), so frames are compared to 1e-6 of the
+tube's diagonal.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ebdt_tools import require_module
+
+require_module("pxr", "usd")
+
+from pxr import Gf, Usd, UsdGeom, UsdSkel, Vt  # noqa: E402
+from test_cli_transfer import cli  # noqa: E402
+
+from ebdt.nodes import io  # noqa: E402
+from ebdt.nodes.io import usd_skel  # noqa: E402
+from ebdt.nodes.io.usd import UsdError  # noqa: E402
+from ebdt.nodes.types import Mesh  # noqa: E402
+
+SEGMENTS, RINGS, LENGTH, RADIUS = 16, 20, 3.0, 0.3
+JOINTS = ["a", "a/b", "a/b/c"]
+JOINT_Z = [0.0, 1.0, 2.0]  # the joints' bind positions along z (skeleton space)
+BIND_OFFSET = 0.1  # points are authored this far above their bind position (geomBind)
+TIMES = [3, 4, 5, 6, 7]
+AXES = [(0, 0, 1), (1, 0, 0), (0, 1, 0)]  # each joint's rotation axis
+DEGREES = [10.0, 15.0, -20.0]  # each joint's rotation per time code after the first
+TOLERANCE = 1e-6
+
+
+def tube() -> tuple[np.ndarray, np.ndarray]:
+    """(V, 3) points of a tube along z (ring-major) and (F, 4) quads."""
+    angles = 2 * np.pi * np.arange(SEGMENTS) / SEGMENTS
+    z = np.linspace(0.0, LENGTH, RINGS)
+    P = np.stack(
+        [
+            np.tile(RADIUS * np.cos(angles), RINGS),
+            np.tile(RADIUS * np.sin(angles), RINGS),
+            np.repeat(z, SEGMENTS),
+        ],
+        axis=1,
+    )
+    r, s = np.divmod(np.arange((RINGS - 1) * SEGMENTS), SEGMENTS)
+    a, b = r * SEGMENTS + s, r * SEGMENTS + (s + 1) % SEGMENTS
+    return P, np.stack([a, b, b + SEGMENTS, a + SEGMENTS], axis=1)
+
+
+def influences(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(V, 2) joint indices and weights (summing to 1) of the points at bind heights z."""
+    w_b, w_c = np.clip(z - 0.5, 0, 1), np.clip(z - 1.5, 0, 1)
+    W = np.stack([1 - w_b, w_b - w_c, w_c], axis=1)
+    order = np.argsort(-W, axis=1, kind="stable")[:, :2]
+    weights = np.take_along_axis(W, order, axis=1)
+    return order, weights / weights.sum(axis=1, keepdims=True)
+
+
+def rotation(joint: int, k: int) -> Gf.Rotation:
+    return Gf.Rotation(Gf.Vec3d(*AXES[joint]), DEGREES[joint] * k)
+
+
+def build_rig(
+    path: Path,
+    *,
+    root_move: tuple[float, float, float] | None = (0.5, -0.25, 0.0),
+    mesh_move: tuple[float, float, float] | None = None,
+    animated: bool = True,
+    weights: bool = True,
+    skeleton: bool = True,
+    animation: bool = True,
+) -> Path:
+    """A rigged tube stage at ``path`` (see the module's notes): ``/Rig`` (SkelRoot,
+    translated by ``root_move``), ``/Rig/Skel`` with ``/Rig/Skel/Anim``, ``/Rig/Tube``
+    (translated by ``mesh_move``). The flags leave out parts a rig needs."""
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+    stage.SetStartTimeCode(TIMES[0])
+    stage.SetEndTimeCode(TIMES[-1])
+    root = UsdSkel.Root.Define(stage, "/Rig")
+    if root_move is not None:
+        UsdGeom.Xformable(root).AddTranslateOp().Set(Gf.Vec3d(*root_move))
+    skel = UsdSkel.Skeleton.Define(stage, "/Rig/Skel")
+    skel.CreateJointsAttr(JOINTS)
+    bind = [Gf.Matrix4d(1).SetTranslate(Gf.Vec3d(0, 0, z)) for z in JOINT_Z]
+    skel.CreateBindTransformsAttr(Vt.Matrix4dArray(bind))
+    local = [Gf.Vec3f(0, 0, z - parent) for z, parent in zip(JOINT_Z, [0.0] + JOINT_Z[:-1])]
+    rest = [Gf.Matrix4d(1).SetTranslate(Gf.Vec3d(t)) for t in local]
+    skel.CreateRestTransformsAttr(Vt.Matrix4dArray(rest))
+    if animation:
+        anim = UsdSkel.Animation.Define(stage, "/Rig/Skel/Anim")
+        anim.CreateJointsAttr(JOINTS)
+        anim.CreateTranslationsAttr(Vt.Vec3fArray(local))
+        anim.CreateScalesAttr(Vt.Vec3hArray([Gf.Vec3h(1, 1, 1)] * len(JOINTS)))
+        rotations = anim.CreateRotationsAttr()
+        for k, time in enumerate(TIMES if animated else []):
+            quats = [Gf.Quatf(rotation(j, k).GetQuat()) for j in range(len(JOINTS))]
+            rotations.Set(Vt.QuatfArray(quats), float(time))
+        if not animated:
+            rotations.Set(Vt.QuatfArray([Gf.Quatf(1)] * len(JOINTS)))
+        UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets(
+            [anim.GetPath()]
+        )
+    mesh = UsdGeom.Mesh.Define(stage, "/Rig/Tube")
+    if mesh_move is not None:
+        mesh.AddTranslateOp().Set(Gf.Vec3d(*mesh_move))
+    P, quads = tube()
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy((P + [0, 0, BIND_OFFSET]).astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(quads), 4, np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(quads.ravel().astype(np.int32)))
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    if skeleton:
+        binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    if weights:
+        index, weight = influences(P[:, 2])
+        binding.CreateJointIndicesPrimvar(False, 2).Set(
+            Vt.IntArray.FromNumpy(index.ravel().astype(np.int32))
+        )
+        binding.CreateJointWeightsPrimvar(False, 2).Set(
+            Vt.FloatArray.FromNumpy(weight.ravel().astype(np.float32))
+        )
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1).SetTranslate(Gf.Vec3d(0, 0, -BIND_OFFSET)))
+    stage.GetRootLayer().Save()
+    return path
+
+
+def baked_beforehand(rig: Path, out: Path) -> Path:
+    """A copy of the stage at ``out`` whose rig pxr baked into points time samples."""
+    shutil.copyfile(rig, out)
+    stage = Usd.Stage.Open(str(out))
+    root = UsdSkel.Root(stage.GetPrimAtPath("/Rig"))
+    assert UsdSkel.BakeSkinning(root, Gf.Interval(TIMES[0], TIMES[-1]))
+    stage.GetRootLayer().Save()
+    assert UsdGeom.Mesh(stage.GetPrimAtPath("/Rig/Tube")).GetPointsAttr().GetTimeSamples()
+    return out
+
+
+def numpy_skinning(k: int, root_move, mesh_move) -> np.ndarray:
+    """(V, 3) linear-blend skinning of the tube at the k-th time code, computed here with
+    column-vector 4x4 matrices: joint j's skeleton-space transform is the chain of its
+    ancestors' (translate @ rotate); skinned = sum_j w_j J_j(t) B_j^-1 G p; then from the
+    skeleton's space into the mesh's (the root move cancels, the mesh's move is undone)."""
+
+    def translate(v) -> np.ndarray:
+        M = np.eye(4)
+        M[:3, 3] = v
+        return M
+
+    def rotate(joint: int) -> np.ndarray:
+        axis, angle = np.asarray(AXES[joint], float), np.radians(DEGREES[joint] * k)
+        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        M = np.eye(4)
+        M[:3, :3] = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K  # Rodrigues
+        return M
+
+    world = np.eye(4)
+    skinning = []
+    for j, z in enumerate(JOINT_Z):
+        parent_z = JOINT_Z[j - 1] if j else 0.0
+        world = world @ translate([0, 0, z - parent_z]) @ rotate(j)
+        skinning.append(world @ np.linalg.inv(translate([0, 0, z])))
+    P, _ = tube()
+    authored = (P + [0, 0, BIND_OFFSET]).astype(np.float32).astype(np.float64)
+    bound = authored - [0, 0, BIND_OFFSET]  # the geomBindTransform
+    index, weight = influences(P[:, 2])
+    H = np.concatenate([bound, np.ones((len(bound), 1))], axis=1)
+    S = np.stack(skinning)  # (J, 4, 4)
+    moved = np.einsum("vk,vkij,vj->vi", weight, S[index], H)[:, :3]
+    return moved - (np.asarray(mesh_move) if mesh_move is not None else 0.0)
+
+
+def diagonal() -> float:
+    P, _ = tube()
+    return float(np.linalg.norm(np.ptp(P, axis=0)))
+
+
+@pytest.mark.parametrize(
+    "root_move, mesh_move",
+    [(None, None), ((0.5, -0.25, 0.0), None), ((0.5, -0.25, 0.0), (0.2, 0.0, 0.3))],
+)
+def test_rig_equals_the_stage_baked_beforehand(tmp_path, root_move, mesh_move):
+    """The bar: read_usd_frames of the rig gives the frames of the same stage baked by
+    pxr beforehand, and those of the numpy skinning, numbered by the time codes."""
+    rig = build_rig(tmp_path / "rig.usda", root_move=root_move, mesh_move=mesh_move)
+    baked = baked_beforehand(rig, tmp_path / "baked.usda")
+    frames = io.read_usd_frames(rig)
+    expected = io.read_usd_frames(baked)
+    assert list(frames) == TIMES == list(expected)
+    size = diagonal()
+    for k, number in enumerate(TIMES):
+        V = frames[number]
+        assert V.shape == (SEGMENTS * RINGS, 3) and V.dtype == np.float64
+        assert np.abs(V - expected[number]).max() <= TOLERANCE * size, number
+        truth = numpy_skinning(k, root_move, mesh_move)
+        assert np.abs(V - truth).max() <= TOLERANCE * size, number
+    assert np.abs(frames[TIMES[-1]] - frames[TIMES[0]]).max() > 0.5  # it moves
+    rest = io.read_usd_mesh(rig).vertices  # the reference: the points as authored
+    assert np.array_equal(rest, (tube()[0] + [0, 0, BIND_OFFSET]).astype(np.float32))
+
+
+def test_bake_skinned_points_and_is_skinned(tmp_path):
+    rig = build_rig(tmp_path / "rig.usda")
+    stage = Usd.Stage.Open(str(rig))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Rig/Tube"))
+    assert usd_skel.is_skinned(mesh)
+    points = usd_skel.bake_skinned_points(stage, mesh, [float(t) for t in TIMES[::-1]])
+    assert points.shape == (len(TIMES), SEGMENTS * RINGS, 3) and points.dtype == np.float64
+    frames = io.read_usd_frames(rig, lazy=False)
+    for k, number in enumerate(TIMES[::-1]):
+        assert np.array_equal(points[k], frames[number])
+    still = tmp_path / "still.usda"
+    io.write_usd(still, None, io.read_usd_mesh(rig))
+    plain = Usd.Stage.Open(str(still))
+    assert not usd_skel.is_skinned(
+        UsdGeom.Mesh(next(p for p in plain.Traverse() if p.IsA(UsdGeom.Mesh)))
+    )
+
+
+def test_frames_cross_processes(tmp_path):
+    """Lazy frames of a rig pickle (the stage is opened again on first use)."""
+    import pickle
+
+    rig = build_rig(tmp_path / "rig.usda")
+    frames = io.read_usd_frames(rig)
+    copy = pickle.loads(pickle.dumps(frames))  # noqa: S301 (the test's own data)
+    assert np.array_equal(copy[TIMES[2]], frames[TIMES[2]])
+
+
+@pytest.mark.parametrize(
+    "flags, words",
+    [
+        ({"skeleton": False}, "skel:skeleton names no Skeleton"),
+        ({"weights": False}, "no joint weights"),
+        ({"animation": False}, "has no SkelAnimation"),
+        ({"animated": False}, "has no time samples"),
+    ],
+)
+def test_rigs_that_cannot_be_baked(tmp_path, flags, words):
+    """One line naming the file, the prim and the exporter settings that fix it."""
+    rig = build_rig(tmp_path / "rig.usda", **flags)
+    with pytest.raises(UsdError) as error:
+        io.read_usd_frames(rig)
+    message = str(error.value)
+    assert words in message and f"{rig}:/Rig/Tube" in message, message
+    assert "Armatures" in message and "Animation" in message and "\n" not in message
+
+
+# --------------------------------------------------------------------------- ebdt transfer
+
+
+def test_transfer_of_a_rig_equals_that_of_its_baked_points(tmp_path):
+    """``ebdt transfer --source rigged.usda --target target.obj`` end to end: the frames
+    equal the transfer of the stage baked beforehand (the existing path for time-sampled
+    points) to 1e-9, and they move. No transforms: pxr's baked float32 values are the
+    reader's exactly, so both runs get the same numbers."""
+    inputs, results = tmp_path / "inputs", tmp_path / "results"  # outputs not beside inputs
+    inputs.mkdir()
+    rig = build_rig(inputs / "rig.usda", root_move=None)
+    baked = baked_beforehand(rig, inputs / "baked.usda")
+    for number in TIMES:
+        assert np.array_equal(io.read_usd_frames(rig)[number], io.read_usd_frames(baked)[number])
+    P, quads = tube()
+    reshaped = P * [1.5, 0.8, 0.7] + [0.0, 0.0, 0.2] + 0.05 * np.sin(P[:, [2, 0, 1]])
+    target = io.read_usd_mesh(rig)
+    io.write_mesh(inputs / "target.obj", Mesh.from_surface(reshaped, target.surface, "target.obj"))
+
+    def transfer(source: Path, name: str) -> dict[int, np.ndarray]:
+        out = results / name
+        status, stdout, err = cli(
+            "transfer", "--method", "dt", "--source", source, "--target", "target.obj",
+            "--out", out, "--cache", results / f"{name}.cache", "--backend", "sequential",
+            "-q", cwd=inputs,
+        )  # fmt: skip
+        assert status == 0, (stdout, err)
+        return {n: io.read_obj_vertices(out / f"frame_{n:03d}.obj") for n in TIMES}
+
+    found, expected = transfer(rig, "rig-out"), transfer(baked, "baked-out")
+    size = float(np.linalg.norm(np.ptp(reshaped, axis=0)))
+    for number in TIMES:
+        assert np.abs(found[number] - expected[number]).max() <= 1e-9 * size, number
+    assert np.abs(found[TIMES[-1]] - found[TIMES[0]]).max() > 0.1 * size
