@@ -97,7 +97,9 @@ def build_rig(
     skel.CreateJointsAttr(JOINTS)
     bind = [Gf.Matrix4d(1).SetTranslate(Gf.Vec3d(0, 0, z)) for z in JOINT_Z]
     skel.CreateBindTransformsAttr(Vt.Matrix4dArray(bind))
-    local = [Gf.Vec3f(0, 0, z - parent) for z, parent in zip(JOINT_Z, [0.0] + JOINT_Z[:-1])]
+    local = [
+        Gf.Vec3f(0, 0, z - parent) for z, parent in zip(JOINT_Z, [0.0] + JOINT_Z[:-1], strict=True)
+    ]
     rest = [Gf.Matrix4d(1).SetTranslate(Gf.Vec3d(t)) for t in local]
     skel.CreateRestTransformsAttr(Vt.Matrix4dArray(rest))
     if animation:
@@ -224,9 +226,9 @@ def test_bake_skinned_points_and_is_skinned(tmp_path):
     still = tmp_path / "still.usda"
     io.write_usd(still, None, io.read_usd_mesh(rig))
     plain = Usd.Stage.Open(str(still))
-    assert not usd_skel.is_skinned(
-        UsdGeom.Mesh(next(p for p in plain.Traverse() if p.IsA(UsdGeom.Mesh)))
-    )
+    assert not usd_skel.is_skinned(UsdGeom.Mesh(plain.GetPrimAtPath("/Rig/Tube")))
+    with pytest.raises(UsdError, match=r"no time samples .*turn Animation on \(export_animation\)"):
+        io.read_usd_frames(still)  # a still mesh: the setting that writes its motion
 
 
 def test_frames_cross_processes(tmp_path):
@@ -292,3 +294,52 @@ def test_transfer_of_a_rig_equals_that_of_its_baked_points(tmp_path):
     for number in TIMES:
         assert np.abs(found[number] - expected[number]).max() <= 1e-9 * size, number
     assert np.abs(found[TIMES[-1]] - found[TIMES[0]]).max() > 0.1 * size
+
+
+def test_blend_shapes_with_the_joints(tmp_path):
+    """Blend shapes (Blender's Shape Keys, exported with the armature) are applied by
+    pxr's UsdSkel before the joints, as ``UsdSkel.BakeSkinning`` does."""
+    rig = build_rig(tmp_path / "rig.usda")
+    stage = Usd.Stage.Open(str(rig))
+    mesh = stage.GetPrimAtPath("/Rig/Tube")
+    shape = UsdSkel.BlendShape.Define(stage, "/Rig/Tube/Bulge")
+    P, _ = tube()
+    top = np.flatnonzero(P[:, 2] > 2.0)
+    bulge = np.column_stack([P[top, 0], P[top, 1], np.zeros(len(top))]) * 0.5
+    shape.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(bulge.astype(np.float32)))
+    shape.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(top.astype(np.int32)))
+    binding = UsdSkel.BindingAPI(mesh)
+    binding.CreateBlendShapesAttr(["bulge"])
+    binding.CreateBlendShapeTargetsRel().SetTargets([shape.GetPath()])
+    anim = UsdSkel.Animation(stage.GetPrimAtPath("/Rig/Skel/Anim"))
+    anim.CreateBlendShapesAttr(["bulge"])
+    weights = anim.CreateBlendShapeWeightsAttr()
+    for k, time in enumerate(TIMES):
+        weights.Set(Vt.FloatArray([0.25 * k]), float(time))
+    stage.GetRootLayer().Save()
+    baked = io.read_usd_frames(baked_beforehand(rig, tmp_path / "baked.usda"))
+    frames = io.read_usd_frames(rig)
+    size = diagonal()
+    for k, number in enumerate(TIMES):
+        assert np.abs(frames[number] - baked[number]).max() <= TOLERANCE * size, number
+        joints_only = numpy_skinning(k, (0.5, -0.25, 0.0), None)
+        moved = np.abs(frames[number] - joints_only).max()
+        if k:  # the bulge is there, rotated with the joints
+            assert moved > 0.02 * k, (number, moved)
+        else:  # weight 0
+            assert moved <= TOLERANCE * size, (number, moved)
+
+
+def test_transfer_refuses_a_rig_without_motion_in_one_line(tmp_path):
+    inputs = tmp_path / "inputs"
+    inputs.mkdir()
+    build_rig(inputs / "rig.usda", animated=False)
+    io.write_mesh(inputs / "target.obj", io.read_usd_mesh(inputs / "rig.usda"))
+    status, out, err = cli(
+        "transfer", "--source", "rig.usda", "--target", "target.obj",
+        "--out", tmp_path / "out", cwd=inputs,
+    )  # fmt: skip
+    assert status == 2, (out, err)
+    assert len(err.strip().splitlines()) == 1, err
+    assert "/Rig/Tube" in err and "export_animation" in err, err
+    assert not (tmp_path / "out").exists()

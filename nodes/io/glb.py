@@ -22,6 +22,7 @@ from ebdt.nodes.io.files import (
     frame_vertices,
     stack_frames,
 )
+from ebdt.nodes.io.usd_skel import refuse_skinned_gltf
 from ebdt.nodes.types import Mesh, MeshError, Surface
 from ebdt.runner.types import Frames
 
@@ -325,6 +326,7 @@ def read_glb_frames(path: Path, lazy: bool = True) -> Frames[np.ndarray]:
     """A GLB morph animation as frames, numbered by ``mesh.extras["frames"]`` if present:
     frame number -> (V, 3) float64 positions, as ``read_glb_animation``'s targets."""
     gltf, blob = _load(path)
+    refuse_skinned_gltf(gltf, path)  # its motion is in the joints: not read
     targets = _read_animation(gltf, blob, path)[1]
     extras = gltf.meshes[0].extras or {}
     numbers = extras.get("frames", list(range(len(targets))))

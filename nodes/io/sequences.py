@@ -27,6 +27,7 @@ from ebdt.nodes.io.files import (
 from ebdt.nodes.io.glb import read_glb_frames, write_glb
 from ebdt.nodes.io.meshes import check_faces, read_faces, read_vertices, write_obj, write_ply
 from ebdt.nodes.io.usd import USD_SUFFIXES, read_usd_frames, write_usd
+from ebdt.nodes.io.usd_skel import skin_hint
 from ebdt.nodes.types import Mesh, MeshError, require_finite
 from ebdt.runner.types import Frames
 
@@ -255,7 +256,8 @@ def read_frames(
         return reader[paths[0].suffix.lower()](paths[0], lazy=lazy)
     unknown = [p for p in paths if p.suffix.lower() not in FRAME_SUFFIXES]
     if unknown:
-        raise MeshError(f"cannot read frames from {unknown[0]}: not one of {FRAME_SUFFIXES}")
+        hint = skin_hint(unknown[0])  # a rig's format: the export setting that writes points
+        raise MeshError(f"cannot read frames from {unknown[0]}: not one of {FRAME_SUFFIXES}{hint}")
     sequence = FileSequence(frame_numbers(paths), faces)
     loaders = {n: partial(sequence.load, n) for n in sequence.files}
     return as_frames(loaders, lazy)

@@ -585,7 +585,8 @@ def read_usd_frames(
     Returns
     -------
     Frames numbered by the time codes of the points' samples, values (V, 3) float64 (the
-    stored float32 values exactly), in the prim's own space (no transform applied).
+    stored float32 values exactly), in the prim's own space (no transform applied). A
+    UsdSkel-skinned mesh is baked per frame by pxr (``usd_skel``: its animation's times).
 
     Raises
     ------
@@ -611,7 +612,7 @@ def read_usd_frames(
     if not samples:
         raise UsdTimeError(
             f"{where}: the points have no time samples (a still mesh, not an animation; "
-            "read it with io.load_mesh)"
+            "read it with io.load_mesh); USD export: turn Animation on (export_animation)"
         )
     numbers: list[int] = []  # the frame of each sample (its time code, rounded)
     for time in samples:

@@ -29,8 +29,9 @@ from typing import Any
 
 import numpy as np
 
+from ebdt.nodes.io.files import PathLike
 from ebdt.nodes.io.usd import UsdError, _find_mesh, _open_stage, _pxr
-from ebdt.nodes.types import require_finite
+from ebdt.nodes.types import MeshError, require_finite
 
 USD_RIG_SETTINGS = (
     "USD export: keep Armatures on and turn Animation on (ebdt bakes UsdSkel), or turn "
@@ -41,11 +42,14 @@ USD_RIG_SETTINGS = (
 refusal of a rig names them (Blender 5.0's ``wm.usd_export`` option labels and names)."""
 
 SKIN_SETTINGS = (
-    "ebdt does not evaluate glTF / FBX skins: send the deformed points instead: the "
-    "ebdt Blender add-on, a USD export (Animation on, Armatures on: ebdt bakes UsdSkel), "
-    "or an OBJ sequence (OBJ export: Animation on)"
+    "ebdt does not evaluate glTF / FBX skins; send the deformed points instead: the ebdt "
+    "Blender add-on, a USD export (Animation on, Armatures on: ebdt bakes UsdSkel), or an "
+    "OBJ sequence (OBJ export: Export Animation on, export_animation)"
 )
-"""What a refusal of a skinned glTF / FBX source says to do."""
+"""What a refusal of a skinned glTF / FBX source says to do (Blender 5.0's labels)."""
+
+SKINNED_SUFFIXES = (".fbx", ".gltf", ".dae")
+"""Files with skins that ebdt reads no frames from: their refusal names ``SKIN_SETTINGS``."""
 
 
 class UsdSkelError(UsdError):
@@ -89,34 +93,34 @@ class Skinning:
         prim = usd_mesh.GetPrim()
         root = UsdSkel.Root.Find(prim)
         if not root:
-            self._refuse("is bound to a skeleton but is under no SkelRoot")
+            self._refuse("the mesh is bound to a skeleton but is under no SkelRoot")
         self.cache = UsdSkel.Cache()
         self.cache.Populate(root, Usd.TraverseInstanceProxies())
         skeleton = UsdSkel.BindingAPI(prim).GetInheritedSkeleton()
         if not skeleton:
-            self._refuse("has joint weights but its skel:skeleton names no Skeleton")
+            self._refuse("the mesh has skinning data but its skel:skeleton names no Skeleton")
         self.skeleton = skeleton
         self.skel_query = self.cache.GetSkelQuery(skeleton)
         self.query = self.cache.GetSkinningQuery(prim)
         if not (self.skel_query and self.query):
-            self._refuse(f"cannot be skinned by its skeleton {skeleton.GetPath()}")
+            self._refuse(f"the mesh cannot be skinned by its skeleton {skeleton.GetPath()}")
         blend_shapes = self.query.HasBlendShapes()
         if not (self.query.HasJointInfluences() or blend_shapes):
             self._refuse(
-                "has no joint weights (primvars:skel:jointIndices / jointWeights) and no "
-                "blend shapes"
+                "the mesh has no joint weights (primvars:skel:jointIndices / jointWeights) "
+                "and no blend shapes"
             )
         self.anim = self.skel_query.GetAnimQuery()
         if not self.anim:
-            self._refuse(f"its skeleton {skeleton.GetPath()} has no SkelAnimation")
+            self._refuse(f"its skeleton {skeleton.GetPath()} has no SkelAnimation (no motion)")
         self.blend = UsdSkel.BindingAPI(prim) if blend_shapes else None
         rest = usd_mesh.GetPointsAttr().Get(Usd.TimeCode.Default())
         if rest is None:
-            self._refuse("is rigged but has no rest points (points without a default value)")
+            self._refuse("the rigged mesh has no rest points (no default value of points)")
         self.rest = np.asarray(rest, dtype=np.float32).reshape(-1, 3)
 
     def _refuse(self, what: str) -> Any:
-        raise UsdSkelError(f"{self.where}: the mesh {what}; {USD_RIG_SETTINGS}")
+        raise UsdSkelError(f"{self.where}: {what}; {USD_RIG_SETTINGS}")
 
     def times(self) -> list[float]:
         """The time codes of the animation, ascending (``UsdSkelError`` without any)."""
@@ -124,9 +128,8 @@ class Skinning:
         times |= set(self.anim.GetBlendShapeWeightTimeSamples())
         times |= set(self.query.GetTimeSamples())
         if not times:
-            self._refuse(
-                f"is rigged, but its SkelAnimation {self.anim.GetPrim().GetPath()} has no time samples"
-            )
+            animation = self.anim.GetPrim().GetPath()
+            self._refuse(f"its SkelAnimation {animation} has no time samples (no motion)")
         return sorted(times)
 
     def points(self, time: float) -> np.ndarray:
@@ -140,7 +143,7 @@ class Skinning:
         if self.query.HasJointInfluences():
             transforms = self.skel_query.ComputeSkinningTransforms(time)
             if not self.query.ComputeSkinnedPoints(transforms, points, time):
-                self._refuse(f"could not be skinned at time code {time:g} (pxr's UsdSkel)")
+                self._refuse(f"pxr's UsdSkel could not skin the mesh at time code {time:g}")
         V = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         xforms = UsdGeom.XformCache(time)
         skeleton = np.asarray(xforms.GetLocalToWorldTransform(self.skeleton.GetPrim()))
@@ -209,3 +212,19 @@ class SkinnedPoints:
         V = self._skinning[1].points(float(number if time is None else time))
         require_finite(V, f"{where} (time code {number})")
         return V
+
+
+def refuse_skinned_gltf(gltf: Any, path: PathLike) -> None:
+    """``MeshError`` (naming the node, the skin and ``SKIN_SETTINGS``) when a glTF document
+    (``pygltflib.GLTF2``) holds a skinned mesh: its motion is in the joints, which ebdt does
+    not evaluate, not in the morph targets ``read_glb_frames`` reads."""
+    for index, node in enumerate(gltf.nodes or []):
+        if node.skin is not None and node.mesh is not None:
+            name = f"{node.name!r} (node {index})" if node.name else f"node {index}"
+            raise MeshError(f"{path}: {name} is a skinned mesh (skin {node.skin}); {SKIN_SETTINGS}")
+
+
+def skin_hint(path: PathLike) -> str:
+    """ "; " + ``SKIN_SETTINGS`` for a file of a skinning format (``SKINNED_SUFFIXES``),
+    else "": the tail of the refusal of a frame source ebdt cannot read."""
+    return f"; {SKIN_SETTINGS}" if Path(path).suffix.lower() in SKINNED_SUFFIXES else ""
