@@ -82,6 +82,7 @@ def build_rig(
     weights: bool = True,
     skeleton: bool = True,
     animation: bool = True,
+    skeleton_walk: tuple[float, float, float] | None = None,
 ) -> Path:
     """A rigged tube stage at ``path`` (see the module's notes): ``/Rig`` (SkelRoot,
     translated by ``root_move``), ``/Rig/Skel`` with ``/Rig/Skel/Anim``, ``/Rig/Tube``
@@ -94,6 +95,10 @@ def build_rig(
     if root_move is not None:
         UsdGeom.Xformable(root).AddTranslateOp().Set(Gf.Vec3d(*root_move))
     skel = UsdSkel.Skeleton.Define(stage, "/Rig/Skel")
+    if skeleton_walk is not None:  # the skeleton's own motion, at every other time code
+        walk = UsdGeom.Xformable(skel).AddTranslateOp()
+        for k, time in enumerate(TIMES[::2]):
+            walk.Set(Gf.Vec3d(*(np.asarray(skeleton_walk) * k)), float(time))
     skel.CreateJointsAttr(JOINTS)
     bind = [Gf.Matrix4d(1).SetTranslate(Gf.Vec3d(0, 0, z)) for z in JOINT_Z]
     skel.CreateBindTransformsAttr(Vt.Matrix4dArray(bind))
@@ -343,3 +348,44 @@ def test_transfer_refuses_a_rig_without_motion_in_one_line(tmp_path):
     assert len(err.strip().splitlines()) == 1, err
     assert "/Rig/Tube" in err and "export_animation" in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_skeleton_motion_moves_the_skin(tmp_path):
+    """A skeleton whose own transform moves (root motion on the Skeleton prim, sampled at
+    fewer time codes than the joints): the frames still equal the stage baked by pxr."""
+    rig = build_rig(tmp_path / "rig.usda", skeleton_walk=(0.0, 0.4, 0.1), mesh_move=(0.1, 0, 0))
+    baked = io.read_usd_frames(baked_beforehand(rig, tmp_path / "baked.usda"))
+    frames = io.read_usd_frames(rig)
+    assert list(frames) == TIMES == list(baked)
+    for k, number in enumerate(TIMES):
+        assert np.abs(frames[number] - baked[number]).max() <= TOLERANCE * diagonal(), number
+        still = numpy_skinning(k, None, (0.1, 0, 0))
+        if k:  # the walk moves the skin in the mesh's space
+            assert np.abs(frames[number] - still).max() > 0.1
+
+
+def test_rigid_skinning_equals_the_baked_transform(tmp_path):
+    """Constant joint influences (a prop held by one joint): pxr bakes them into the
+    mesh's transform, not its points; ebdt's frames are the rest points moved by that
+    baked transform, seen from the mesh's own (unbaked) space."""
+    rig = build_rig(tmp_path / "rig.usda", weights=False, mesh_move=(0.1, 0, 0))
+    stage = Usd.Stage.Open(str(rig))
+    binding = UsdSkel.BindingAPI(stage.GetPrimAtPath("/Rig/Tube"))
+    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([1]))
+    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
+    stage.GetRootLayer().Save()
+    baked_path = tmp_path / "baked.usda"
+    shutil.copyfile(rig, baked_path)
+    baked = Usd.Stage.Open(str(baked_path))
+    assert UsdSkel.BakeSkinning(UsdSkel.Root(baked.GetPrimAtPath("/Rig")), Gf.Interval(3, 7))
+    frames = io.read_usd_frames(rig)
+    rest = io.read_usd_mesh(rig).vertices
+    for number in TIMES:
+        moved = UsdGeom.XformCache(number).GetLocalToWorldTransform(
+            baked.GetPrimAtPath("/Rig/Tube")
+        )
+        own = UsdGeom.XformCache(number).GetLocalToWorldTransform(stage.GetPrimAtPath("/Rig/Tube"))
+        M = np.array(moved) @ np.linalg.inv(np.array(own))
+        truth = rest @ M[:3, :3] + M[3, :3]
+        assert np.abs(frames[number] - truth).max() <= TOLERANCE * diagonal(), number
+    assert np.abs(frames[TIMES[-1]] - rest).max() > 1.0

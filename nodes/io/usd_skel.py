@@ -19,7 +19,9 @@ Conventions
   points of the same stage (tested), so a rig read here and its stage baked beforehand
   give the same frames, and the mesh's transforms apply to both alike.
 - **The rest pose** stays the points' authored value (the bind pose, in the mesh's space).
-- Rigid skinning (constant joint influences) is baked into the points as well.
+- **Rigid skinning** (constant joint influences, a prop held by a joint) is baked into
+  the points too, where ``BakeSkinning`` moves the prim's transform instead: the same
+  points in the world, seen from the mesh's own (unbaked) space (tested).
 """
 
 from __future__ import annotations
@@ -123,10 +125,18 @@ class Skinning:
         raise UsdSkelError(f"{self.where}: {what}; {USD_RIG_SETTINGS}")
 
     def times(self) -> list[float]:
-        """The time codes of the animation, ascending (``UsdSkelError`` without any)."""
+        """The time codes of the animation, ascending (``UsdSkelError`` without any): of
+        the joints, the blend-shape weights, the skinning inputs and the transforms of the
+        skeleton, the mesh and their ancestors (which move the skin in the mesh's space)."""
+        UsdGeom = _pxr().UsdGeom
         times = set(self.anim.GetJointTransformTimeSamples())
         times |= set(self.anim.GetBlendShapeWeightTimeSamples())
         times |= set(self.query.GetTimeSamples())
+        for prim in (self.skeleton.GetPrim(), self.mesh.GetPrim()):
+            while prim and not prim.IsPseudoRoot():
+                if prim.IsA(UsdGeom.Xformable):
+                    times |= set(UsdGeom.Xformable(prim).GetTimeSamples())
+                prim = prim.GetParent()
         if not times:
             animation = self.anim.GetPrim().GetPath()
             self._refuse(f"its SkelAnimation {animation} has no time samples (no motion)")
