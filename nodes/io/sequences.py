@@ -35,6 +35,7 @@ from ebdt.nodes.io.meshes import (
     write_ply,
 )
 from ebdt.nodes.io.usd import USD_SUFFIXES, read_usd_frames, write_usd
+from ebdt.nodes.io.usd_skel import skin_hint
 from ebdt.nodes.types import Mesh, MeshError
 from ebdt.runner.types import Frames
 
@@ -277,7 +278,8 @@ def read_frames(
         return reader[paths[0].suffix.lower()](paths[0], lazy=lazy)
     unknown = [p for p in paths if p.suffix.lower() not in FRAME_SUFFIXES]
     if unknown:
-        raise MeshError(f"cannot read frames from {unknown[0]}: not one of {FRAME_SUFFIXES}")
+        hint = skin_hint(unknown[0])  # a rig's format: the export setting that writes points
+        raise MeshError(f"cannot read frames from {unknown[0]}: not one of {FRAME_SUFFIXES}{hint}")
     sequence = FileSequence(frame_numbers(paths), faces)
     loaders = {n: partial(sequence.load, n) for n in sequence.files}
     return as_frames(loaders, lazy)

@@ -585,7 +585,8 @@ def read_usd_frames(
     Returns
     -------
     Frames numbered by the time codes of the points' samples, values (V, 3) float64 (the
-    stored float32 values exactly), in the prim's own space (no transform applied).
+    stored float32 values exactly), in the prim's own space (no transform applied). A
+    UsdSkel-skinned mesh is baked per frame by pxr (``usd_skel``: its animation's times).
 
     Raises
     ------
@@ -597,6 +598,7 @@ def read_usd_frames(
         count than the default points (the earliest sample without them; raised when the
         frame is read).
     """
+    from ebdt.nodes.io import usd_skel  # it imports this module
     from ebdt.nodes.io.meshes import check_faces  # meshes imports this module
 
     path = Path(path)
@@ -604,10 +606,13 @@ def read_usd_frames(
     prim_path = str(usd_mesh.GetPath())  # keep its stage alive
     points = usd_mesh.GetPointsAttr()
     samples = list(points.GetTimeSamples())
+    skinned = not samples and usd_skel.is_skinned(usd_mesh)  # a rig: baked by pxr's UsdSkel
+    if skinned:
+        samples = usd_skel.skinned_times(stage, usd_mesh, where)
     if not samples:
         raise UsdTimeError(
             f"{where}: the points have no time samples (a still mesh, not an animation; "
-            "read it with io.load_mesh)"
+            "read it with io.load_mesh); USD export: turn Animation on (export_animation)"
         )
     numbers: list[int] = []  # the frame of each sample (its time code, rounded)
     for time in samples:
@@ -623,7 +628,7 @@ def read_usd_frames(
     mesh = _mesh(usd_mesh, where, rest_only=False)  # the reference read_usd_mesh gives
     if faces is not None:
         check_faces(where, mesh.faces, faces, "the reference")
-    store = UsdPoints(path, prim_path, len(mesh.vertices))
+    store = (usd_skel.SkinnedPoints if skinned else UsdPoints)(path, prim_path, len(mesh.vertices))
     return as_frames(
         {n: partial(store.load, n, t) for n, t in zip(numbers, samples, strict=True)}, lazy
     )
