@@ -19,6 +19,7 @@ nodes:
     inputs: {source: load_source_ref, target: load_target}
   transfer:
     node: transfer.sumner
+    cache: recompute                   # contacts' frames are kept: one copy of the animation
     params: {anchor: centroid}
     inputs:
       source_ref: load_source_ref

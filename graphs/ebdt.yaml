@@ -6,12 +6,12 @@
 include: pose.yaml
 nodes:
   transfer:
-    cache: recompute                   # the transferred frames are not kept once reconstruct's
+    cache: recompute                   # the transferred frames are not kept once contacts'
                                        # are: the cache holds one copy of the animation
   blend:
     node: blend.polar_exp
     cache: recompute                   # gradients (9 numbers a face) are not kept once
-    params: {side: right}              # reconstruct's vertices are
+    params: {side: right}              # contacts' vertices are
     inputs:
       target: load_target
       transferred: transfer          # the key frames are those of the examples
@@ -20,6 +20,7 @@ nodes:
       weights: weights
   reconstruct:
     node: reconstruct.poisson
+    cache: recompute                   # contacts' frames are kept: one copy of the animation
     inputs: {target: load_target, gradients: blend, placement: transfer}
   contacts:                          # the examples are key frames of the result, translation
     inputs:                            # included; planted contacts stay still in between

@@ -74,7 +74,7 @@ def test_process_pool_is_bit_identical_to_sequential(warm, tmp_path):
     cache, out = warm
     sequential = run(
         "demo", overrides=SMALL, cache=cache, out=out, backend="sequential", progress=False
-    ).value("reconstruct")
+    ).value("contacts")
     pooled = run(
         "demo",
         overrides=SMALL,
@@ -84,7 +84,7 @@ def test_process_pool_is_bit_identical_to_sequential(warm, tmp_path):
         jobs=2,
         adaptive=False,
         progress=False,
-    ).value("reconstruct")
+    ).value("contacts")
     assert pooled.numbers == sequential.numbers
     for frame in sequential:
         assert pooled[frame].tobytes() == sequential[frame].tobytes()
