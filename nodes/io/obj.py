@@ -17,7 +17,6 @@ per connectivity and reused.
 
 from __future__ import annotations
 
-import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +25,7 @@ import numpy as np
 import xxhash
 
 from ebdt.nodes.io.files import PathLike, atomic_write, check_mesh_surface
+from ebdt.nodes.io.numbers import first_bad_word, parse_floats
 from ebdt.nodes.types import Mesh, MeshError, Surface, excerpt
 from ebdt.runner.cache import array_digest
 
@@ -105,9 +105,7 @@ def _float_rows(lines: _Lines, kind: int, width: int, minimum: int, what: str) -
     index, chosen = lines.select(lines.kinds == kind, skip)
     if len(index) == 0:
         return np.empty((0, width))
-    with warnings.catch_warnings():  # a bad number stops the parse: found below
-        warnings.simplefilter("ignore", DeprecationWarning)
-        flat = np.fromstring(chosen.tobytes(), sep=" ")  # C strtod: correctly rounded, exact
+    flat = parse_floats(chosen.tobytes())  # correctly rounded, exact; None: a bad word
     # Numbers per line, as arrays: the words (a byte after whitespace) before each newline.
     whitespace = _WHITESPACE[chosen]
     words = np.flatnonzero(~whitespace & np.concatenate([[True], whitespace[:-1]]))
@@ -116,13 +114,11 @@ def _float_rows(lines: _Lines, kind: int, width: int, minimum: int, what: str) -
     if (counts < minimum).any():
         k = int(np.argmax(counts < minimum))
         raise lines.error(index[k], f"a {what} needs {minimum} or more numbers, got")
-    if flat.size != counts.sum():  # error path: strtod stopped at a word that is no number
+    if flat is None or flat.size != counts.sum():  # error path: a word that is no number
         texts = chosen.tobytes().split(b"\n")
         for k, text in zip(index, texts, strict=False):
-            try:
-                [float(x) for x in text.split()]
-            except ValueError:
-                raise lines.error(k, f"bad {what}") from None
+            if first_bad_word(text) is not None:
+                raise lines.error(k, f"bad {what}")
         raise MeshError(f"{lines.path}: {what} lines that are not numbers")
     if (counts == width).all():
         return flat.reshape(-1, width)

@@ -26,13 +26,13 @@ layout of all records built at once.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ebdt.nodes.io.files import PathLike, atomic_write, check_mesh_surface
+from ebdt.nodes.io.numbers import first_bad_word, parse_floats
 from ebdt.nodes.types import Mesh, MeshError, Surface, excerpt, require_finite
 
 __all__ = ["read_ply", "read_ply_faces", "read_ply_vertices", "write_ply"]
@@ -648,26 +648,18 @@ class _Text:
         if first == last:
             return np.empty(0)
         text = self.body[self.starts[first] : self.ends[last - 1]]
-        with warnings.catch_warnings():  # a bad word stops the parse: found below
-            warnings.simplefilter("ignore", DeprecationWarning)
-            values = np.fromstring(text, sep=" ")  # C strtod: correctly rounded
+        values = parse_floats(text)  # correctly rounded; None: a word that is no number
         total = int(self.tokens[first:last].sum())
-        if len(values) != total:  # the word where strtod stopped, or the one before it
-            words = text.split()
-            bad = len(values)
-            if bad > 0 and not _is_number(words[bad - 1]):  # strtod read a number's start
-                bad -= 1
+        if values is None or len(values) != total:
+            bad = first_bad_word(text)
+            if bad is None:
+                raise MeshError(
+                    f"{self.path}: lines {self.numbers[first]}-"
+                    f"{self.numbers[last - 1]} are not all numbers"
+                )
             line = int(np.searchsorted(np.cumsum(self.tokens[first:last]), bad, "right"))
             raise self.error(first + min(line, last - first - 1), "not a number in")
         return values
-
-
-def _is_number(word: bytes) -> bool:
-    try:
-        float(word)
-    except ValueError:
-        return False
-    return True
 
 
 def _ascii_table(text: _Text, first: int, element: _Element, wanted: set[str]) -> _Table:
