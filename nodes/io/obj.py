@@ -343,7 +343,7 @@ def read_obj(path: PathLike) -> Mesh:
         raise MeshError(f"{lines.path} has no triangles ({what})")
     uvs = _float_rows(lines, _VT, 2, 1, "texture coordinate")
     uv_lines = np.flatnonzero(lines.kinds == _VT)
-    uv_text = b"".join(lines.text(k) + b"\n" for k in uv_lines).decode(errors="replace")
+    uv_text = b"".join(lines.text(k) + b"\n" for k in uv_lines.tolist()).decode(errors="replace")
     corners = _resolve(lines, index, counts, fields[:, 0], _V, "vertex")
     uv_corners = _resolve(lines, index, counts, fields[:, 1], _VT, "texture")
     normal_corners = _resolve(lines, index, counts, fields[:, 2], _VN, "normal")
@@ -351,7 +351,7 @@ def read_obj(path: PathLike) -> Mesh:
     group_heads: set[bytes] = set()
     materials: list[tuple[int, str]] = []
     libraries: list[str] = []
-    for k in np.flatnonzero(lines.kinds == _OTHER):  # groups, materials: few lines
+    for k in np.flatnonzero(lines.kinds == _OTHER).tolist():  # groups, materials: few lines
         head, _, rest = lines.text(k).partition(b" ")
         name = rest.strip().decode(errors="replace")
         head = head.split(b"\t")[0]

@@ -861,7 +861,7 @@ def _shared_uvs(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if uv.dtype.itemsize <= 4:  # a float32 pair is one 64-bit key
         keys = uv.astype(np.float32).view(np.uint64).ravel()
         order = np.argsort(keys, kind="stable")  # stable: a value's first use leads its run
-        ordered = keys[order]
+        ordered: np.ndarray = keys[order]
         new = np.concatenate([[True], ordered[1:] != ordered[:-1]])
     else:
         bits = uv.view(np.int64)

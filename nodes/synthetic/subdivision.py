@@ -118,7 +118,7 @@ def triangulate(quads: np.ndarray, *positions: np.ndarray) -> np.ndarray:
     """
     ac = sum(np.linalg.norm(P[quads[:, 0]] - P[quads[:, 2]], axis=1) for P in positions)
     bd = sum(np.linalg.norm(P[quads[:, 1]] - P[quads[:, 3]], axis=1) for P in positions)
-    split_ac = ac <= bd
+    split_ac = np.asarray(ac <= bd)  # (Q,) bool (``sum`` hides the array type)
     a, b, c, d = quads.T
     first = np.where(split_ac[:, None], np.column_stack([a, b, c]), np.column_stack([a, b, d]))
     second = np.where(split_ac[:, None], np.column_stack([a, c, d]), np.column_stack([b, c, d]))
