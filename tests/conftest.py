@@ -6,6 +6,21 @@ import os
 from pathlib import Path
 
 import pytest
+from ebdt_tools import VARIABLE, tool_report
+
+
+def pytest_report_header(config: pytest.Config) -> list[str]:
+    """Which optional tools this environment has: their tests run, skip or fail."""
+    lines, _ = tool_report()
+    required = os.environ.get(VARIABLE, "")
+    return [f"optional tools ({VARIABLE}={required!r} must be present):", *lines]
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """A session in an environment missing a tool it must have stops here, naming it."""
+    _, absent = tool_report()
+    if absent:
+        raise pytest.UsageError(f"{VARIABLE} requires tools that are missing: {'; '.join(absent)}")
 
 
 @pytest.fixture(scope="session", autouse=True)

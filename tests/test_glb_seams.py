@@ -11,8 +11,6 @@ counted with a Python set, a GLB that trimesh wrote, and the Khronos glTF valida
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -20,6 +18,7 @@ import numpy as np
 import pygltflib
 import pytest
 import trimesh
+from ebdt_tools import gltf_validator as gltf_validator_here
 from ebdt_tools import missing_tool
 
 from ebdt.nodes import io
@@ -237,21 +236,12 @@ def gltf_validator():
     """Validate a GLB with the Khronos glTF validator: path -> its report (a dict).
 
     Needs node and the npm package ``gltf-validator`` (``npm install -g gltf-validator``,
-    or a ``node_modules`` folder on $NODE_PATH); skips without them.
+    or a ``node_modules`` folder on $NODE_PATH); skips without them (``missing_tool``).
     """
-    node, npm = shutil.which("node"), shutil.which("npm")
-    if node is None:
-        missing_tool("node not found: the Khronos glTF validator runs on it")
-    folders = [os.environ.get("NODE_PATH", "")]
-    if npm is not None:
-        root = subprocess.run([npm, "root", "-g"], capture_output=True, text=True, timeout=60)
-        folders.append(root.stdout.strip())
-    env = {**os.environ, "NODE_PATH": os.pathsep.join(f for f in folders if f)}
-    found = subprocess.run(
-        [node, "-e", 'require.resolve("gltf-validator")'], env=env, capture_output=True
-    )
-    if found.returncode != 0:
-        missing_tool("npm package gltf-validator not installed (npm install -g gltf-validator)")
+    found = gltf_validator_here()
+    if isinstance(found, str):
+        missing_tool("gltf-validator", found)
+    node, env = found
 
     def validate(path: Path) -> dict:
         run = subprocess.run(

@@ -1,7 +1,8 @@
 """Fixtures of the Blender tests: the add-on registered, an empty scene per test.
 
-The test modules import ``bpy`` through ``require_bpy`` (they skip without it, or fail
-when EBDT_REQUIRE_TOOLS=1, as in CI); these fixtures import it only when used.
+The test modules import ``bpy`` through ``require_module("bpy", "blender")`` (they skip
+without it, or fail where EBDT_REQUIRE_TOOLS names ``blender``, as in CI's Blender
+environment); these fixtures import it only when used.
 """
 
 from __future__ import annotations
