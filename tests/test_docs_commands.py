@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from ebdt_tools import TOOLS, require_module
 
 from ebdt.nodes import io, synthetic
 
@@ -60,7 +61,7 @@ def workspace(tmp_path_factory):
             io.write_obj(folder / f"{frames}{n:03d}.obj", creature.source[n], faces)
     io.write_mesh(folder / "target" / "rest.obj", creature.target)
     io.write_mesh(folder / "t0.obj", creature.target)
-    if "walk.usd" in README.read_text():  # a USD source animation (rest points: reference)
+    if "walk.usd" in README.read_text() and TOOLS["usd"].missing() is None:  # a USD source
         from ebdt.nodes.io.usd import write_usd
 
         write_usd(folder / "source" / "walk.usd", creature.source, creature.source_ref)
@@ -90,6 +91,8 @@ def test_the_docs_show_commands():
 
 @pytest.mark.parametrize(("where", "command"), COMMANDS, ids=[c for _, c in COMMANDS])
 def test_command_runs(where, command, workspace, request):
+    if "--format usd" in command or ".usd" in command:
+        require_module("pxr", "usd")  # usd-core: skip without it, fail where required
     if "cat-lion" in command:
         request.getfixturevalue("sumner")  # Sumner's data: skip locally, fail in CI
     if "--scheduler" in command:
