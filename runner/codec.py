@@ -173,7 +173,9 @@ def _encode(value: Any, arrays: list[np.ndarray]) -> Any:
         return value
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return (
-            {"float": repr(value)} if isinstance(value, float) and not np.isfinite(value) else value
+            {"float": repr(float(value))}  # np.float64(nan) -> 'nan' on numpy 2 too
+            if isinstance(value, float) and not np.isfinite(value)
+            else value
         )
     if isinstance(value, np.ndarray):
         if value.dtype.hasobject:
