@@ -7,7 +7,6 @@ Registered with the runner's command line through the ``ebdt.commands`` entry po
 from __future__ import annotations
 
 import argparse
-import json
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -18,10 +17,12 @@ from ebdt.runner import cli
 from ebdt.runner.types import Frames
 
 if TYPE_CHECKING:  # the graph machinery is imported on use: `ebdt --help` stays quick
+    from ebdt.runner.frame_selection import FrameSelection
     from ebdt.runner.graph import Graph
 
 # How `ebdt transfer` options become `--set` overrides of the packaged graph
-# `<method>.yaml`. `{}` is replaced by the option's value as YAML (JSON-quoted).
+# `<method>.yaml`. `{}` is replaced by the option's value as YAML that the graph reads
+# back exactly (`yaml12.format_value`: floats by repr, strings double-quoted).
 # `--example N=PATH` (repeatable) becomes one mapping {N: PATH, ...} for io.load_frames'
 # `files` parameter, so the files may have any names. A USD `--source` without
 # `--source-ref` is its own reference (load_source_ref reads the stage's rest points), and
@@ -202,24 +203,29 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
             examples[int(number)] = str(Path(path).expanduser().absolute())
         values["example"] = examples
     _check_transfer(values, examples, method, cli.frame_selection(args))
-    overrides = []
-    for option, templates in TRANSFER_OVERRIDES.items():
-        value = values.get(option)
-        if value is None:
-            continue
-        if isinstance(value, dict):  # a YAML flow mapping with integer keys
-            text = "{" + ", ".join(f"{k}: {json.dumps(v)}" for k, v in value.items()) + "}"
-        else:
-            text = json.dumps(value)
-        for template in templates:
-            overrides.append(template.format(text) if "{}" in template else template)
-    graph = load_graph(method, [*overrides, *args.set], out=args.out)
+    graph = load_graph(method, [*transfer_overrides(values), *args.set], out=args.out)
     result = cli.execute(graph, args)
     cli.report(result, args.report, quiet=args.quiet, title=f"ebdt transfer --method {method}")
     print(f"{method}: results in {Path(args.out).resolve()}:")
     for line in cli.file_listing(cli.written(result)):
         print(f"  {line}")
     return 0
+
+
+def transfer_overrides(values: Mapping[str, Any]) -> list[str]:
+    """``--set`` strings of the options given (``TRANSFER_OVERRIDES``; None: not given),
+    each value written as YAML the graph reads back exactly (``--fps 1e-5`` stays 1e-5,
+    ``--example`` a mapping with integer keys)."""
+    from ebdt.runner.yaml12 import format_value
+
+    overrides = []
+    for option, templates in TRANSFER_OVERRIDES.items():
+        value = values.get(option)
+        if value is None:
+            continue
+        text = format_value(value)
+        overrides += [t.replace("{}", text) for t in templates]
+    return overrides
 
 
 def _is_usd(path: str | None) -> bool:
@@ -258,7 +264,7 @@ def _check_transfer(
     values: Mapping[str, Any],
     examples: Mapping[int, str],
     method: str,
-    selection: list[int] | None,
+    selection: FrameSelection | None,
 ) -> None:
     """Check ``ebdt transfer``'s files before running; ``cli.UsageError`` names file and frame.
 
@@ -321,7 +327,7 @@ def _check_transfer(
         if selection is not None and number not in selection:
             raise cli.UsageError(
                 f"example {path} is for frame {number}, which --frames does not select "
-                f"(selected: {_span(selection)}); key frames must be transferred"
+                f"(selected: {selection}); key frames must be transferred"
             )
     try:  # an OBJ's v lines alone (the fast parser), not its faces
         count = target_count or len(io.read_vertices(values["target"]))

@@ -12,14 +12,13 @@ This module imports no ``bpy``: it can be tested, and used from scripts, anywher
 
 from __future__ import annotations
 
-import json
 import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from ebdt.app.cli import MIN_EXAMPLES, TRANSFER_OVERRIDES
+from ebdt.app.cli import MIN_EXAMPLES, transfer_overrides
 from ebdt.app.cli import TRANSFER_METHODS as METHODS
 from ebdt.nodes.correspondence.marker_files import write_markers
 from ebdt.nodes.types import Mesh
@@ -151,8 +150,7 @@ def transfer_frames(
         overrides = list(settings)
         if markers is not None:  # the overrides of `ebdt transfer --markers FILE`
             written = write_markers(Path(folder) / "markers.txt", markers, origin="ebdt.blender")
-            path = json.dumps(str(written))
-            overrides[:0] = [t.replace("{}", path) for t in TRANSFER_OVERRIDES["markers"]]
+            overrides[:0] = transfer_overrides({"markers": str(written)})
         # The frames are those the sink `write` would write; the sink itself is given a
         # value, so that it does not format the whole animation for nothing.
         wire = load_graph(method, overrides, missing_ok=True).nodes["write"].inputs["frames"]

@@ -24,6 +24,7 @@ from ebdt.runner.types import Frames
 
 if TYPE_CHECKING:  # the rest is imported where it is used: `ebdt --help` stays quick
     from ebdt.runner import node as node_api
+    from ebdt.runner.frame_selection import FrameSelection
     from ebdt.runner.graph import Graph
     from ebdt.runner.results import RunResult
 
@@ -326,15 +327,14 @@ def file_listing(files: Sequence[str]) -> list[str]:
     return lines
 
 
-def frame_selection(args: argparse.Namespace) -> list[int] | None:
-    """The ``--frames`` selection, or None."""
+def frame_selection(args: argparse.Namespace) -> FrameSelection | None:
+    """The ``--frames`` selection (a range, however long), or None."""
     from ebdt.runner.graph import parse_frames
 
     if not getattr(args, "frames", None):
         return None
     try:
-        text = args.frames.strip()
-        return parse_frames(_scalar(text) if text.startswith("[") else text)
+        return parse_frames(args.frames)
     except ValueError as error:
         raise GraphError(f"--frames {args.frames}", None, str(error)) from None
 
@@ -363,15 +363,6 @@ def execute(graph: Graph, args: argparse.Namespace) -> RunResult:
     for name, value in result.outputs.items():
         print(f"{name}: {_describe_value(value)}")
     return result
-
-
-def _scalar(text: str) -> Any:
-    import yaml
-
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
 
 
 def written(result: RunResult) -> list[str]:
@@ -495,7 +486,7 @@ def format_graph(graph: Graph) -> str:
     if len(graph.files) > 1:
         lines.append("  from " + " <- ".join(p.name for p in reversed(graph.files)))
     if graph.frames is not None:
-        lines.append(f"  frames {repr(Frames(dict.fromkeys(graph.frames)))[7:-1]}")
+        lines.append(f"  frames {graph.frames}")
     for name, graph_node in graph.nodes.items():
         spec = graph_node.spec
         kind = "per-frame" if spec.per_frame else "whole"

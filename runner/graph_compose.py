@@ -9,12 +9,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from ebdt.runner import extensions
 from ebdt.runner.graph_model import NODE_KEYS, GraphError, PathKey, Where
-from ebdt.runner.graph_params import did_you_mean
+from ebdt.runner.graph_params import did_you_mean, expand_vars
 from ebdt.runner.graph_yaml import Doc, read_yaml
+from ebdt.runner.yaml12 import YamlError, parse_value
 
 
 def read_with_includes(path: Path, chain: tuple[Path, ...] = ()) -> tuple[Doc, list[Path]]:
@@ -31,7 +30,7 @@ def read_with_includes(path: Path, chain: tuple[Path, ...] = ()) -> tuple[Doc, l
     for target in targets:
         if not isinstance(target, str) or not target:
             raise GraphError.at(where, "include: must be a file name or a list of file names")
-        target_path = (path.parent / os.path.expandvars(target)).resolve()
+        target_path = (path.parent / expand_vars(target)).resolve()
         if target_path in chain + (path,):
             cycle = " -> ".join(p.name for p in chain + (path, target_path))
             raise GraphError.at(where, f"include cycle: {cycle}")
@@ -100,14 +99,13 @@ def _mark_inherited(
 
 def apply_override(doc: Doc, text: str) -> None:
     """Apply one ``--set KEY=VALUE`` to ``doc`` (in place); ``GraphError`` names it."""
-    where = Where(f"--set {text}", None, Path.cwd(), text.partition("=")[2].strip())
+    where = Where(_set_label(text), None, Path.cwd(), text.partition("=")[2].strip())
     if "=" not in text:
         raise GraphError.at(where, "expected NODE.KEY=VALUE, e.g. weights.params.beta=2")
     dotted, raw = text.split("=", 1)
     parts = dotted.strip().split(".")
     if parts == ["frames"]:
-        text = raw.strip()
-        doc.data["frames"] = _yaml_scalar(text, where) if text.startswith("[") else text
+        doc.data["frames"] = raw.strip()  # parse_frames reads it (a YAML list too)
         doc.where[("frames",)] = where
         return
     if parts[0] == "outputs" and len(parts) == 2 and parts[1]:
@@ -152,7 +150,7 @@ def apply_override(doc: Doc, text: str) -> None:
     values = entry.setdefault(section, {})
     if not isinstance(values, dict):
         raise GraphError.at(where, f"{name}.{section} is not a mapping in the graph")
-    value = _yaml_scalar(raw, where) if section == "params" else raw.strip()
+    value = _parsed(raw, where) if section == "params" else raw.strip()
     values[rest[0]] = value
     key = ("nodes", name, section, rest[0])
     doc.where = {k: v for k, v in doc.where.items() if k[: len(key)] != key}
@@ -161,11 +159,24 @@ def apply_override(doc: Doc, text: str) -> None:
     doc.inherited.discard(key)
 
 
-def _yaml_scalar(raw: str, where: Where) -> Any:
+def _parsed(raw: str, where: Where) -> Any:
+    """A ``--set`` VALUE as YAML (``yaml12``: 1.2 numbers, bounded size and depth)."""
     try:
-        return yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError as error:
-        raise GraphError.at(where, f"cannot parse value: {error}") from None
+        return parse_value(raw)
+    except YamlError as error:
+        raise GraphError.at(where, f"cannot read the value: {error.message}") from None
+
+
+SET_LABEL_CHARS = 80
+"""Longest ``--set KEY=VALUE`` an error quotes whole (longer values are cut)."""
+
+
+def _set_label(text: str) -> str:
+    """``--set KEY=VALUE`` as errors name it, its VALUE cut when long."""
+    if len(text) <= SET_LABEL_CHARS:
+        return f"--set {text}"
+    key, _, raw = text.partition("=")
+    return f"--set {key[:SET_LABEL_CHARS]}={raw[:20]}..."
 
 
 def from_dict(data: Mapping[str, Any], file: Path) -> tuple[Doc, list[Path]]:

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 from ebdt.runner import node as node_api
 from ebdt.runner.errors import GraphError as GraphError  # re-exported
 from ebdt.runner.errors import Where as Where
+from ebdt.runner.frame_selection import FrameSelection
 
 if TYPE_CHECKING:  # networkx is imported when ``Graph.dag`` is read: a quick start
     import networkx as nx
@@ -67,7 +68,7 @@ class Graph:
 
     path: Path
     nodes: dict[str, GraphNode]
-    frames: list[int] | None
+    frames: FrameSelection | None
     outputs: dict[str, Wire]
     out: Path
     files: list[Path] = field(default_factory=list)  # the YAML files read (includes first)

@@ -7,6 +7,7 @@ import difflib
 import inspect
 import os
 import re
+import reprlib
 import types
 import typing
 from collections.abc import Iterable, Mapping, Sequence
@@ -14,6 +15,8 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 from ebdt.runner import extensions
+from ebdt.runner.frame_selection import FrameSelection as FrameSelection  # re-exported
+from ebdt.runner.frame_selection import parse_frames as parse_frames
 from ebdt.runner.types import (
     InputFile,
     InputGlob,
@@ -128,11 +131,22 @@ def describe(annotation: Any) -> str:
     return getattr(annotation, "__name__", str(annotation))
 
 
+SHOWN_CHARS = 80
+"""Longest value an error message shows whole (a longer one is cut)."""
+
+
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxstring, _SHORT.maxother = 3, SHOWN_CHARS, SHOWN_CHARS
+
+
 def show_value(value: Any) -> str:
-    """A value as an error message shows it: ``null`` or ``type value``."""
+    """A value as an error message shows it: ``null`` or ``type value``, at most
+    ``SHOWN_CHARS`` characters of the value."""
     if value is None:
         return "null"
-    return f"{type(value).__name__} {value!r}"
+    text = _SHORT.repr(value)
+    text = text if len(text) <= SHOWN_CHARS else text[: SHOWN_CHARS - 3] + "..."
+    return f"{type(value).__name__} {text}"
 
 
 def expand_values(value: Any, out: Path) -> Any:
@@ -169,7 +183,12 @@ _path_kind = path_kind
 
 
 def resolve_paths(value: Any, annotation: Any, folder: Path, out: Path) -> Any:
-    """Path parameters made absolute: inputs against ``folder``, outputs against ``out``."""
+    """Path parameters made absolute: inputs against ``folder``, outputs against ``out``.
+
+    ``value`` has its ``${VARIABLES}`` expanded already (``expand_values``); a ``$`` left
+    in it is a character of the file name (``price$.obj``, or a variable nobody set) and
+    the path is resolved all the same.
+    """
     kind = _path_kind(annotation)
     if kind is None or value is None:
         return value
@@ -178,40 +197,10 @@ def resolve_paths(value: Any, annotation: Any, folder: Path, out: Path) -> Any:
         return [resolve_paths(v, annotation, folder, out) for v in value]
     if isinstance(value, dict):  # e.g. dict[int, InputFile]: frame -> file
         return {k: resolve_paths(v, annotation, folder, out) for k, v in value.items()}
-    if isinstance(value, str) and value and "$" not in value:
+    if isinstance(value, str) and value:
         path = Path(value).expanduser()
         return str(path if path.is_absolute() else base / path)
     return value
-
-
-def parse_frames(value: Any) -> list[int]:
-    """A frame selection: ``"1:48"`` (inclusive), ``"1:48:2"``, ``7``, ``[1, 5, 9]``."""
-    if isinstance(value, bool):
-        raise ValueError(f"frames: expected 'start:stop', a number or a list, got {value!r}")
-    if isinstance(value, int):
-        return [value]
-    if isinstance(value, list) and all(
-        isinstance(v, int) and not isinstance(v, bool) for v in value
-    ):
-        return sorted(set(value))
-    if isinstance(value, str):
-        text = value.strip()
-        try:
-            if "," in text:
-                return sorted({int(v) for v in text.split(",")})
-            if ":" not in text:
-                return [int(text)]
-            parts = [int(p) for p in text.split(":")]
-        except ValueError:
-            parts = []
-        if len(parts) in (2, 3):
-            step = parts[2] if len(parts) == 3 else 1
-            if step > 0 and parts[1] >= parts[0]:
-                return list(range(parts[0], parts[1] + 1, step))
-    raise ValueError(
-        f"frames: expected 'start:stop' (inclusive, start <= stop), 'start:stop:step', "
-        f"a number or a list of numbers, got {value!r}"
-    )
 
 
 def did_you_mean(name: str, choices: Iterable[Any]) -> str:

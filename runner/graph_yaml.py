@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from ebdt.runner import yaml12
 from ebdt.runner.graph_model import GraphError, PathKey, Where
 
 # --------------------------------------------------------------------------------------
@@ -23,42 +25,63 @@ class Doc:
     inherited: set[PathKey] = field(default_factory=set)  # dropped if the variant lacks them
 
 
+MAX_GRAPH_BYTES = 4 * 2**20
+"""Largest graph file read (4 MiB: a graph of ``yaml12.MAX_NODES`` values is smaller)."""
+
+TOP_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_-]{0,63}")
+"""What a graph's top-level key looks like; a file with other keys is no graph."""
+
+
 def read_yaml(path: Path) -> Doc:
-    """A graph file as a ``Doc`` (data plus the file and line of every key)."""
+    """A graph file as a ``Doc`` (data plus the file and line of every key).
+
+    A file that is no graph (unreadable, not UTF-8 text, not YAML, not a mapping of
+    names) is refused without quoting it: an ``include:`` of a private file must not
+    show its lines in the errors.
+    """
     try:
+        if path.stat().st_size > MAX_GRAPH_BYTES:
+            raise GraphError(path, None, f"not a graph: larger than {MAX_GRAPH_BYTES} bytes")
         text = path.read_text(encoding="utf-8")
     except OSError as error:
         raise GraphError(path, None, f"cannot read graph: {error.strerror or error}") from None
     except UnicodeDecodeError as error:
         bad_line = path.read_bytes()[: error.start].count(b"\n") + 1
         raise GraphError(path, bad_line, "not a text file (UTF-8): a YAML graph expected") from None
+    loader = None
     try:
-        loader = yaml.SafeLoader(text)
-    except yaml.YAMLError as error:  # a character YAML does not allow
-        raise GraphError(path, None, f"YAML syntax error: {_short(error)}") from None
-    try:
-        root = loader.get_single_node()
+        loader, root = yaml12.compose(text)
+        _check_graph_root(root, path)
         where: dict[PathKey, Where] = {}
         data = _construct(loader, root, (), where, path) if root is not None else {}
-    except yaml.MarkedYAMLError as error:
-        mark = error.problem_mark or error.context_mark
-        line = mark.line + 1 if mark is not None else None
-        problem = error.problem or error.context or "syntax error"
-        raise GraphError(path, line, f"YAML syntax error: {problem}") from None
-    except yaml.YAMLError as error:
-        raise GraphError(path, None, f"YAML syntax error: {_short(error)}") from None
+    except yaml.YAMLError as error:  # (a limit, or a constructor's: a bad tag, ...)
+        problem = yaml12.one_line(error)
+        raise GraphError(path, problem.line, problem.message) from None
     except RecursionError:
         raise GraphError(path, None, "YAML nested too deeply") from None
     finally:
-        loader.dispose()
-    if not isinstance(data, dict):
-        raise GraphError(path, 1, "a graph file must be a mapping (nodes:, include:, ...)")
+        if loader is not None:
+            loader.dispose()
     where.setdefault((), Where(str(path), 1, path.parent))
     return Doc(data, where)
 
 
+def _check_graph_root(root: yaml.Node | None, path: Path) -> None:
+    """``GraphError`` unless ``root`` is a mapping whose keys are names (quoting none)."""
+    if root is not None and not isinstance(root, yaml.MappingNode):
+        raise GraphError(path, 1, "a graph file must be a mapping (nodes:, include:, ...)")
+    for key, _ in root.value if root is not None else ():
+        if not (isinstance(key, yaml.ScalarNode) and TOP_NAME.fullmatch(key.value)):
+            raise GraphError(
+                path,
+                key.start_mark.line + 1,
+                "not a graph: a top-level key is not a name (include:, description:, "
+                "frames:, nodes:, outputs:)",
+            )
+
+
 def _construct(
-    loader: yaml.SafeLoader, node: yaml.Node, key: PathKey, where: dict[PathKey, Where], path: Path
+    loader: yaml12.Loader, node: yaml.Node, key: PathKey, where: dict[PathKey, Where], path: Path
 ) -> Any:
     if isinstance(node, yaml.MappingNode):
         result: dict[Any, Any] = {}
@@ -114,9 +137,3 @@ def _is_reference(key: PathKey) -> bool:
     if len(key) == 3 and key[0] == "nodes" and key[2] == "node":
         return True
     return len(key) == 4 and key[0] == "nodes" and key[2] == "inputs"
-
-
-def _short(error: Exception) -> str:
-    """An error's message on one line, at most 200 characters."""
-    text = " ".join(str(error).split())
-    return text if len(text) <= 200 else text[:197] + "..."

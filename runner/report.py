@@ -34,7 +34,6 @@ from typing import IO, Any
 
 from ebdt.runner.graph import Graph
 from ebdt.runner.scheduler import NodeSummary, RunResult
-from ebdt.runner.types import Frames
 
 METRIC_TYPES = ("Metrics",)
 """Port type names whose values are reported as metrics (dicts of figures)."""
@@ -253,7 +252,7 @@ def _about(result: RunResult) -> str:
         rows.append(("from", " <- ".join(p.name for p in reversed(graph.files))))
     rows.append(("output folder", str(graph.out)))
     if graph.frames is not None:
-        rows.append(("frames", repr(Frames(dict.fromkeys(graph.frames)))[7:-1]))
+        rows.append(("frames", str(graph.frames)))
     store = getattr(result.store, "folder", None)
     rows.append(("cache", str(store) if store is not None else "in memory (--no-cache)"))
     when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M:%S UTC")

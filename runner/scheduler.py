@@ -73,6 +73,7 @@ from ebdt.runner.cache import (
 from ebdt.runner.codehash import code_digests
 from ebdt.runner.errors import FrameError, NodeError, RunError
 from ebdt.runner.explain import explain_change
+from ebdt.runner.frame_selection import FrameSelection, parse_frames
 from ebdt.runner.graph import Graph, GraphError, GraphNode
 from ebdt.runner.results import (
     FramesValue,
@@ -105,7 +106,7 @@ def run(
     overrides: Sequence[str] = (),
     cache: str | os.PathLike[str] | None = ".ebdt-cache",
     out: str | os.PathLike[str] | None = None,
-    frames: Sequence[int] | None = None,
+    frames: Sequence[int] | FrameSelection | None = None,
     backend: str = DEFAULT_BACKEND,
     jobs: int | None = None,
     scheduler: str | None = None,
@@ -122,7 +123,8 @@ def run(
     overrides : ``--set`` strings (only when ``graph`` is a path)
     cache : the cache folder, or None to keep results in memory (``--no-cache``)
     out : the output folder (``${OUT}``), when ``graph`` is a path
-    frames : frame selection replacing the graph's ``frames:``
+    frames : frame selection replacing the graph's ``frames:`` (frame numbers, a
+        ``range`` or a ``FrameSelection``; a range is never listed)
     backend : "fork" (the default on Linux: processes forked once a node's setup is
         built), "threading" (threads of this process; the default elsewhere), "loky"
         (worker processes), "sequential" or "dask" (``ebdt.runner.backends``)
@@ -166,7 +168,7 @@ def run(
     runner = _Runner(
         graph,
         store,
-        frames=list(frames) if frames is not None else graph.frames,
+        frames=parse_frames(frames) if frames is not None else graph.frames,
         backend=backend,
         jobs=max(1, jobs) if jobs else None,
         scheduler=scheduler,
@@ -222,7 +224,7 @@ class _Runner:
         graph: Graph,
         store: Store,
         *,
-        frames: list[int] | None,
+        frames: FrameSelection | None,
         backend: str,
         jobs: int | None,
         scheduler: str | None,
@@ -973,15 +975,14 @@ def _as_frames(value: Any, what: str) -> Frames[Any]:
     )
 
 
-def _common_frames(mapped: Sequence[FramesValue], selection: list[int] | None) -> list[int]:
+def _common_frames(mapped: Sequence[FramesValue], selection: FrameSelection | None) -> list[int]:
+    """The frames every mapped input has, and the selection selects, ascending."""
     if not mapped:
         return []
     common = set(mapped[0].keys)
     for value in mapped[1:]:
         common &= set(value.keys)
-    if selection is not None:
-        common &= set(selection)
-    return sorted(common)
+    return selection.select(common) if selection is not None else sorted(common)
 
 
 __all__ = [

@@ -38,6 +38,7 @@ from ebdt.runner.cache import Cache
 from ebdt.runner.graph import GraphError, load_graph
 from ebdt.runner.scheduler import RunResult, dask_backend, run
 from ebdt.runner.types import type_name
+from ebdt.runner.yaml12 import YamlError, parse_value
 
 METRIC_TYPES = ("Metrics",)
 """Port type names whose top-level numbers become the sweep's metric columns."""
@@ -86,9 +87,10 @@ def parse_axis(text: str) -> Axis:
     parsed = []
     for item in texts:
         try:
-            parsed.append(yaml.safe_load(item))
-        except yaml.YAMLError as error:
-            raise GraphError(where, None, f"{key}: cannot read value {item!r}: {error}") from None
+            parsed.append(parse_value(item))
+        except YamlError as error:
+            shown = item if len(item) <= 40 else item[:37] + "..."
+            raise GraphError(where, None, f"{key}: cannot read value {shown!r}: {error}") from None
     return Axis(key, texts, tuple(parsed))
 
 
