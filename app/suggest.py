@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -48,15 +47,19 @@ def add_command(commands: Any) -> None:
 
 
 def _overrides(args: argparse.Namespace) -> list[str]:
-    """``--set`` strings: the graph's input paths, the markers and the suggest node."""
+    """``--set`` strings: the graph's input paths, the markers and the suggest node (values
+    as YAML that the graph reads back exactly: ``yaml12.format_value``)."""
+    from ebdt.runner.yaml12 import format_value
+
     paths = {
         "load_source_ref.params.path": args.source_ref,
         "load_source.params.pattern": args.source,
         "load_target.params.path": args.target,
     }
-    sets = [f"{k}={json.dumps(str(Path(v).expanduser().absolute()))}" for k, v in paths.items()]
+    absolute = {k: str(Path(v).expanduser().absolute()) for k, v in paths.items()}
+    sets = [f"{k}={format_value(v)}" for k, v in absolute.items()]
     if args.markers is not None:
-        markers = json.dumps(str(Path(args.markers).expanduser().absolute()))
+        markers = format_value(str(Path(args.markers).expanduser().absolute()))
         sets += ["correspondence.node=correspondence.markers"]
         sets += [f"correspondence.params.markers={markers}"]
     sets += [f"{NODE}.node=examples.suggest", f"{NODE}.inputs.features=features"]

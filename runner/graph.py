@@ -6,9 +6,10 @@ A graph file::
     include: base.yaml            # optional (or a list); relative to this file; this
                                   # file's keys deep-merge over the included graph
     frames: "1:48"                # optional frame selection: "start:stop[:step]"
-                                  # (inclusive), a number, or a list of numbers; per-frame
-                                  # nodes run on these frames only (whole nodes see what
-                                  # their inputs hold)
+                                  # (inclusive), a number, or a list of numbers, kept as
+                                  # a range (``FrameSelection``); per-frame nodes run on
+                                  # these frames only (whole nodes see what their inputs
+                                  # hold)
     nodes:
       transfer:
         node: transfer.sumner     # registered name (``ebdt nodes``)
@@ -20,12 +21,16 @@ A graph file::
 ``port: other`` wires the single output of ``other`` (naming the port is required when it
 has several), ``port: other.port`` a named output.
 
+Graph files and ``--set`` values are read by one parser (``yaml12``): YAML 1.2 numbers
+(``1e-3`` is a float), at most ``yaml12.MAX_NODES`` values with aliases expanded, nested
+at most ``yaml12.MAX_DEPTH`` deep.
+
 String parameters expand ``${OUT}`` (the run's output folder), any environment
 variable that is set, and the variables whose defaults applications declare
-(``ebdt.variables`` entry points, e.g. the mesh app's ``${EBDT_DATA}``). Relative
-``InputFile`` / ``InputGlob`` parameters resolve against the folder of the YAML file that
-set them (the current directory for ``--set``); relative ``OutputPath`` parameters resolve
-against the output folder.
+(``ebdt.variables`` entry points, e.g. the mesh app's ``${EBDT_DATA}``); any other ``$``
+is kept as a character. Relative ``InputFile`` / ``InputGlob`` parameters resolve against
+the folder of the YAML file that set them (the current directory for ``--set``); relative
+``OutputPath`` parameters resolve against the output folder.
 
 When a node's variant changes (``node:`` in an including file, or ``--set x.node=...``),
 the parameters and inputs it inherited that the new variant does not declare are dropped

@@ -145,6 +145,27 @@ def test_typed_options_read_back_exactly(tmp_path, monkeypatch, fps):
     assert seen["graph"].nodes["write"].params["fps"] == float(fps)
 
 
+def test_typed_paths_read_back_exactly(tmp_path, monkeypatch):
+    """A path with a quote, a backslash and a character beyond the BMP (JSON would write
+    it as two surrogates, which YAML reads as two characters) reaches the graph as is."""
+    from ebdt.app import cli as app_cli
+
+    seen = {}
+
+    def load_and_stop(name, overrides, out=None):
+        seen["graph"] = load_graph(name, overrides, out=out)
+        raise GraphError("stop", None, "loaded")
+
+    monkeypatch.setattr(app_cli, "load_graph", load_and_stop)
+    args = _transfer_files(tmp_path)
+    odd = tmp_path / 'lion \U0001f981 "big" \\ 1e-3.obj'
+    (tmp_path / "target.obj").rename(odd)
+    args[args.index("target.obj")] = odd.name
+    status, _, err = cli("transfer", *args, cwd=tmp_path)
+    assert status == 2 and "stop: loaded" in err, err
+    assert seen["graph"].nodes["load_target"].params["path"] == str(odd)
+
+
 # ------------------------------------------------------------------ bounded YAML
 
 
