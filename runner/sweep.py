@@ -38,7 +38,6 @@ from ebdt.runner.cache import Cache
 from ebdt.runner.graph import GraphError, load_graph
 from ebdt.runner.scheduler import RunResult, dask_backend, run
 from ebdt.runner.types import type_name
-from ebdt.runner.yaml12 import YamlError, parse_value
 
 METRIC_TYPES = ("Metrics",)
 """Port type names whose top-level numbers become the sweep's metric columns."""
@@ -75,7 +74,10 @@ class Point:
 
 
 def parse_axis(text: str) -> Axis:
-    """``KEY=V1,V2,...`` as an ``Axis``; ``GraphError`` naming the key when malformed."""
+    """``KEY=V1,V2,...`` as an ``Axis``; ``GraphError`` naming the key when malformed.
+    Values are read as ``--set`` reads them (``yaml12.parse_value``)."""
+    from ebdt.runner.yaml12 import YamlError, parse_value
+
     key, sep, values = text.partition("=")
     key = key.strip()
     where = f"--grid {text}"
