@@ -8,70 +8,42 @@ not appear).
 
 from __future__ import annotations
 
-import contextlib
-import io as text_io
+import importlib.util
 import os
-import resource
-import subprocess
 import sys
 import time
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
+from test_cli_transfer import cli  # in-process `ebdt`: (status, stdout, stderr)
 
 from ebdt.nodes import io
-from ebdt.runner.cli import main as ebdt_main
 from ebdt.runner.graph import GraphError, load_graph, parse_frames
 
-SMALL = """\
-nodes:
-  creature:
-    node: synthetic.creature
-    params: {frames: 4, resolution: 1}
-  correspondence:
-    node: correspondence.identity
-    inputs: {source: creature.source_ref, target: creature.target}
-  transfer:
-    node: transfer.sumner
-    inputs:
-      source_ref: creature.source_ref
-      source: creature.source
-      target: creature.target
-      correspondence: correspondence.correspondence
-outputs: {result: transfer}
-"""
+
+def _bench() -> ModuleType:
+    """``bench/trust_params.py``: its cases' files and its measured child processes."""
+    path = Path(__file__).resolve().parents[1] / "bench" / "trust_params.py"
+    spec = importlib.util.spec_from_file_location("ebdt_bench_trust_params", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
 
 
-def cli(*args: str | Path, cwd: Path) -> tuple[int, str, str]:
-    """``ebdt ARGS`` in-process: (exit status, stdout, stderr)."""
-    out, err = text_io.StringIO(), text_io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), contextlib.chdir(cwd):
-        try:
-            ebdt_main([str(a) for a in args])
-            status = 0
-        except SystemExit as exit:
-            status = exit.code if isinstance(exit.code, int) else 1
-    return status, out.getvalue(), err.getvalue()
+bench = _bench()
+SMALL = bench.SMALL_GRAPH  # a 4-frame creature through plain transfer
 
 
 def ebdt_limited(*args: str | Path, cwd: Path, memory_mb: int = 1000, seconds: float = 60):
-    """``ebdt ARGS`` in a child limited to ``memory_mb`` of address space; returns
-    (exit status or None on timeout, stderr, elapsed seconds)."""
-
-    def limit() -> None:
-        size = memory_mb * 2**20
-        resource.setrlimit(resource.RLIMIT_AS, (size, size))
-
-    command = [sys.executable, "-m", "ebdt.runner.cli", *map(str, args)]
-    start = time.perf_counter()
-    try:
-        done = subprocess.run(
-            command, cwd=cwd, capture_output=True, text=True, timeout=seconds, preexec_fn=limit
-        )
-    except subprocess.TimeoutExpired:
-        return None, "timed out", time.perf_counter() - start
-    return done.returncode, done.stderr, time.perf_counter() - start
+    """``ebdt ARGS`` in a child limited to ``memory_mb`` of address space and ``seconds``;
+    returns (exit status or None when killed, stderr, CPU seconds, peak MB)."""
+    case = bench.Case("test", [str(a) for a in args], 0)
+    row = bench.run_case(case, cwd, memory_mb, seconds)
+    return row.status, row.stderr, row.cpu_seconds, row.peak_mb
 
 
 def one_line_error(status: int | None, err: str, *fragments: str) -> str:
@@ -169,24 +141,17 @@ def test_typed_paths_read_back_exactly(tmp_path, monkeypatch):
 # ------------------------------------------------------------------ bounded YAML
 
 
-def _bomb(levels: int) -> str:
-    lines = ['a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
-    for i in range(1, levels + 1):
-        lines.append(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]")
-    return "\n".join(lines) + "\n"
-
-
 def test_alias_bomb_is_refused_fast(tmp_path):
     path = tmp_path / "bomb.yaml"
-    path.write_text("nodes:\n  c:\n    node: synthetic.creature\n    params:\n      seed: 1\n"
-                    "      bomb:\n        " + _bomb(9).replace("\n", "\n        "))  # fmt: skip
-    status, err, seconds = ebdt_limited("validate", path, cwd=tmp_path, seconds=60)
+    head = "nodes:\n  c:\n    node: synthetic.creature\n    params:\n      seed: 1\n      bomb:\n"
+    path.write_text(head + bench.alias_bomb(9, indent=" " * 8))
+    status, err, cpu, peak_mb = ebdt_limited("validate", path, cwd=tmp_path, seconds=60)
     line = one_line_error(status, err, str(path))
-    assert "alias" in line and seconds < 20
+    assert "alias" in line and cpu < bench.TARGET_SECONDS and peak_mb < bench.TARGET_MB
 
 
 def test_alias_bomb_in_set_is_refused(tmp_path):
-    value = "{" + _bomb(9).strip().replace("\n", ", ") + "}"
+    value = "{" + bench.alias_bomb(9).strip().replace("\n", ", ") + "}"
     status, _, err = cli("validate", "demo", "--set", f"weights.params.beta={value}", cwd=tmp_path)
     line = one_line_error(status, err, "weights.params.beta")
     assert "alias" in line and len(line) < 300
@@ -223,12 +188,12 @@ def test_huge_frame_range_is_lazy():
 
 def test_huge_frames_option_runs_in_bounded_memory(tmp_path):
     (tmp_path / "g.yaml").write_text(SMALL)
-    status, err, seconds = ebdt_limited(
+    status, err, cpu, peak_mb = ebdt_limited(
         "run", "g.yaml", "--no-cache", "--backend", "sequential", "-q",
         "--frames", "0:10000000000", cwd=tmp_path, memory_mb=1500,
     )  # fmt: skip
     assert status == 0, err
-    assert seconds < 30
+    assert cpu < 10 and peak_mb < bench.TARGET_MB
 
 
 def test_huge_frames_in_graph_show_and_validate(tmp_path):
