@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import importlib
-import importlib.util
 import os
-import sys
-from pathlib import Path
 from types import ModuleType
 from typing import NoReturn
 
@@ -26,17 +23,6 @@ def require_module(name: str, extra: str) -> ModuleType:
         if os.environ.get("EBDT_REQUIRE_TOOLS") == "1":
             pytest.fail(f"{message} (EBDT_REQUIRE_TOOLS=1)", pytrace=False)
         pytest.skip(message, allow_module_level=True)
-
-
-def load_bench(name: str) -> ModuleType:
-    """The script ``bench/<name>.py`` as a module (its cases and measurements, for tests)."""
-    path = Path(__file__).resolve().parents[1] / "bench" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"ebdt_bench_{name}", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
 
 
 def missing_tool(message: str) -> NoReturn:

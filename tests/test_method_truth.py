@@ -10,11 +10,25 @@ phases and key frames) with the target's forearms twisting the other way.
 from __future__ import annotations
 
 import functools
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
 
 import pytest
-from ebdt_tools import load_bench
 
-truth = load_bench("truth")
+
+def _bench() -> ModuleType:
+    path = Path(__file__).resolve().parents[1] / "bench" / "truth.py"
+    spec = importlib.util.spec_from_file_location("ebdt_bench_truth", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+truth = _bench()
 SMALL = {"frames": 12, "resolution": 1, "backend": "sequential"}
 CASES = {"default creature": (0, "same"), "seed 7, opposite twist": (7, "opposite")}
 

@@ -8,19 +8,34 @@ not appear).
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import sys
 import time
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
-from ebdt_tools import load_bench
 from test_cli_transfer import cli  # in-process `ebdt`: (status, stdout, stderr)
 
 from ebdt.nodes import io
 from ebdt.runner.graph import GraphError, load_graph, parse_frames
 
-bench = load_bench("trust_params")
+
+def _load_bench() -> ModuleType:
+    """``bench/trust_params.py`` as a module (main's ``ebdt_tools.load_bench`` does this
+    too: use it once both are merged)."""
+    path = Path(__file__).resolve().parents[1] / "bench" / "trust_params.py"
+    spec = importlib.util.spec_from_file_location("ebdt_bench_trust_params", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+bench = _load_bench()
 SMALL = bench.SMALL_GRAPH  # a 4-frame creature through plain transfer
 
 
