@@ -17,7 +17,6 @@ from ebdt.runner import cli
 from ebdt.runner.types import Frames
 
 if TYPE_CHECKING:  # the graph machinery is imported on use: `ebdt --help` stays quick
-    from ebdt.runner.frame_selection import FrameSelection
     from ebdt.runner.graph import Graph
 
 # How `ebdt transfer` options become `--set` overrides of the packaged graph
@@ -264,7 +263,7 @@ def _check_transfer(
     values: Mapping[str, Any],
     examples: Mapping[int, str],
     method: str,
-    selection: FrameSelection | None,
+    selection: Sequence[int] | None,
 ) -> None:
     """Check ``ebdt transfer``'s files before running; ``cli.UsageError`` names file and frame.
 

@@ -24,7 +24,6 @@ from ebdt.runner.types import Frames
 
 if TYPE_CHECKING:  # the rest is imported where it is used: `ebdt --help` stays quick
     from ebdt.runner import node as node_api
-    from ebdt.runner.frame_selection import FrameSelection
     from ebdt.runner.graph import Graph
     from ebdt.runner.results import RunResult
 
@@ -327,8 +326,8 @@ def file_listing(files: Sequence[str]) -> list[str]:
     return lines
 
 
-def frame_selection(args: argparse.Namespace) -> FrameSelection | None:
-    """The ``--frames`` selection (a range, however long), or None."""
+def frame_selection(args: argparse.Namespace) -> Sequence[int] | None:
+    """The ``--frames`` selection (a ``FrameSelection``: a range, however long), or None."""
     from ebdt.runner.graph import parse_frames
 
     if not getattr(args, "frames", None):
