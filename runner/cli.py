@@ -352,15 +352,14 @@ def file_listing(files: Sequence[str]) -> list[str]:
     return lines
 
 
-def frame_selection(args: argparse.Namespace) -> list[int] | None:
-    """The ``--frames`` selection, or None."""
+def frame_selection(args: argparse.Namespace) -> Sequence[int] | None:
+    """The ``--frames`` selection (a ``FrameSelection``: a range, however long), or None."""
     from ebdt.runner.graph import parse_frames
 
     if not getattr(args, "frames", None):
         return None
     try:
-        text = args.frames.strip()
-        return parse_frames(_scalar(text) if text.startswith("[") else text)
+        return parse_frames(args.frames)
     except ValueError as error:
         raise GraphError(f"--frames {args.frames}", None, str(error)) from None
 
@@ -407,15 +406,6 @@ def execute(graph: Graph, args: argparse.Namespace, *, report: str | None = None
     for name, value in result.outputs.items():
         print(f"{name}: {_describe_value(value)}")
     return result
-
-
-def _scalar(text: str) -> Any:
-    import yaml
-
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
 
 
 def written(result: RunResult) -> list[str]:
@@ -539,7 +529,7 @@ def format_graph(graph: Graph) -> str:
     if len(graph.files) > 1:
         lines.append("  from " + " <- ".join(p.name for p in reversed(graph.files)))
     if graph.frames is not None:
-        lines.append(f"  frames {repr(Frames(dict.fromkeys(graph.frames)))[7:-1]}")
+        lines.append(f"  frames {graph.frames}")
     for name, graph_node in graph.nodes.items():
         spec = graph_node.spec
         kind = "per-frame" if spec.per_frame else "whole"
