@@ -186,8 +186,8 @@ def test_graph_files_with_aliases_and_nesting(tmp_path_factory, levels, fan, dep
     )
     with pytest.raises(GraphError) as caught:
         load_graph(path, missing_ok=True)
-    message = str(caught.value)
-    assert message.startswith(f"{path}:") and "\n" not in message
+    message = str(caught.value)  # a line per problem, each naming the file and line
+    assert all(line.startswith(f"{path}:") for line in message.splitlines()), message
     if depth + 4 > MAX_DEPTH:  # root, nodes, c, params: 4 levels above the value
         assert "nested more than" in message
     elif 11 + depth + total > MAX_NODES:  # 11 nodes besides the two values
