@@ -209,6 +209,7 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
             examples[int(number)] = str(Path(path).expanduser().absolute())
         values["example"] = examples
     _check_transfer(values, examples, method, cli.frame_selection(args))
+    _check_markers(values)
     _check_pins(values)
     graph = load_graph(method, [*transfer_overrides(values), *args.set], out=args.out)
     result = cli.execute(graph, args)
@@ -350,6 +351,21 @@ def _check_transfer(
                 f"example {path} (frame {number}) has {example} vertices, but the target "
                 f"{values['target']} has {count}"
             )
+
+
+def _check_markers(values: Mapping[str, Any]) -> None:
+    """``--markers FILE``, read before any work: ``cli.UsageError`` naming the file and line
+    of a malformed marker file, or a file far too big for one (refused before the run
+    digests its bytes for the cache keys)."""
+    if values.get("markers") is None:
+        return
+    from ebdt.nodes.correspondence.marker_files import read_markers
+    from ebdt.runner.errors import InputError
+
+    try:
+        read_markers(values["markers"])
+    except (InputError, OSError) as error:
+        raise cli.UsageError(f"--markers {error}") from None
 
 
 def _check_pins(values: Mapping[str, Any]) -> None:

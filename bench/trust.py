@@ -17,14 +17,19 @@ the child's CPU seconds: on a shared machine the wall clock also counts others' 
 
 To add a case from another part of ebdt, append a ``Case`` to ``CASES``: a name, a
 builder that writes the input into a folder and returns its path, a function giving the
-command's arguments for that file, and the words its error must hold.
+command's arguments for that file, and the words its error must hold. The graph-file,
+``--set`` and ``--frames`` cases of ``bench/trust_params.py`` (alias bombs, nesting, huge
+frame selections) run here too, measured the same way, and count in the last line; so
+does a cache folder with an entry grown to 200 GB (the rerun must recompute it).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import struct
+import subprocess
 import sys
 import tempfile
 import zipfile
@@ -32,6 +37,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -106,8 +112,9 @@ def write_obj(path: Path, V: np.ndarray, F: np.ndarray) -> Path:
     return path
 
 
-def transfer(flag: str) -> Callable[[Path, Path], list[str]]:
-    """``ebdt transfer`` on the clean companions, the case's file given as ``flag``."""
+def transfer(flag: str, cache: bool = False) -> Callable[[Path, Path], list[str]]:
+    """``ebdt transfer`` on the clean companions, the case's file given as ``flag``
+    (``--no-cache``, or the cache folder ``FOLDER/cache`` with ``cache``)."""
 
     def command(folder: Path, path: Path) -> list[str]:
         options = {
@@ -117,8 +124,8 @@ def transfer(flag: str) -> Callable[[Path, Path], list[str]]:
         }
         options[flag] = path
         pairs = [str(a) for item in options.items() for a in item]
-        out = ["--out", str(folder.parent / "out"), "--no-cache", "-q"]
-        return ["transfer", *pairs, *out]
+        store = ["--cache", str(folder / "cache")] if cache else ["--no-cache"]
+        return ["transfer", *pairs, "--out", str(folder.parent / "out"), *store, "-q"]
 
     return command
 
@@ -229,6 +236,16 @@ def sparse_file(path: Path, size: int) -> Path:
     return path
 
 
+def grown_cache_entry(folder: Path, size: int = 200 * 2**30) -> Path:
+    """``FOLDER/cache`` filled by a transfer of the companions, then its largest entry
+    grown to ``size`` bytes (sparse: its header kept, the rest zeros); that entry."""
+    fill = transfer("--source", cache=True)(folder, folder / "frames.npz")
+    subprocess.run(EBDT + fill, check=True, capture_output=True)
+    entry = max((folder / "cache").rglob("*.entry"), key=lambda p: p.stat().st_size)
+    os.truncate(entry, size)
+    return entry
+
+
 def two_frames(scale: float = 1.0) -> np.ndarray:
     """(2, 12, 3) float64: the icosahedron and a grown copy, times ``scale``."""
     V = icosahedron()[0]
@@ -248,6 +265,12 @@ CASES: list[Case] = [
         "control: clean npz",
         lambda d: d / "frames.npz",
         transfer("--source"),
+        "",
+    ),
+    Case(
+        "control: a cache entry grown to 200 GB, rerun",
+        grown_cache_entry,
+        lambda folder, _: transfer("--source", cache=True)(folder, folder / "frames.npz"),
         "",
     ),
     Case(
@@ -541,11 +564,63 @@ def main(argv: list[str] | None = None) -> int:
         shown = line if len(line) <= 150 else line[:147] + "..."
         figures = f"{outcome.peak_mb:5.0f} {outcome.seconds:5.2f} {outcome.cpu_seconds:5.2f}"
         print(f"{case.name:50} {outcome.status:>4} {figures}  {result}: {shown}")
+    for command in [] if args.only else graph_cases():
+        with tempfile.TemporaryDirectory(prefix="ebdt-trust-") as name:
+            folder = Path(name)
+            argv = command.args_in(folder)
+            outcome = measure(EBDT + argv, folder)
+        result = graph_verdict(outcome, command.status, args.limit_mb, args.limit_s)
+        held += result == "held"
+        worst_mb, worst_s = max(worst_mb, outcome.peak_mb), max(worst_s, outcome.seconds)
+        worst_cpu = max(worst_cpu, outcome.cpu_seconds)
+        line = error_line(outcome.stderr)
+        shown = line if len(line) <= 150 else line[:147] + "..."
+        figures = f"{outcome.peak_mb:5.0f} {outcome.seconds:5.2f} {outcome.cpu_seconds:5.2f}"
+        print(f"{command.name:50} {outcome.status:>4} {figures}  {result}: {shown}")
+    total = len(cases) + (0 if args.only else len(graph_cases()))
     print(
-        f"cases {len(cases)} held {held} worst_peak_mb {worst_mb:.0f} "
+        f"cases {total} held {held} worst_peak_mb {worst_mb:.0f} "
         f"worst_seconds {worst_s:.2f} worst_cpu_seconds {worst_cpu:.2f}"
     )
-    return 0 if held == len(cases) else 1
+    return 0 if held == total else 1
+
+
+@dataclass(frozen=True)
+class GraphCase:
+    """A case of ``bench/trust_params.py`` (graph files, ``--set``, ``--frames``): its
+    files are written into the folder it runs in."""
+
+    name: str
+    status: int
+    index: int
+
+    def args_in(self, folder: Path) -> list[str]:
+        return _trust_params().cases(folder)[self.index].args
+
+
+def _trust_params() -> Any:
+    sys.path.insert(0, str(Path(__file__).parent))
+    import trust_params
+
+    return trust_params
+
+
+def graph_cases() -> list[GraphCase]:
+    """The graph and command-line cases of ``bench/trust_params.py``."""
+    with tempfile.TemporaryDirectory() as name:
+        found = _trust_params().cases(Path(name))
+    return [GraphCase(c.name, c.status, i) for i, c in enumerate(found)]
+
+
+def graph_verdict(outcome: Outcome, status: int, limit_mb: float, limit_s: float) -> str:
+    """ "held", or what went wrong, for a ``GraphCase``."""
+    if outcome.peak_mb > limit_mb:
+        return f"peak {outcome.peak_mb:.0f} MB > {limit_mb:.0f}"
+    if outcome.cpu_seconds > limit_s:
+        return f"{outcome.cpu_seconds:.1f} CPU s > {limit_s:.0f}"
+    if "Traceback" in outcome.stderr:
+        return "traceback"
+    return "held" if outcome.status == status else f"exit {outcome.status}, not {status}"
 
 
 if __name__ == "__main__":

@@ -252,7 +252,7 @@ def test_options_become_overrides(data, monkeypatch):
 
     monkeypatch.setattr(cli_module, "load_graph", fake_load_graph)
     folder = data["folder"]
-    (folder / "m.txt").write_text("0 0\n")
+    (folder / "m.txt").write_text("0 0\n1 1\n2 2\n")
     args = [*base(data, "res"), *example_args(data["examples"]), "--markers", "m.txt"]
     status, _, err = cli("transfer", *args, "--format", "glb", cwd=folder)
     assert status == 2 and "captured" in err
