@@ -41,7 +41,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any, get_origin
 
-from ebdt.runner import forks, notes
+from ebdt.runner import forks, notes, write_gate
 from ebdt.runner import outputs as sink_files
 from ebdt.runner.backends import BACKENDS, DEFAULT_BACKEND, STARTUP_SECONDS
 from ebdt.runner.batches import (
@@ -158,6 +158,9 @@ def run(
     if scheduler:
         _check_scheduler(scheduler)
     inputs = sink_files.check_graph(graph, overwrite=overwrite) if write else []
+    if cache is not None:  # the cache folder goes through the same gate as the outputs
+        cache_target = write_gate.Target(Path(cache), "--cache", folder=True)
+        write_gate.check([cache_target], inputs or write_gate.graph_inputs(graph.nodes.values()))
     store: Store = Cache(cache) if cache is not None else MemoryStore()
     if isinstance(store, Cache):
         try:

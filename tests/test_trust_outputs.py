@@ -245,3 +245,19 @@ def test_temporaries_of_a_killed_copy_out_are_removed_on_the_next_run(shot, tmp_
     assert names == sorted([".ebdt-outputs.json", "copy.obj", *others])
     assert vertex_lines(out / "copy.obj") == shot["count"]
     assert all((out / name).read_text() == "keep" for name in others)
+
+
+def test_a_cache_folder_that_holds_an_input_is_refused_before_work(shot, tmp_path):
+    """``--cache`` goes through the same gate: it may not be nor contain an input's folder,
+    even when it carries a cache marker (an input copied into a cache folder)."""
+    out = tmp_path / "out"
+    status, err = cli(*transfer(shot, out, "--cache", str(shot["source"])), cwd=tmp_path)
+    assert status == 2 and "--cache" in one_line(err) and "is the folder of the input" in err
+    marked = shot["shot"]  # holds the inputs; marked as a cache by hand
+    (marked / "ebdt-cache.json").write_text('{"format": "ebdt-cache"}')
+    status, err = cli(*transfer(shot, out, "--cache", str(marked)), cwd=tmp_path)
+    assert status == 2 and "contains the input file" in one_line(err)
+    assert inputs_unchanged(shot) and not out.exists()
+    assert sorted(p.name for p in shot["source"].iterdir()) == sorted(
+        p.name for p in shot["bytes"] if p.parent == shot["source"]
+    )
