@@ -256,7 +256,7 @@ def test_a_cache_folder_that_holds_an_input_is_refused_before_work(shot, tmp_pat
     marked = shot["shot"]  # holds the inputs; marked as a cache by hand
     (marked / "ebdt-cache.json").write_text('{"format": "ebdt-cache"}')
     status, err = cli(*transfer(shot, out, "--cache", str(marked)), cwd=tmp_path)
-    assert status == 2 and "contains the input file" in one_line(err)
+    assert status == 2 and "--cache" in one_line(err) and "input file" in err
     assert inputs_unchanged(shot) and not out.exists()
     assert sorted(p.name for p in shot["source"].iterdir()) == sorted(
         p.name for p in shot["bytes"] if p.parent == shot["source"]
