@@ -22,12 +22,8 @@ Prints one row per case (``case  exit  cpu_s  wall_s  peak_MB  held``) and a las
 from __future__ import annotations
 
 import argparse
-import os
-import resource
-import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -121,35 +117,16 @@ def cases(folder: Path) -> list[Case]:
 
 def run_case(case: Case, cwd: Path, memory_mb: int, timeout: float) -> Row:
     """``case`` in a fresh ``python -m ebdt.runner.cli`` process limited to
-    ``memory_mb`` of address space and ``timeout`` seconds."""
-
-    def limit() -> None:
-        size = memory_mb * 2**20
-        resource.setrlimit(resource.RLIMIT_AS, (size, size))
+    ``memory_mb`` of address space and ``timeout`` seconds, measured by
+    ``bench/trust.py``'s launcher (a bare process forks it: its peak is its own, not its
+    parent's pages, however big the process that asked)."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from trust import measure as measure_child
 
     command = [sys.executable, "-m", "ebdt.runner.cli", *case.args]
-    with tempfile.TemporaryFile("w+") as stderr:
-        start = time.perf_counter()
-        child = subprocess.Popen(
-            command, cwd=cwd, stdout=subprocess.DEVNULL, stderr=stderr, preexec_fn=limit
-        )
-        status: int | None = None
-        while True:
-            pid, wait_status, usage = os.wait4(child.pid, os.WNOHANG)
-            if pid:
-                status = os.waitstatus_to_exitcode(wait_status)
-                break
-            if time.perf_counter() - start > timeout:
-                child.kill()
-                _, _, usage = os.wait4(child.pid, 0)
-                break
-            time.sleep(0.01)
-        wall = time.perf_counter() - start
-        child.returncode = status if status is not None else -9  # reaped: Popen must not wait
-        stderr.seek(0)
-        text = stderr.read()
-    cpu = usage.ru_utime + usage.ru_stime
-    return Row(case, status, cpu, wall, usage.ru_maxrss / 1024, text)  # ru_maxrss: KiB
+    outcome = measure_child(command, cwd, timeout=timeout, address_space_gb=memory_mb / 1024)
+    status = None if outcome.status == -9 else outcome.status  # killed at the timeout
+    return Row(case, status, outcome.cpu_seconds, outcome.seconds, outcome.peak_mb, outcome.stderr)
 
 
 def measure(memory_mb: int = 2000, timeout: float = 120) -> list[Row]:

@@ -6,8 +6,14 @@ least-squares problem (the same matrix for x, y and z)::
 
     min  PIN Σ_j w_j Σ_{t∈S_j} |Y_t(v_j) + d_t − p_j|²     (contacts stay at p_j)
        + Σ_t |d_{t−1} − 2 d_t + d_{t+1}|²                   (no pops: smooth acceleration)
-       + FLAT Σ_t |d_t − d_{t−1}|² + TINY Σ_t |d_t|²        (held, not extrapolated, away)
+       + FLAT Σ_t |d_t − d_{t−1}|²                          (held, not extrapolated, away)
     s.t. d_t = 0 at the fixed frames (the key frames: the result is the example there)
+
+Without fixed frames, moving every d_t and p_j by one vector changes none of these terms:
+that one free direction is fixed by Σ_t d_t + Σ_j p_j = 0 (one more row; the smallest
+translations overall, as the limit of a vanishing Σ|d|² + Σ|p|² term would give, but
+well conditioned: a tiny such term made the normal equations lose about 15 digits, so
+that 1e-14 changes of the input moved the result by 3e-5 of its diagonal).
 
 PIN is large (near-hard pins). w_j is a contact's own weight: ``STILLEST`` for an
 explicit pin; for a detected contact its stillness (up to ``STILLEST``: a vertex exactly
@@ -16,10 +22,9 @@ detected contacts' total when that exceeds 1, so that all the contacts detected 
 frame weigh at most one pin; at a frame with an explicit pin the detected contacts are
 left out (the artist's pin overrides what was detected). FLAT makes
 a correction fade to a constant over about sqrt(1 / FLAT) = 10 frames away from the
-constraints instead of growing linearly, TINY
-only makes the problem unique when nothing pins a frame (then d = 0). A frame with no
-contact and no key frame near moves by the smooth interpolation of its neighbours'
-corrections. One sparse factorization of a (T + J)² matrix.
+constraints instead of growing linearly. A frame with no contact and no key frame near
+moves by the smooth interpolation of its neighbours' corrections. One sparse
+factorization of a (T + J)² matrix.
 """
 
 from __future__ import annotations
@@ -33,8 +38,6 @@ PIN = 1e4
 """Weight of a contact's residual per frame, against unit smoothness."""
 FLAT = 1e-2
 """Weight of the first differences (the correction is held beyond its constraints)."""
-TINY = 1e-9
-"""Weight of the translations themselves (uniqueness)."""
 STILLEST = 100.0
 """Largest weight w_j of one contact (an explicit pin, or a vertex exactly still)."""
 
@@ -114,12 +117,12 @@ def contact_translations(
             vals.append(np.full(count, np.sqrt(strength) * c))
         rhs.append(np.zeros((count, 3)))
         row += count
-    r = row + np.arange(T + J)
-    rows.append(r)
-    cols.append(np.arange(T + J))
-    vals.append(np.full(T + J, np.sqrt(TINY)))
-    rhs.append(np.zeros((T + J, 3)))
-    row += T + J
+    if not len(fixed):  # the one free direction (module text): Σ d + Σ p = 0
+        rows.append(np.full(T + J, row))
+        cols.append(np.arange(T + J))
+        vals.append(np.full(T + J, 1.0 / np.sqrt(T + J)))
+        rhs.append(np.zeros((1, 3)))
+        row += 1
     A = sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(row, T + J)
     )

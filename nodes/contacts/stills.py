@@ -39,7 +39,8 @@ def automatic_min_frames(frame_count: int) -> int:
 def vertex_map(source_ref: Mesh, target: Mesh, pairs: np.ndarray) -> np.ndarray:
     """The source vertex that corresponds to each target vertex, through face pairs.
 
-    With the same faces and identity pairs, vertex i is vertex i. Otherwise each pair
+    Where every pair joins a face with itself (identity, in any face order or from any
+    corner), vertex i is vertex i. Otherwise each pair
     (source face s, target face t) gives each corner of t one vote for each corner of s;
     a target vertex takes the source vertex with the most votes (on a tie, the one
     nearest after both reference meshes are scaled to unit bounding boxes).
@@ -54,16 +55,18 @@ def vertex_map(source_ref: Mesh, target: Mesh, pairs: np.ndarray) -> np.ndarray:
     (V_t,) int64 source vertex index, -1 for a target vertex in no paired face.
     """
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-    Vs, Vt = len(source_ref.vertices), len(target.vertices)
-    same = Vs == Vt and np.array_equal(source_ref.faces, target.faces)
-    if same and len(pairs) and np.array_equal(pairs[:, 0], pairs[:, 1]):
+    Vt = len(target.vertices)
+    S, T = source_ref.faces[pairs[:, 0]], target.faces[pairs[:, 1]]
+    if len(pairs) and np.array_equal(np.sort(S, axis=1), np.sort(T, axis=1)):
+        # every pair joins a face with itself (identity, in any face order and from any
+        # corner): vertex i is vertex i (votes would tie where a vertex has few faces)
         mapped = np.full(Vt, -1, dtype=np.int64)
-        used = np.unique(target.faces[pairs[:, 1]])
+        used = np.unique(T)
         mapped[used] = used
         return mapped
     import scipy.sparse as sp
 
-    S, T = source_ref.faces[pairs[:, 0]], target.faces[pairs[:, 1]]
+    Vs = len(source_ref.vertices)
     rows = np.repeat(T, 3, axis=1).ravel()  # each target corner x each source corner
     cols = np.tile(S, (1, 3)).ravel()
     votes = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(Vt, Vs))
