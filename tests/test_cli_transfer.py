@@ -343,6 +343,7 @@ def test_transfer_format_glb_plays_the_written_frames(data):
         assert np.abs(morphed - written).max() <= 4 * np.finfo(np.float32).eps * scale
     gltf = pygltflib.GLTF2.load_binary(str(glb))
     times = gltf.accessors[gltf.animations[0].samplers[0].input]
-    assert times.max[0] == pytest.approx(len(numbers) / 12)  # the animation's length
+    step = numbers[-1] - numbers[-2]  # a last key one step after the last frame holds it
+    assert times.max[0] == pytest.approx((numbers[-1] + step) / 12)  # frame n at n / fps
     loaded = trimesh.load(glb, force="mesh", process=False)
     assert len(loaded.faces) == len(data["target"].faces)

@@ -167,8 +167,9 @@ def test_glb_morph_animation(tmp_path, interpolation):
     assert sampler.interpolation == interpolation
     assert animation.channels[0].target.path == "weights"
     times = _accessor(gltf, sampler.input)[:, 0]
-    assert gltf.accessors[sampler.input].max[0] == pytest.approx(len(frames) / fps)
-    assert np.allclose(times[:-1], np.arange(len(frames)) / fps)
+    # frame n at time n / fps exactly (float32), a last key one frame after the last
+    numbers = np.array([*frames, max(frames) + 1])
+    assert np.array_equal(times, (numbers / fps).astype(np.float32))
     weights = _accessor(gltf, sampler.output).reshape(len(times), len(frames))
     assert np.array_equal(weights[: len(frames)], np.eye(len(frames)))  # key k shows target k
     assert gltf.meshes[0].extras["targetNames"][0] == "frame_007"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -25,6 +26,7 @@ from ebdt.nodes.io.files import (
     stack_frames,
 )
 from ebdt.nodes.io.gltf_check import check_gltf
+from ebdt.nodes.io.obj import corner_normals
 from ebdt.nodes.io.usd_skel import refuse_skinned_gltf
 from ebdt.nodes.types import Mesh, MeshError, Surface
 from ebdt.runner.types import Frames
@@ -35,6 +37,8 @@ if TYPE_CHECKING:  # trimesh and pygltflib are imported on use: a fast CLI start
 
 # The primitive's extras keys of the split map (see ``write_glb``).
 _SOURCE_VERTEX, _VERTEX_COUNT = "ebdt_source_vertex", "ebdt_vertex_count"
+# The mesh's extras key of the triangles' own order, where materials regrouped them.
+_TRIANGLE_ORDER = "ebdt_triangle_order"
 
 
 def write_glb(
@@ -47,6 +51,7 @@ def write_glb(
     interpolation: str = "STEP",
     name: str = "ebdt",
     surface: Surface | None = None,
+    colours: Mapping[str, Sequence[float]] | None = None,
 ) -> Path:
     """Write an animated GLB: one mesh, one morph target per frame, a ``weights`` animation.
 
@@ -96,50 +101,71 @@ def write_glb(
     if not (fps > 0 and math.isfinite(fps)):
         raise ValueError(f"fps must be positive, got {fps}")
     numbers, get = frame_access(frames)
+    if numbers[0] < 0:
+        raise ValueError(
+            f"cannot write {path}: frame {numbers[0]} would be at time {numbers[0]}/{fps} s, "
+            "and glTF times start at 0; renumber the frames from 0 or write usd or pc2"
+        )
     stack = stack_frames(numbers, get)
     N, V_count = stack.shape[:2]
     base = stack[0] if base is None else frame_vertices(base, "base", V_count)
     _, F = check_mesh_arrays(base, faces, str(path))
-    uv = vertex = None
-    if surface is not None and surface.has_uvs:
+    if surface is not None:
         Mesh(base, F, str(path), surface)  # faces must be the surface's triangulation
-        vertex, uv, F = split_vertices(surface, V_count)
-        base, stack = base[vertex], stack[:, vertex]
+    shading = shading_surface(surface, F, V_count)
+    vertex, uv, normal_index, F = _split(shading, V_count)
+    normals = [_unit_normals(corner_normals(V, shading)[normal_index]) for V in (base, *stack)]
+    base, stack = base[vertex], stack[:, vertex]
 
     buffer = _Buffer()
     vec3, scalar, float_ = pygltflib.VEC3, pygltflib.SCALAR, pygltflib.FLOAT
-    position = buffer.add(base.astype(np.float32), vec3, float_, pygltflib.ARRAY_BUFFER, True)
-    texcoord = None
-    if uv is not None:
-        flipped = np.column_stack([uv[:, 0], 1 - uv[:, 1]]).astype(np.float32)
-        texcoord = buffer.add(flipped, pygltflib.VEC2, float_, pygltflib.ARRAY_BUFFER, False)
-    indices = buffer.add(
-        F.reshape(-1).astype(np.uint32),
-        scalar,
-        pygltflib.UNSIGNED_INT,
-        pygltflib.ELEMENT_ARRAY_BUFFER,
-        False,
+    array = pygltflib.ARRAY_BUFFER
+    position = buffer.add(base.astype(np.float32), vec3, float_, array, True)
+    attributes = pygltflib.Attributes(
+        POSITION=position,
+        NORMAL=buffer.add(normals[0].astype(np.float32), vec3, float_, array, False),
     )
+    if shading.has_uvs:
+        flipped = np.column_stack([uv[:, 0], 1 - uv[:, 1]]).astype(np.float32)
+        attributes.TEXCOORD_0 = buffer.add(flipped, pygltflib.VEC2, float_, array, False)
+    polygon = shading.triangle_polygons()
+    material_of = shading.polygon_materials[polygon] if shading.materials else np.full(len(F), -1)
+    groups = [(m, np.flatnonzero(material_of == m)) for m in np.unique(material_of)]
+    indices = [
+        (
+            int(m),
+            buffer.add(
+                F[rows].reshape(-1).astype(np.uint32),
+                scalar,
+                pygltflib.UNSIGNED_INT,
+                pygltflib.ELEMENT_ARRAY_BUFFER,
+                False,
+            ),
+        )
+        for m, rows in groups
+    ]
     targets = [
-        buffer.add((stack[k] - base).astype(np.float32), vec3, float_, pygltflib.ARRAY_BUFFER, True)
+        pygltflib.Attributes(
+            POSITION=buffer.add((stack[k] - base).astype(np.float32), vec3, float_, array, True),
+            NORMAL=buffer.add(
+                (normals[k + 1] - normals[0]).astype(np.float32), vec3, float_, array, False
+            ),
+        )
         for k in range(N)
     ]
-    # Key k at k/fps shows target k alone; a last key at N/fps holds the last frame.
-    times = np.arange(N + 1, dtype=np.float32) / np.float32(fps)
-    weights = np.vstack([np.eye(N, dtype=np.float32), np.eye(N, dtype=np.float32)[-1:]])
-    keys = (
-        buffer.add(times, scalar, float_, None, True),
-        buffer.add(weights.reshape(-1), scalar, float_, None, False),
+    keys = _keys(buffer, numbers, fps)
+    materials = _materials(shading, colours or {})
+    gltf = _document(
+        buffer, attributes, indices, materials, targets, keys, numbers, name, interpolation
     )
-    gltf = _document(buffer, position, indices, targets, keys, numbers, name, interpolation)
-    if texcoord is not None:
-        gltf.meshes[0].primitives[0].attributes.TEXCOORD_0 = texcoord
-    if vertex is not None:  # the way back to the mesh's vertices (see Notes)
+    if not np.array_equal(vertex, np.arange(V_count)):  # the way back (see Notes)
         source = buffer.add(vertex.astype(np.uint32), scalar, pygltflib.UNSIGNED_INT, None, False)
-        gltf.meshes[0].primitives[0].extras = {
-            _SOURCE_VERTEX: source,
-            _VERTEX_COUNT: int(V_count),
-        }
+        for primitive in gltf.meshes[0].primitives:
+            primitive.extras = {_SOURCE_VERTEX: source, _VERTEX_COUNT: int(V_count)}
+    order = np.concatenate([rows for _, rows in groups])
+    if not np.array_equal(order, np.arange(len(F))):  # the mesh's own triangle order
+        written = buffer.add(order.astype(np.uint32), scalar, pygltflib.UNSIGNED_INT, None, False)
+        gltf.meshes[0].extras[_TRIANGLE_ORDER] = written
     blob = buffer.blob()
     gltf.buffers = [pygltflib.Buffer(byteLength=len(blob))]
     gltf.set_binary_blob(blob)
@@ -147,6 +173,53 @@ def write_glb(
         for part in gltf.save_to_bytes():
             handle.write(part)
     return Path(path)
+
+
+def shading_surface(surface: Surface | None, faces: np.ndarray, vertex_count: int) -> Surface:
+    """The polygons a GLB is written on, with a normal index per corner.
+
+    Parameters
+    ----------
+    surface : the mesh file's own polygons (None: the triangles ``faces``)
+    faces : (F, 3) int the fan triangulation of ``surface`` (or the triangles)
+    vertex_count : V
+
+    Returns
+    -------
+    ``surface`` itself where the file indexed its normals (its own layout: smooth, flat or
+    split, as ``corner_normals`` recomputes it); otherwise smooth shading: normal index =
+    vertex, one normal per vertex (``normal_count`` = V).
+    """
+    if surface is None:
+        F = np.asarray(faces, np.int64)
+        surface = Surface(np.full(len(F), 3, np.int64), F.reshape(-1))
+    if surface.normal_count and (surface.normal_corners >= 0).all():
+        return surface
+    return replace(surface, normal_corners=surface.corners.copy(), normal_count=vertex_count)
+
+
+def _unit_normals(normals: np.ndarray) -> np.ndarray:
+    """(W, 3) unit normals; the zero ones (no face, or no area) +z, as glTF requires."""
+    zero = ~np.any(normals, axis=1)
+    normals = normals.copy()
+    normals[zero] = (0.0, 0.0, 1.0)
+    return normals
+
+
+def _keys(buffer: _Buffer, numbers: list[int], fps: float) -> tuple[int, int]:
+    """The animation's accessors (times, weights): frame number n at time n / fps shows its
+    morph target alone, and a last key one step after the last frame holds it."""
+    N = len(numbers)
+    step = numbers[-1] - numbers[-2] if N > 1 else 1
+    times = np.array([*numbers, numbers[-1] + step], dtype=np.float64) / fps
+    weights = np.vstack([np.eye(N, dtype=np.float32), np.eye(N, dtype=np.float32)[-1:]])
+    import pygltflib
+
+    scalar, float_ = pygltflib.SCALAR, pygltflib.FLOAT
+    return (
+        buffer.add(times.astype(np.float32), scalar, float_, None, True),
+        buffer.add(weights.reshape(-1), scalar, float_, None, False),
+    )
 
 
 def split_vertices(
@@ -172,6 +245,15 @@ def split_vertices(
     ------
     MeshError : a corner names a vertex outside 0 .. V-1
     """
+    vertex, uv, _, triangles = _split(surface, vertex_count)
+    return vertex, uv, triangles
+
+
+def _split(
+    surface: Surface, vertex_count: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``split_vertices``, the split also keyed by the corners' normal index (where the
+    surface has them): (vertex, uv, normal index (W,) int64, -1 for none, triangles)."""
     C = len(surface.corners)
     if C and not 0 <= surface.corners.min() <= surface.corners.max() < vertex_count:
         raise MeshError(f"corners name vertices outside 0 .. {vertex_count - 1}")
@@ -181,11 +263,14 @@ def split_vertices(
     values = np.zeros((C + len(unused), 2))
     if has.any():
         values[:C][has] = surface.uvs[surface.uv_corners[has]]
-    # one key per distinct (vertex, u, v): the values' bits, exact
-    keys = np.column_stack([vertices, values.view(np.int64)])
+    normal = np.full(C + len(unused), -1, np.int64)
+    if surface.normal_corners.size:
+        normal[:C] = surface.normal_corners
+    # one key per distinct (vertex, u, v, normal): the values' bits, exact
+    keys = np.column_stack([vertices, values.view(np.int64), normal])
     unique, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
     inverse = inverse.ravel()[:C]
-    return unique[:, 0], values[first], inverse[surface.triangle_corners()]
+    return unique[:, 0], values[first], unique[:, 3], inverse[surface.triangle_corners()]
 
 
 class _Buffer:
@@ -230,36 +315,58 @@ class _Buffer:
         return b"".join(self.chunks)
 
 
+def _materials(surface: Surface, colours: Mapping[str, Sequence[float]]) -> list[Any]:
+    """The glTF materials of ``surface``'s material names, in order, and a last ``clay``
+    one for the polygons without a material (or every polygon, without names); base
+    colours from ``colours`` (name -> RGB or RGBA in 0..1, e.g. an .mtl's ``Kd``), clay
+    grey for a name it lacks."""
+    import pygltflib
+
+    clay = (0.72, 0.72, 0.75, 1.0)
+
+    def material(name: str, colour: Sequence[float]) -> Any:
+        rgba = [float(c) for c in (*colour[:3], colour[3] if len(colour) > 3 else 1.0)]
+        return pygltflib.Material(
+            name=name,
+            doubleSided=True,
+            pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(
+                baseColorFactor=rgba, metallicFactor=0.0, roughnessFactor=0.8
+            ),
+        )
+
+    return [material(n, colours.get(n, clay)) for n in surface.materials] + [material("clay", clay)]
+
+
 def _document(
     buffer: _Buffer,
-    position: int,
-    indices: int,
-    targets: list[int],
+    attributes: pygltflib.Attributes,
+    indices: list[tuple[int, int]],
+    materials: list[Any],
+    targets: list[pygltflib.Attributes],
     keys: tuple[int, int],
     numbers: list[int],
     name: str,
     interpolation: str,
 ) -> pygltflib.GLTF2:
-    """The glTF document of ``write_glb``: one node, one mesh with a morph target per frame,
-    a clay material and the ``weights`` animation (accessors ``keys`` = times, weights)."""
+    """The glTF document of ``write_glb``: one node, one mesh of one primitive per
+    material (``indices``: (material, indices accessor), material -1 = the last, clay),
+    all sharing ``attributes`` and the morph ``targets``, and the ``weights`` animation
+    (accessors ``keys`` = times, weights). Materials no primitive uses are left out."""
     import pygltflib
 
     width = max(3, len(str(max(abs(n) for n in numbers))))
     target_names = [f"frame_{n:0{width}d}" for n in numbers]
-    primitive = pygltflib.Primitive(
-        attributes=pygltflib.Attributes(POSITION=position),
-        indices=indices,
-        material=0,
-        mode=pygltflib.TRIANGLES,
-        targets=[pygltflib.Attributes(POSITION=t) for t in targets],
-    )
-    material = pygltflib.Material(
-        name="clay",
-        doubleSided=True,
-        pbrMetallicRoughness=pygltflib.PbrMetallicRoughness(
-            baseColorFactor=[0.72, 0.72, 0.75, 1.0], metallicFactor=0.0, roughnessFactor=0.8
-        ),
-    )
+    used = sorted({m % len(materials) for m, _ in indices})
+    primitives = [
+        pygltflib.Primitive(
+            attributes=attributes,
+            indices=accessor,
+            material=used.index(m % len(materials)),
+            mode=pygltflib.TRIANGLES,
+            targets=targets,
+        )
+        for m, accessor in indices
+    ]
     animation = pygltflib.Animation(
         name="frames",
         samplers=[
@@ -279,12 +386,12 @@ def _document(
         meshes=[
             pygltflib.Mesh(
                 name=name,
-                primitives=[primitive],
+                primitives=primitives,
                 weights=[0.0] * len(targets),
                 extras={"targetNames": target_names, "frames": [int(n) for n in numbers]},
             )
         ],
-        materials=[material],
+        materials=[materials[m] for m in used],
         animations=[animation],
         accessors=buffer.accessors,
         bufferViews=buffer.views,
@@ -316,15 +423,36 @@ def read_glb_animation(path: PathLike) -> tuple[np.ndarray, list[np.ndarray]]:
 
 
 def read_glb_faces(path: PathLike) -> np.ndarray:
-    """The (F, 3) int64 triangle indices of the first primitive of a GLB file, into the
+    """The (F, 3) int64 triangle indices of a GLB file's first mesh: its primitives on the
+    first one's vertices (``write_glb`` writes one per material), in order, into the
     vertices ``read_glb_animation`` returns (the mesh's own where ``write_glb`` split them)."""
     gltf, blob = _load(path)
-    primitive = gltf.meshes[0].primitives[0]
-    if primitive.indices is None or gltf.accessors[primitive.indices].count % 3:
-        raise MeshError(f"{path}: its first primitive has no triangle indices")
-    faces = _read_accessor(gltf, blob, primitive.indices).reshape(-1, 3).astype(np.int64)
+    position = gltf.meshes[0].primitives[0].attributes.POSITION
+    parts = []
+    for primitive in gltf.meshes[0].primitives:  # one per material, on the same vertices
+        if primitive.attributes.POSITION != position:
+            continue
+        index = primitive.indices
+        if not isinstance(index, int) or not 0 <= index < len(gltf.accessors):
+            raise MeshError(f"{path}: a primitive names indices accessor {index!r}, which is none")
+        if gltf.accessors[index].count % 3:
+            raise MeshError(f"{path}: a primitive's indices are no triangles")
+        parts.append(_read_accessor(gltf, blob, primitive.indices).reshape(-1, 3))
+    faces = np.concatenate(parts).astype(np.int64)
+    extras = gltf.meshes[0].extras if isinstance(gltf.meshes[0].extras, Mapping) else {}
+    if _TRIANGLE_ORDER in extras:  # back to the mesh's own order (see ``write_glb``)
+        faces = _reorder(gltf, blob, extras[_TRIANGLE_ORDER], faces, path)
     split = _vertex_map(gltf, blob, path)
     return faces if split is None else split[0][faces]
+
+
+def read_ebdt_glb_mesh(path: PathLike) -> Mesh | None:
+    """The base mesh of a ``.glb`` that ``write_glb`` wrote (asset generator ``ebdt``), on
+    the mesh's own vertices and triangles in its own order; None for another tool's GLB."""
+    gltf, blob = _load(path)
+    if gltf.asset.generator != "ebdt":
+        return None
+    return Mesh(_read_animation(gltf, blob, path)[0], read_glb_faces(path), str(path))
 
 
 def read_glb_frames(path: Path, lazy: bool = True) -> Frames[np.ndarray]:
@@ -385,6 +513,24 @@ def _read_animation(
     for k, frame in enumerate(frames):
         require_coordinates(frame, f"{path} (morph target {k})")
     return base, frames
+
+
+def _reorder(
+    gltf: pygltflib.GLTF2, blob: bytes, index: Any, faces: np.ndarray, path: PathLike
+) -> np.ndarray:
+    """``faces`` (F, 3) in primitive order put back in the mesh's own order: accessor
+    ``index`` holds the own index of each written triangle (a permutation of 0 .. F-1)."""
+    where = f"{path}: mesh extras.{_TRIANGLE_ORDER}"
+    if not isinstance(index, int) or not 0 <= index < len(gltf.accessors):
+        raise MeshError(f"{where} = {index!r} names no accessor")
+    if gltf.accessors[index].count != len(faces):
+        raise MeshError(f"{where}: {gltf.accessors[index].count} entries, {len(faces)} expected")
+    order = _read_accessor(gltf, blob, index).astype(np.int64)
+    if not np.array_equal(np.sort(order), np.arange(len(faces))):
+        raise MeshError(f"{where} is no order of the {len(faces)} triangles")
+    own = np.empty_like(faces)
+    own[order] = faces
+    return own
 
 
 def _vertex_map(

@@ -130,6 +130,12 @@ def _read_by_suffix(path: Path, prim: str | None) -> Mesh:
         return read_ply(path)
     if suffix in (".glb", ".gltf"):  # its sizes, before trimesh allocates by them
         check_gltf(path)
+    if suffix == ".glb":  # ebdt's own: its vertices and triangle order, not trimesh's
+        from ebdt.nodes.io.glb import read_ebdt_glb_mesh
+
+        own = read_ebdt_glb_mesh(path)
+        if own is not None:
+            return own
     import trimesh  # the other formats (0.5 s of imports an OBJ does not need)
 
     try:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import warnings
 from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -616,6 +617,34 @@ class _NormalIndexing:
         )
         length = np.linalg.norm(sums, axis=1, keepdims=True)
         return np.divide(sums, length, out=np.zeros_like(sums), where=length > 0)
+
+
+def material_colours(mesh_path: PathLike, libraries: Sequence[str]) -> dict[str, tuple[float, ...]]:
+    """The diffuse colours (``Kd r g b``, 0..1) of the materials of an OBJ's ``mtllib``
+    libraries, each found beside ``mesh_path``: material name -> (r, g, b).
+
+    A library that is missing or unreadable, or a ``Kd`` line that is no three numbers,
+    gives no colour (the writer then uses its default): a colour is an extra.
+    """
+    colours: dict[str, tuple[float, ...]] = {}
+    for library in libraries:
+        try:
+            text = (Path(mesh_path).parent / library).read_text(errors="replace")
+        except OSError:
+            continue
+        name = None
+        for line in text.splitlines():
+            fields = line.split()
+            if len(fields) >= 2 and fields[0] == "newmtl":
+                name = line.split(None, 1)[1].strip()
+            elif len(fields) == 4 and fields[0] == "Kd" and name is not None:
+                try:
+                    rgb = tuple(float(f) for f in fields[1:])
+                except ValueError:
+                    continue
+                if all(0.0 <= c <= 1.0 for c in rgb):
+                    colours[name] = rgb
+    return colours
 
 
 def write_obj(

@@ -34,6 +34,7 @@ from ebdt.nodes.io.meshes import (
     write_obj,
     write_ply,
 )
+from ebdt.nodes.io.obj import material_colours
 from ebdt.nodes.io.usd import USD_SUFFIXES, read_usd_frames, write_usd
 from ebdt.nodes.io.usd_skel import skin_hint
 from ebdt.nodes.types import Mesh, MeshError
@@ -119,6 +120,7 @@ def write_frames(
                 base=base,
                 interpolation=interpolation,
                 surface=surface,
+                colours=_colours(mesh),
             )
         ]
     writer = write_obj if format == "obj" else write_ply
@@ -131,6 +133,14 @@ def write_frames(
         target = folder / f"frame_{number:0{width}d}.{format}"
         written.append(writer(target, V, faces, f"ebdt frame {number}", surface=surface))
     return written
+
+
+def _colours(mesh: Mesh | None) -> dict[str, tuple[float, ...]]:
+    """The base colours of ``mesh``'s materials: the ``Kd`` of its OBJ's ``mtllib``
+    libraries beside the file (``Mesh.name``); none for a mesh without libraries."""
+    if mesh is None or mesh.surface is None or not mesh.surface.libraries or not mesh.name:
+        return {}
+    return material_colours(mesh.name, mesh.surface.libraries)
 
 
 # --------------------------------------------------------------------------- reading

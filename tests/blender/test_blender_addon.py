@@ -504,13 +504,13 @@ def test_blender_imports_ebdt_glb(scene, dt_reference, tmp_path):
     assert [b.name for b in keys.key_blocks[1:]] == [f"frame_{n:03d}" for n in FRAMES]
     fcurves = list(core_fcurves(keys))
     assert len(fcurves) == len(FRAMES)
-    # one key per frame (frame k at k / fps), and a last one holding the last frame
+    # one key per frame (frame n at n / fps: Blender's frame n), a last one holding the last
     times = sorted({p.co[0] for c in fcurves for p in c.keyframe_points})
-    assert times == list(range(len(FRAMES) + 1))
-    # at each key the mesh is that frame; glTF is y-up, so Blender shows (x, -z, y)
-    for k, n in enumerate(FRAMES):
+    assert times == [*FRAMES, FRAMES[-1] + 1]
+    # on Blender's frame n the mesh is frame n; glTF is y-up, so Blender shows (x, -z, y)
+    for n in FRAMES:
         x, y, z = expected[n].T
-        shown = evaluated(obj, k)
+        shown = evaluated(obj, n)
         assert np.abs(shown - np.stack([x, -z, y], axis=1)).max() <= FLOAT32 * size(shown), n
 
 
