@@ -100,6 +100,8 @@ class TransferInputs:
     markers : (M, 2) int64 (source vertex, target vertex), or None: identity
     marker_names : the M marker names
     pins : the target's pins (vertex groups ``pin_group``)
+    notes : what the artist should know, e.g. the modifiers that change the vertex count,
+        which ebdt leaves off and which still apply on top of the result
     """
 
     source_ref: Mesh
@@ -109,6 +111,7 @@ class TransferInputs:
     markers: np.ndarray | None
     marker_names: list[str]
     pins: list[Pin] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -143,9 +146,10 @@ class TransferReport:
         how = f"{len(markers)} markers" if markers is not None else "same connectivity"
         examples = f", {len(self.inputs.examples)} examples" if self.inputs.examples else ""
         pinned = f", {len(self.inputs.pins)} pins" if self.inputs.pins else ""
+        notes = "".join(f"; {note}" for note in self.inputs.notes)
         return (
             f"ebdt: frames {numbers[0]}..{numbers[-1]} ({len(numbers)}) onto "
-            f"{self.inputs.target.name!r} as {where} ({how}{examples}{pinned})"
+            f"{self.inputs.target.name!r} as {where} ({how}{examples}{pinned}){notes}"
         )
 
 
@@ -220,7 +224,8 @@ def gather_inputs(
                 f"transferred frames {frames[0]}..{frames[-1]} (step {options.frame_step})"
             )
     pins = gather.pins(target, options.pin_group)
-    return TransferInputs(source_ref, animation, target_mesh, examples, markers, names, pins)
+    notes = [str(m) for o in (source, target) for m in gather.topology_modifiers(depsgraph, o)]
+    return TransferInputs(source_ref, animation, target_mesh, examples, markers, names, pins, notes)
 
 
 def transfer_objects(

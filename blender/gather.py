@@ -29,7 +29,9 @@ Conventions (docs/blender.md):
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -144,7 +146,8 @@ def evaluated_vertices(
     role: str = "source",
     world_inverse: np.ndarray | None = None,
 ) -> dict[int, np.ndarray]:
-    """The evaluated mesh of ``obj`` at each frame (shape keys and modifiers applied).
+    """The evaluated mesh of ``obj`` at each frame (shape keys and modifiers applied),
+    its modifiers that change the vertex count or polygons off (``base_topology``).
 
     Sets the scene's frame to each frame in turn (and back to the frame it was on).
 
@@ -171,42 +174,132 @@ def evaluated_vertices(
         vertices).
     """
     _mesh_object(obj, role)
-    count = len(obj.data.vertices)
-    polygons = polygon_corners(obj.data)
     current, subframe = scene.frame_current, scene.frame_subframe
     result: dict[int, np.ndarray] = {}
-    try:
-        for number in frames:
-            scene.frame_set(number)
-            evaluated = obj.evaluated_get(depsgraph)
-            mesh = evaluated.to_mesh()
-            try:
-                V = vertex_positions(mesh)
-                counts, corners = polygon_corners(mesh)
-                world = _matrix(evaluated.matrix_world)
-            finally:
-                evaluated.to_mesh_clear()
-            if len(V) != count:
-                what = f"{len(V)} vertices instead of {count}"
-            elif len(counts) != len(polygons[0]):
-                what = f"{len(counts)} polygons instead of {len(polygons[0])}"
-            elif not (np.array_equal(counts, polygons[0]) and np.array_equal(corners, polygons[1])):
-                what = "other polygons than its mesh data"
-            else:
-                what = ""
-            if what:
-                raise BlenderInputError(
-                    f"the {role} {obj.name!r} evaluated at frame {number} has {what}: the "
-                    "vertex count and polygons must stay those of the mesh over the animation "
-                    "(a modifier adds, removes or reconnects vertices: apply or disable it)"
-                )
-            if world_inverse is not None:
-                A = world_inverse @ world
-                V = V @ A[:3, :3].T + A[:3, 3]
-            result[number] = V
-    finally:
-        scene.frame_set(current, subframe=subframe)
+    with base_topology(depsgraph, obj):
+        try:
+            _evaluate_frames(scene, depsgraph, obj, frames, role, world_inverse, result)
+        finally:
+            scene.frame_set(current, subframe=subframe)
     return result
+
+
+def _evaluate_frames(
+    scene: Any,
+    depsgraph: Any,
+    obj: Any,
+    frames: Iterable[int],
+    role: str,
+    world_inverse: np.ndarray | None,
+    result: dict[int, np.ndarray],
+) -> None:
+    """The loop of ``evaluated_vertices``: each frame's vertices into ``result``."""
+    count = len(obj.data.vertices)
+    polygons = polygon_corners(obj.data)
+    for number in frames:
+        scene.frame_set(number)
+        evaluated = obj.evaluated_get(depsgraph)
+        mesh = evaluated.to_mesh()
+        try:
+            V = vertex_positions(mesh)
+            counts, corners = polygon_corners(mesh)
+            world = _matrix(evaluated.matrix_world)
+        finally:
+            evaluated.to_mesh_clear()
+        if len(V) != count:
+            what = f"{len(V)} vertices instead of {count}"
+        elif len(counts) != len(polygons[0]):
+            what = f"{len(counts)} polygons instead of {len(polygons[0])}"
+        elif not (np.array_equal(counts, polygons[0]) and np.array_equal(corners, polygons[1])):
+            what = "other polygons than its mesh data"
+        else:
+            what = ""
+        if what:
+            raise BlenderInputError(
+                f"the {role} {obj.name!r} evaluated at frame {number} has {what}: the "
+                "vertex count and polygons must stay those of the mesh over the animation "
+                "(a modifier adds, removes or reconnects vertices on some frames only, e.g. "
+                "Build or an animated Decimate: apply or disable it)"
+            )
+        if world_inverse is not None:
+            A = world_inverse @ world
+            V = V @ A[:3, :3].T + A[:3, 3]
+        result[number] = V
+
+
+@dataclass(frozen=True)
+class TopologyModifier:
+    """A modifier that changes a mesh's vertex count or polygons (Subdivision Surface,
+    Remesh, Decimate, Mirror, ...): ebdt reads the mesh without it."""
+
+    object: str  # the object's name
+    name: str  # the modifier's name
+    kind: str  # its type as Blender's UI names it ("Subdivision Surface")
+    before: int  # vertices it receives
+    after: int  # vertices it gives
+
+    def __str__(self) -> str:
+        return (
+            f"{self.object!r} has a {self.kind} modifier {self.name!r} ({self.before} \u2192 "
+            f"{self.after} vertices): ebdt works on the base mesh with it off, and the "
+            "modifier still applies on top of the result"
+        )
+
+
+def topology_modifiers(depsgraph: Any, obj: Any) -> list[TopologyModifier]:
+    """The modifiers of ``obj`` shown in the viewport that change its vertex count or
+    polygons, found by evaluating the stack one modifier more at a time (at the scene's
+    current frame); the modifiers' viewport switches are restored."""
+    shown = [m for m in obj.modifiers if m.show_viewport]
+    found: list[TopologyModifier] = []
+    try:
+        for modifier in shown:
+            modifier.show_viewport = False
+        before = _topology(depsgraph, obj)
+        for modifier in shown:
+            modifier.show_viewport = True
+            after = _topology(depsgraph, obj)
+            if after[0] != before[0] or not all(
+                np.array_equal(a, b) for a, b in zip(after[1:], before[1:], strict=True)
+            ):
+                kinds = modifier.bl_rna.properties["type"].enum_items
+                kind = kinds[modifier.type].name
+                found.append(TopologyModifier(obj.name, modifier.name, kind, before[0], after[0]))
+                modifier.show_viewport = False  # the next ones act on the base mesh
+    finally:
+        for modifier in shown:
+            modifier.show_viewport = True
+        depsgraph.update()
+    return found
+
+
+def _topology(depsgraph: Any, obj: Any) -> tuple[int, np.ndarray, np.ndarray]:
+    """(vertex count, polygon corner counts, corners) of ``obj`` evaluated now."""
+    depsgraph.update()
+    evaluated = obj.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    try:
+        return (len(mesh.vertices), *polygon_corners(mesh))
+    finally:
+        evaluated.to_mesh_clear()
+
+
+@contextmanager
+def base_topology(depsgraph: Any, obj: Any) -> Iterator[list[TopologyModifier]]:
+    """Within: ``obj``'s modifiers that change its vertex count or polygons are off in the
+    viewport (``topology_modifiers``), so its evaluated mesh is its base mesh deformed by
+    shape keys, armature and the other modifiers; they are back on after."""
+    found = topology_modifiers(depsgraph, obj)
+    off = [obj.modifiers[m.name] for m in found]
+    try:
+        for modifier in off:
+            modifier.show_viewport = False
+        depsgraph.update()
+        yield found
+    finally:
+        for modifier in off:
+            modifier.show_viewport = True
+        depsgraph.update()
 
 
 def source_animation(
@@ -466,6 +559,8 @@ __all__ = [
     "PIN_GROUP",
     "REFERENCES",
     "BlenderInputError",
+    "TopologyModifier",
+    "base_topology",
     "base_vertices",
     "evaluated_vertices",
     "fan_triangles",
@@ -479,6 +574,7 @@ __all__ = [
     "polygon_corners",
     "shape_key_examples",
     "source_animation",
+    "topology_modifiers",
     "vertex_group_members",
     "vertex_positions",
 ]

@@ -60,18 +60,24 @@ def write_glb(
     path : destination ``.glb`` file
     frames : frame number -> (V, 3) positions (or sequence / (N, V, 3) array), N >= 1
     faces : (F, 3) int connectivity
-    fps : frames per second; frame k (0-based, in frame-number order) shows morph target
-        k from time k / fps, and the animation lasts N / fps seconds (the last key, at
-        N / fps, holds the last frame)
+    fps : frames per second; frame number n shows its morph target from time n / fps
+        exactly (Blender's importer puts it on its frame n), and a last key one frame step
+        after the last frame holds it; frame numbers must be >= 0 (glTF times are)
     base : (V, 3) base (rest) positions of the mesh; default the first frame
     interpolation : "STEP" (frames shown as they are) or "LINEAR" (blended in between)
     name : mesh and node name
     surface : the mesh file's own polygons (``Mesh.surface``, whose fan triangulation
-        ``faces`` must be): with UVs, a ``TEXCOORD_0`` attribute. glTF UVs are per vertex,
-        so the vertices are split at UV seams: one glTF vertex per distinct (vertex, UV)
-        pair of the corners, and one for each vertex no polygon uses (``split_vertices``),
-        positions and morph targets gathered through that map; the V axis is flipped
-        (glTF's origin is the top left: t = 1 - v)
+        ``faces`` must be): with UVs, a ``TEXCOORD_0`` attribute (V axis flipped: glTF's
+        origin is the top left, t = 1 - v); with materials, one primitive per material
+        (all on the same vertices and morph targets); with indexed normals, their layout
+        (smooth, flat or split, ``corner_normals``), else smooth normals. glTF attributes
+        are per vertex, so the vertices are split where a vertex has several (UV, normal
+        index) pairs: one glTF vertex per distinct (vertex, UV, normal index) of the
+        corners, and one for each vertex no polygon uses; positions, normals and morph
+        targets are gathered through that map
+    colours : material name -> RGB(A) base colour in 0..1 (an ``.mtl``'s ``Kd``,
+        ``material_colours``); clay grey for a material it lacks or for polygons without
+        one
 
     Returns
     -------
@@ -80,7 +86,11 @@ def write_glb(
     Notes
     -----
     glTF 2.0: positions and displacements float32 with accessor min/max, indices uint32,
-    every buffer view 4-byte aligned. The frame numbers and morph target names
+    every buffer view 4-byte aligned. Each morph target has a NORMAL delta: base NORMAL +
+    delta = that frame's unit normals (a viewer that blends normals shades each frame as
+    itself; Blender turns the base's custom normals with the surface instead). Where
+    materials regroup the triangles, ``mesh.extras["ebdt_triangle_order"]`` names an
+    accessor (SCALAR uint32) of each written triangle's index in the mesh's own order. The frame numbers and morph target names
     (``frame_NNN``) are kept in ``mesh.extras`` (``targetNames`` names Blender's shape
     keys).
 

@@ -429,11 +429,15 @@ def test_changing_vertex_count_names_the_frame(scene):
     from ebdt.blender import core
 
     scene, source, target = build_scene()
+    # a Decimate shown from frame 4 on: it changes the vertex count on some frames only
+    # (one that changes it on every frame is left off: test_roundtrip_modifiers)
     decimate = source.modifiers.new("Decimate", "DECIMATE")
-    decimate.ratio = 1.0
-    decimate.keyframe_insert("ratio", frame=3)
     decimate.ratio = 0.5
-    decimate.keyframe_insert("ratio", frame=4)
+    decimate.show_viewport = False
+    decimate.keyframe_insert("show_viewport", frame=3)
+    decimate.show_viewport = True
+    decimate.keyframe_insert("show_viewport", frame=4)
+    scene.frame_set(1)
     options = core.TransferOptions(frame_start=1, frame_end=5)
     with pytest.raises(core.gather.BlenderInputError, match="'Source' evaluated at frame 4 has"):
         core.transfer_objects(scene, bpy.context.evaluated_depsgraph_get(), source, target, options)
