@@ -90,9 +90,9 @@ def write_glb(
     delta = that frame's unit normals (a viewer that blends normals shades each frame as
     itself; Blender turns the base's custom normals with the surface instead). Where
     materials regroup the triangles, ``mesh.extras["ebdt_triangle_order"]`` names an
-    accessor (SCALAR uint32) of each written triangle's index in the mesh's own order. The frame numbers and morph target names
-    (``frame_NNN``) are kept in ``mesh.extras`` (``targetNames`` names Blender's shape
-    keys).
+    accessor (SCALAR uint32) of each written triangle's index in the mesh's own order.
+    The frame numbers and morph target names (``frame_NNN``) are kept in ``mesh.extras``
+    (``targetNames`` names Blender's shape keys).
 
     Where the vertices were split, the primitive's ``extras`` keep the way back to the
     mesh's own vertices: ``{"ebdt_source_vertex": A, "ebdt_vertex_count": V}``, where
