@@ -40,6 +40,7 @@ TRANSFER_OVERRIDES: dict[str, list[str]] = {
     "out": ["write.params.folder={}"],
     "format": ["write.params.format={}"],
     "fps": ["write.params.fps={}"],
+    "precision": ["write.params.precision={}"],
 }
 TRANSFER_METHODS = ("dt", "ebdt", "pyun")
 MIN_EXAMPLES = 2
@@ -111,6 +112,13 @@ def register(commands: Any) -> list[tuple[str, str]]:
     )
     p.add_argument(
         "--fps", type=float, default=None, help="frames per second of a glb or usd (default 24)"
+    )
+    p.add_argument(
+        "--precision",
+        choices=("float64", "float32"),
+        default=None,
+        help="obj coordinates: float64 (default, read back exactly) or float32 (the shortest "
+        "text of their float32, as DCCs store them: smaller files)",
     )
     cli.graph_options(p)
     cli.run_options(p, out_required=True)
@@ -190,6 +198,7 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
         "out": args.out,
         "format": args.format,
         "fps": args.fps,
+        "precision": args.precision,
     }
     for option in ("source_ref", "source", "target", "examples", "markers", "pin", "out"):
         if values[option] is not None:

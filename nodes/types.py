@@ -86,6 +86,8 @@ class Surface:
         objects only (as Blender writes them)
     materials : material names; ``polygon_materials`` (P,) int64 index into them, -1 none
     libraries : material library files the mesh file names (OBJ ``mtllib``)
+    smoothing : smoothing group values as the file wrote them (OBJ ``s 1``, ``s off``);
+        ``polygon_smoothing`` (P,) int64 index into them, -1 none
     uv_text : the UV lines exactly as the file wrote them (OBJ ``vt`` lines, one per UV),
         so that an OBJ comes back with the same ``vt`` lines; empty when not from an OBJ
     """
@@ -103,10 +105,12 @@ class Surface:
     polygon_materials: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
     libraries: tuple[str, ...] = ()
     uv_text: str = ""
+    smoothing: tuple[str, ...] = ()
+    polygon_smoothing: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
 
     def __post_init__(self) -> None:
         ints = ("counts", "corners", "uv_corners", "normal_corners")
-        for name in (*ints, "polygon_groups", "polygon_materials"):
+        for name in (*ints, "polygon_groups", "polygon_materials", "polygon_smoothing"):
             object.__setattr__(
                 self, name, np.ascontiguousarray(getattr(self, name), dtype=np.int64).ravel()
             )
@@ -115,6 +119,7 @@ class Surface:
         object.__setattr__(self, "groups", tuple(self.groups))
         object.__setattr__(self, "materials", tuple(self.materials))
         object.__setattr__(self, "libraries", tuple(self.libraries))
+        object.__setattr__(self, "smoothing", tuple(self.smoothing))
         if self.group_keyword not in ("g", "o"):
             raise MeshError(f"group_keyword must be 'g' or 'o', got {self.group_keyword!r}")
         P, C = len(self.counts), len(self.corners)
@@ -128,6 +133,7 @@ class Surface:
             ("normal_corners", C, self.normal_count),
             ("polygon_groups", P, len(self.groups)),
             ("polygon_materials", P, len(self.materials)),
+            ("polygon_smoothing", P, len(self.smoothing)),
         ):
             values = getattr(self, name)
             if values.size == 0:

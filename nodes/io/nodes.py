@@ -20,7 +20,7 @@ from ebdt.runner.node import node
 from ebdt.runner.types import Frames, InputFile, InputGlob, OutputPath
 
 
-@node("io.load_mesh", version=2)  # 2: OBJ by ebdt, with its Surface
+@node("io.load_mesh", version=3)  # 2: OBJ by ebdt, with its Surface; 3: its `s` lines
 def load_mesh(
     *,
     path: Annotated[InputFile, "mesh file: OBJ, PLY, OFF, GLB, STL, USD (.usd/.usda/.usdc)"],
@@ -69,11 +69,13 @@ def load_frames(
 
 
 def _frame_files(params: Mapping[str, Any]) -> dict[str, list[str]]:
-    """The names ``io.write_frames`` may write into its folder (``write_frames``)."""
-    return {"folder": [frame_file_pattern(params.get("format", "obj"))]}
+    """The names ``io.write_frames`` may write into its folder (``write_frames``): the
+    frames, and for obj the target's material libraries (``*.mtl``, ``copy_libraries``)."""
+    format = params.get("format", "obj")
+    return {"folder": [frame_file_pattern(format), *(["*.mtl"] if format == "obj" else [])]}
 
 
-@node("io.write_frames", version=2, sink=True, writes=_frame_files, outputs={"files": list[str]})
+@node("io.write_frames", version=3, sink=True, writes=_frame_files, outputs={"files": list[str]})
 def write_frames_node(
     frames: Frames[Vertices],
     mesh: Mesh,
@@ -84,6 +86,11 @@ def write_frames_node(
         "obj | ply (one file per frame), npz, pc2, glb (morph targets), usd (one stage)",
     ] = "obj",
     fps: Annotated[float, "frames per second of the glb or usd animation"] = 24.0,
+    precision: Annotated[
+        Literal["float64", "float32"],
+        "obj coordinates: float64 (read back exactly) or float32 (shortest text of their "
+        "float32, smaller files)",
+    ] = "float64",
 ) -> dict[str, list[str]]:
     """Write an animation on ``mesh``: its connectivity, and its own polygons, UVs, groups
     and materials when it was read from a file that has them (``Mesh.surface``; OBJ, PLY,
@@ -94,7 +101,9 @@ def write_frames_node(
             f"frame {numbers[0]} has {np.shape(frames[numbers[0]])} vertices, "
             f"but the mesh {mesh.name or ''} has {mesh.vertices.shape}"
         )
-    written = write_frames(frames, mesh.faces, folder, format, fps, base=mesh.vertices, mesh=mesh)
+    written = write_frames(
+        frames, mesh.faces, folder, format, fps, base=mesh.vertices, mesh=mesh, precision=precision
+    )
     return {"files": [str(p) for p in written]}
 
 

@@ -325,9 +325,9 @@ def read_obj(path: PathLike) -> Mesh:
     ``faces`` (F, 3) int64, the fan triangulation of the polygons; ``surface`` the
     polygons, UVs (and the ``vt`` lines verbatim), the corners' normal indices, the
     ``g`` / ``o`` groups (an ``o`` is read as a group; a file of ``o`` lines only is
-    written back with ``o`` lines), ``usemtl`` materials and
-    ``mtllib`` libraries; ``name`` the path. ``s`` (smoothing groups) is ignored: normals
-    are recomputed from the normal indexing on writing.
+    written back with ``o`` lines), ``usemtl`` materials, ``s`` smoothing groups (kept
+    as written, put back where they change; the normals are recomputed from the normal
+    indexing) and ``mtllib`` libraries; ``name`` the path.
 
     Raises
     ------
@@ -355,6 +355,7 @@ def read_obj(path: PathLike) -> Mesh:
     groups: list[tuple[int, str]] = []
     group_heads: set[bytes] = set()
     materials: list[tuple[int, str]] = []
+    smoothing: list[tuple[int, str]] = []
     libraries: list[str] = []
     for k in np.flatnonzero(lines.kinds == _OTHER):  # groups, materials: few lines
         head, _, rest = lines.text(k).partition(b" ")
@@ -365,10 +366,13 @@ def read_obj(path: PathLike) -> Mesh:
             group_heads.add(head)
         elif head == b"usemtl":
             materials.append((int(k), name))
+        elif head == b"s":
+            smoothing.append((int(k), name))
         elif head == b"mtllib" and name:
             libraries.append(name)
     group_names, polygon_groups = _states(lines, index, groups)
     material_names, polygon_materials = _states(lines, index, materials)
+    smoothing_names, polygon_smoothing = _states(lines, index, smoothing)
     surface = Surface(
         counts=counts,
         corners=corners,
@@ -383,6 +387,8 @@ def read_obj(path: PathLike) -> Mesh:
         polygon_materials=polygon_materials,
         libraries=tuple(libraries),
         uv_text=uv_text,
+        smoothing=smoothing_names,
+        polygon_smoothing=polygon_smoothing,
     )
     return Mesh.from_surface(vertices, surface, str(lines.path))
 
@@ -426,17 +432,26 @@ def _join_rows(*blocks: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.n
     return chars[keep], keep.sum(axis=1)
 
 
-def vector_lines(head: str, values: np.ndarray) -> bytes:
+PRECISIONS = ("float64", "float32")
+"""How many digits a written coordinate has: the shortest text that reads back as the same
+float64 (exact), or as the same float32 (what Blender, Maya and glTF store)."""
+
+
+def vector_lines(head: str, values: np.ndarray, precision: str = "float64") -> bytes:
     """``head x y z`` lines, one per row of ``values`` (N, k) finite float64, each value as
     its shortest round-trip decimal (exact: reading the text back gives the same float64,
-    -0.0 included), e.g. ``vector_lines("v", V)``.
+    -0.0 included), e.g. ``vector_lines("v", V)``; with ``precision="float32"`` the
+    shortest decimal of the value rounded to float32 (at most 9 significant digits,
+    reading it back as float32 gives that float32 exactly).
 
     The numbers are formatted by orjson's compiled shortest-decimal writer (Ryu) in one
     call; its ``[[x,y,z],[...]]`` text becomes lines by two byte replacements.
     """
     import orjson
 
-    values = np.ascontiguousarray(values, dtype=np.float64)
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    values = np.ascontiguousarray(values, dtype=np.dtype(precision))
     if len(values) == 0:
         return b""
     text = orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]
@@ -513,12 +528,13 @@ def _face_text(surface: Surface) -> bytes:
 
 
 def _state_lines(surface: Surface) -> list[tuple[int, bytes]]:
-    """(polygon, the ``g`` (or ``o``) / ``usemtl`` lines to write before it), where they
-    change."""
+    """(polygon, the ``g`` (or ``o``) / ``usemtl`` / ``s`` lines to write before it),
+    where they change."""
     lines: dict[int, bytes] = {}
     for head, names, values in (
         (surface.group_keyword, surface.groups, surface.polygon_groups),
         ("usemtl", surface.materials, surface.polygon_materials),
+        ("s", surface.smoothing, surface.polygon_smoothing),
     ):
         if values.size == 0:
             continue
@@ -546,9 +562,16 @@ def _layout(surface: Surface) -> _Layout:
         surface.normal_corners,
         surface.polygon_groups,
         surface.polygon_materials,
+        surface.polygon_smoothing,
     ):
         digest.update(array_digest(array).encode())  # dtype, shape and bytes (no copy)
-    names = (surface.groups, surface.group_keyword, surface.materials, surface.libraries)
+    names = (
+        surface.groups,
+        surface.group_keyword,
+        surface.materials,
+        surface.libraries,
+        surface.smoothing,
+    )
     digest.update(repr((names, surface.normal_count)).encode())
     digest.update(surface.uv_text.encode())  # megabytes: not through repr, every frame
     key = digest.digest()
@@ -653,6 +676,7 @@ def write_obj(
     F: np.ndarray,
     comment: str = "",
     surface: Surface | None = None,
+    precision: str = "float64",
 ) -> Path:
     """Write a mesh as OBJ, coordinates as their shortest round-trip text (``repr``).
 
@@ -668,6 +692,8 @@ def write_obj(
         recomputed from the normal indexing (``corner_normals``), ``mtllib``, ``g`` and
         ``usemtl`` lines, and the same ``f`` lines as the file it was read from (positive
         indices, single spaces); without it, ``v`` and ``f a b c`` lines
+    precision : "float64" (``v`` and ``vn`` values read back exactly) or "float32" (read
+        back as the same float32: shorter files, ``vector_lines``)
 
     Returns
     -------
@@ -680,12 +706,13 @@ def write_obj(
     """
     V, surface = check_mesh_surface(V, F, surface, str(path))
     layout = _layout(surface)
-    parts = [f"# {comment}\n".encode() if comment else b"", layout.head, vector_lines("v", V)]
+    parts = [f"# {comment}\n".encode() if comment else b"", layout.head]
+    parts.append(vector_lines("v", V, precision))
     parts.append(layout.uv_text)
     if layout.normals is not None:
         normals = layout.normals.normals(V)
         normals[np.abs(normals) < 1e-12] = 0.0  # no text for rounding noise
-        parts.append(vector_lines("vn", normals))
+        parts.append(vector_lines("vn", normals, precision))
     parts.append(layout.face_text)
     with atomic_write(path) as handle:
         handle.write(b"".join(parts))

@@ -21,6 +21,7 @@ from ebdt.nodes.io.files import (
     FrameNameError,
     PathLike,
     as_frames,
+    atomic_write,
     frame_access,
     frame_vertices,
     require_coordinates,
@@ -34,7 +35,7 @@ from ebdt.nodes.io.meshes import (
     write_obj,
     write_ply,
 )
-from ebdt.nodes.io.obj import material_colours
+from ebdt.nodes.io.obj import PRECISIONS, material_colours
 from ebdt.nodes.io.usd import USD_SUFFIXES, read_usd_frames, write_usd
 from ebdt.nodes.io.usd_skel import skin_hint
 from ebdt.nodes.types import Mesh, MeshError
@@ -71,6 +72,7 @@ def write_frames(
     base: np.ndarray | None = None,
     interpolation: str = "STEP",
     mesh: Mesh | None = None,
+    precision: str = "float64",
 ) -> list[Path]:
     """Write an animation sharing one connectivity.
 
@@ -90,7 +92,10 @@ def write_frames(
     mesh : the target (usd: its polygons, UVs and rest vertices; default the triangles
         ``faces`` on ``base``, else on the first frame). Its ``surface``, if any, is what
         obj, ply and glb write the frames on: the target's own polygons, UVs, groups and
-        materials (``faces`` must then be ``mesh.faces``, their fan triangulation)
+        materials (``faces`` must then be ``mesh.faces``, their fan triangulation); obj:
+        the target's ``.mtl`` libraries are copied into ``folder`` (``copy_libraries``)
+    precision : obj: "float64" (coordinates read back exactly) or "float32" (the shortest
+        text of their float32: smaller files, ``obj.vector_lines``)
 
     Returns
     -------
@@ -123,7 +128,11 @@ def write_frames(
                 colours=_colours(mesh),
             )
         ]
-    writer = write_obj if format == "obj" else write_ply
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if format == "obj":
+        copy_libraries(mesh, folder)
+    writer = partial(write_obj, precision=precision) if format == "obj" else partial(write_ply)
     width = max(3, len(str(max(abs(n) for n in numbers))))
     written = []
     count = None
@@ -133,6 +142,33 @@ def write_frames(
         target = folder / f"frame_{number:0{width}d}.{format}"
         written.append(writer(target, V, faces, f"ebdt frame {number}", surface=surface))
     return written
+
+
+def copy_libraries(mesh: Mesh | None, folder: Path) -> list[Path]:
+    """Copy the target's material libraries (OBJ ``mtllib``) beside the frames written in
+    ``folder``, so that their ``mtllib`` lines, written as the target's, open from there.
+
+    Copied: each library named by a plain file name (Blender's and Maya's exports) that
+    exists beside the target file (``mesh.name``), byte for byte (atomically). Its texture
+    paths (``map_Kd``) are as the artist wrote them: relative ones resolve from ``folder``.
+    A library named by a path is left where it is (an absolute one stays reachable).
+
+    Returns
+    -------
+    The copied files.
+    """
+    surface = mesh.surface if mesh is not None else None
+    if mesh is None or surface is None or not mesh.name:
+        return []
+    copied = []
+    for library in surface.libraries:
+        source = Path(mesh.name).parent / library
+        if Path(library).name != library or not source.is_file():
+            continue
+        with atomic_write(folder / library) as handle:
+            handle.write(source.read_bytes())
+        copied.append(folder / library)
+    return copied
 
 
 def _colours(mesh: Mesh | None) -> dict[str, tuple[float, ...]]:
