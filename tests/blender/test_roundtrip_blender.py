@@ -1,5 +1,6 @@
-"""ebdt's GLB and PC2 results brought back into real Blender (``bpy``) as an artist does:
-``import_scene.gltf`` and a Mesh Cache modifier set by hand as the README says.
+"""ebdt's GLB, OBJ and PC2 results brought back into real Blender (``bpy``) as an artist
+does: ``import_scene.gltf``, ``wm.obj_import``, and a Mesh Cache modifier set by hand as
+the README says.
 
 The truths are the frames the test writes (``test_roundtrip_glb``'s grid target with two
 ``.mtl`` materials, and its normals summed by a plain loop); Blender evaluates them through
@@ -10,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 from ebdt_tools import require_module
-from test_roundtrip_glb import COLOURS, NUMBERS, smooth_normals, write_result
+from test_roundtrip_glb import COLOURS, NUMBERS, bend, grid_target, smooth_normals, write_result
 
 from ebdt.nodes import io
 from ebdt.runner.types import Frames
@@ -85,3 +86,30 @@ def test_mesh_cache_by_hand_shows_frame_n_on_frame_n(scene, tmp_path):
     for n in numbers:
         V, _, _ = evaluate(obj, n)
         assert np.abs(V - frames[n]).max() <= 1e-6, n
+
+
+def test_blender_imports_the_obj_frames_with_materials_and_smoothing(scene, tmp_path):
+    """An OBJ frame opens in Blender with the target's materials (from the .mtl copied
+    beside it) and its smoothing groups: smooth where ``s 1``, flat where ``s off``."""
+    target = grid_target(tmp_path / "in")
+    lines = target.read_text().splitlines()
+    first_blue = lines.index("usemtl blue")
+    lines[first_blue + 1] = "s off"  # the blue half flat
+    target.write_text("\n".join(lines) + "\n")
+    mesh = io.read_mesh(target)
+    frames = {n: bend(mesh.vertices, n) for n in NUMBERS}
+    written = io.write_frames(Frames(frames), mesh.faces, tmp_path / "out", "obj", mesh=mesh)
+    assert (tmp_path / "out" / "grid.mtl").is_file()
+    bpy.ops.wm.obj_import(filepath=str(written[-1]), forward_axis="Y", up_axis="Z")
+    (obj,) = [o for o in bpy.context.scene.objects if o.type == "MESH"]
+    materials = obj.data.materials
+    assert [m.name for m in materials] == list(COLOURS)
+    for material in materials:
+        colour = material.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value
+        assert np.allclose(tuple(colour)[:3], COLOURS[material.name], atol=1e-6)
+    smooth = {materials[p.material_index].name: set() for p in obj.data.polygons}
+    for polygon in obj.data.polygons:
+        smooth[materials[polygon.material_index].name].add(polygon.use_smooth)
+    assert smooth == {"red": {True}, "blue": {False}}
+    V, _, _ = evaluate(obj, 1)
+    assert np.abs(V - frames[NUMBERS[-1]]).max() <= 1e-6
