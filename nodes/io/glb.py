@@ -459,9 +459,12 @@ def read_glb_faces(path: PathLike) -> np.ndarray:
 def read_ebdt_glb_mesh(path: PathLike) -> Mesh | None:
     """The base mesh of a ``.glb`` that ``write_glb`` wrote (asset generator ``ebdt``), on
     the mesh's own vertices and triangles in its own order; None for another tool's GLB."""
+    import pygltflib
+
+    check_gltf(path)
+    if pygltflib.GLTF2.load_binary(str(path)).asset.generator != "ebdt":
+        return None  # before ``_load``'s checks, which another tool's GLB need not pass
     gltf, blob = _load(path)
-    if gltf.asset.generator != "ebdt":
-        return None
     return Mesh(_read_animation(gltf, blob, path)[0], read_glb_faces(path), str(path))
 
 
