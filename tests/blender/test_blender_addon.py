@@ -429,11 +429,15 @@ def test_changing_vertex_count_names_the_frame(scene):
     from ebdt.blender import core
 
     scene, source, target = build_scene()
+    # a Decimate shown from frame 4 on: it changes the vertex count on some frames only
+    # (one that changes it on every frame is left off: test_roundtrip_modifiers)
     decimate = source.modifiers.new("Decimate", "DECIMATE")
-    decimate.ratio = 1.0
-    decimate.keyframe_insert("ratio", frame=3)
     decimate.ratio = 0.5
-    decimate.keyframe_insert("ratio", frame=4)
+    decimate.show_viewport = False
+    decimate.keyframe_insert("show_viewport", frame=3)
+    decimate.show_viewport = True
+    decimate.keyframe_insert("show_viewport", frame=4)
+    scene.frame_set(1)
     options = core.TransferOptions(frame_start=1, frame_end=5)
     with pytest.raises(core.gather.BlenderInputError, match="'Source' evaluated at frame 4 has"):
         core.transfer_objects(scene, bpy.context.evaluated_depsgraph_get(), source, target, options)
@@ -504,13 +508,13 @@ def test_blender_imports_ebdt_glb(scene, dt_reference, tmp_path):
     assert [b.name for b in keys.key_blocks[1:]] == [f"frame_{n:03d}" for n in FRAMES]
     fcurves = list(core_fcurves(keys))
     assert len(fcurves) == len(FRAMES)
-    # one key per frame (frame k at k / fps), and a last one holding the last frame
+    # one key per frame (frame n at n / fps: Blender's frame n), a last one holding the last
     times = sorted({p.co[0] for c in fcurves for p in c.keyframe_points})
-    assert times == list(range(len(FRAMES) + 1))
-    # at each key the mesh is that frame; glTF is y-up, so Blender shows (x, -z, y)
-    for k, n in enumerate(FRAMES):
+    assert times == [*FRAMES, FRAMES[-1] + 1]
+    # on Blender's frame n the mesh is frame n; glTF is y-up, so Blender shows (x, -z, y)
+    for n in FRAMES:
         x, y, z = expected[n].T
-        shown = evaluated(obj, k)
+        shown = evaluated(obj, n)
         assert np.abs(shown - np.stack([x, -z, y], axis=1)).max() <= FLOAT32 * size(shown), n
 
 
