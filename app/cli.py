@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -39,6 +40,14 @@ TRANSFER_OVERRIDES: dict[str, list[str]] = {
     "out": ["write.params.folder={}"],
     "format": ["write.params.format={}"],
     "fps": ["write.params.fps={}"],
+    "up_axis": [f"{n}.params.up_axis={{}}" for n in ("load_source_ref", "load_source", "write")]
+    + ["load_target.params.up_axis={}"],
+    "examples_up_axis": ["load_examples.params.up_axis={}"],
+    "meters_per_unit": [
+        f"{n}.params.meters_per_unit={{}}"
+        for n in ("load_source_ref", "load_source", "load_target")
+    ],
+    "examples_meters_per_unit": ["load_examples.params.meters_per_unit={}"],
 }
 TRANSFER_METHODS = ("dt", "ebdt", "pyun")
 MIN_EXAMPLES = 2
@@ -104,7 +113,23 @@ def register(commands: Any) -> list[tuple[str, str]]:
         "target's polygons and UVs, points time-sampled per frame)",
     )
     p.add_argument(
-        "--fps", type=float, default=None, help="frames per second of a glb or usd (default 24)"
+        "--fps",
+        type=float,
+        default=None,
+        help="frames per second of a glb or usd (default: a USD target's, else 24)",
+    )
+    p.add_argument(
+        "--up-axis",
+        choices=("y", "z"),
+        default=None,
+        help="up axis of the OBJ/PLY/PC2 inputs and outputs (default y; USD says its own)",
+    )
+    p.add_argument(
+        "--meters-per-unit",
+        type=float,
+        default=None,
+        metavar="M",
+        help="metres per unit of the OBJ/PLY/PC2 inputs (default 1; USD says its own)",
     )
     cli.graph_options(p)
     cli.run_options(p, out_required=True)
@@ -183,6 +208,10 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
         "out": args.out,
         "format": args.format,
         "fps": args.fps,
+        "up_axis": args.up_axis,
+        "meters_per_unit": args.meters_per_unit,
+        "examples_up_axis": args.up_axis if method != "dt" else None,
+        "examples_meters_per_unit": args.meters_per_unit if method != "dt" else None,
     }
     for option in ("source_ref", "source", "target", "examples", "markers", "out"):
         if values[option] is not None:
@@ -213,13 +242,36 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
             text = json.dumps(value)
         for template in templates:
             overrides.append(template.format(text) if "{}" in template else template)
-    graph = load_graph(method, [*overrides, *args.set], out=args.out)
-    result = cli.execute(graph, args)
+    with tempfile.TemporaryDirectory(prefix="ebdt-markers-") as folder:
+        overrides += _scene_markers(values, Path(folder))
+        graph = load_graph(method, [*overrides, *args.set], out=args.out)
+        result = cli.execute(graph, args)
     cli.report(result, args.report, quiet=args.quiet, title=f"ebdt transfer --method {method}")
     print(f"{method}: results in {Path(args.out).resolve()}:")
     for line in cli.file_listing(cli.written(result)):
         print(f"  {line}")
     return 0
+
+
+def _scene_markers(values: Mapping[str, Any], folder: Path) -> list[str]:
+    """The overrides of ``--markers`` for the ``ebdt_marker_<name>`` vertex groups of a
+    USD source reference and target (``usd_scene.usd_marker_pairs``, written as a marker
+    file in ``folder``) when no ``--markers`` is given; none when they share no marker."""
+    if values["markers"] is not None or not (
+        _is_usd(values["source_ref"]) and _is_usd(values["target"])
+    ):
+        return []
+    from ebdt.nodes.correspondence.marker_files import write_markers
+    from ebdt.nodes.io.usd_scene import read_usd_vertex_groups, usd_marker_pairs
+
+    source = read_usd_vertex_groups(values["source_ref"], values["source_ref_prim"])
+    target = read_usd_vertex_groups(values["target"], values["target_prim"])
+    pairs, names = usd_marker_pairs(source, target)
+    if not len(pairs):
+        return []
+    written = write_markers(folder / "markers.txt", pairs, names, origin="ebdt_marker_ groups")
+    path = json.dumps(str(written))
+    return [t.replace("{}", path) for t in TRANSFER_OVERRIDES["markers"]]
 
 
 def _is_usd(path: str | None) -> bool:

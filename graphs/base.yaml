@@ -7,6 +7,7 @@
 nodes:
   load_source_ref:
     node: io.load_mesh
+    inputs: {frame: load_target}       # the source in the target's up axis and units
   load_source:
     node: io.load_frames
     cache: recompute                   # reading the files again is cheaper than a copy

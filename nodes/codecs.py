@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from ebdt.nodes.conventions import SceneConventions
 from ebdt.nodes.types import Correspondence, Mesh, Segmentation, Surface
 from ebdt.runner import codec
 
@@ -35,6 +36,7 @@ def _graph_from_plain(plain: dict[str, Any]) -> nx.Graph:
 
 codec.register(Mesh, name="ebdt.Mesh")
 codec.register(Surface, name="ebdt.Surface")
+codec.register(SceneConventions, name="ebdt.SceneConventions")
 codec.register(Correspondence, name="ebdt.Correspondence")
 codec.register(Segmentation, name="ebdt.Segmentation")
 # by path: a run that reads no segmentation does not import networkx

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Annotated, Any, TypeAlias
 
 import numpy as np
 
+from ebdt.nodes.conventions import SceneConventions
 from ebdt.runner.types import PortName
 
 if TYPE_CHECKING:
@@ -183,12 +184,15 @@ class Mesh:
     name : where it came from (file name), for error messages
     surface : the file's own polygons, UVs, groups and materials (``Surface``), whose fan
         triangulation ``faces`` is; None for a triangle mesh made in code
+    conventions : the frame the vertices are in (up axis, units, frame rate;
+        ``ebdt.nodes.conventions``); None: not said (Y-up metres)
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     name: str = ""
     surface: Surface | None = None
+    conventions: SceneConventions | None = None
 
     def __post_init__(self) -> None:
         V = np.ascontiguousarray(self.vertices, dtype=np.float64)
@@ -218,7 +222,7 @@ class Mesh:
                 f"expected {self.vertices.shape} vertices for {self.name or 'mesh'}, "
                 f"got {np.shape(vertices)}"
             )
-        return Mesh(vertices, self.faces, self.name, self.surface)
+        return Mesh(vertices, self.faces, self.name, self.surface, self.conventions)
 
     @classmethod
     def from_surface(cls, vertices: np.ndarray, surface: Surface, name: str = "") -> Mesh:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ebdt.nodes.conventions import SceneConventions
 from ebdt.nodes.io.caches import read_npz, read_pc2, write_npz, write_pc2
 from ebdt.nodes.io.files import (
     FrameNameError,
@@ -42,7 +43,7 @@ def write_frames(
     faces: np.ndarray,
     folder: PathLike,
     format: str = "obj",
-    fps: float = 24.0,
+    fps: float | None = None,
     *,
     base: np.ndarray | None = None,
     interpolation: str = "STEP",
@@ -60,7 +61,8 @@ def write_frames(
         (zero padded to 3 digits or more); "npz" -> ``folder/frames.npz``; "pc2" ->
         ``folder/frames.pc2``; "glb" -> ``folder/animation.glb`` (morph targets); "usd" ->
         ``folder/animation.usd`` (one mesh, points time-sampled per frame, ``write_usd``)
-    fps : frames per second (glb and usd)
+    fps : frames per second (glb and usd); None: the target's (``mesh.conventions``),
+        else 24
     base : (V, 3) rest positions of the GLB mesh (default: the first frame)
     interpolation : GLB animation interpolation, "STEP" or "LINEAR"
     mesh : the target (usd: its polygons, UVs and rest vertices; default the triangles
@@ -76,6 +78,7 @@ def write_frames(
         raise ValueError(f"unknown format {format!r}: one of {', '.join(FORMATS)}")
     folder = Path(folder)
     numbers, get = frame_access(frames)
+    fps = fps or (mesh.conventions.fps if mesh is not None and mesh.conventions else None)
     surface = mesh.surface if mesh is not None else None
     if mesh is not None and surface is not None and not np.array_equal(faces, mesh.faces):
         raise MeshError(f"write_frames: the faces are not those of {mesh.name or 'the mesh'}")
@@ -86,6 +89,7 @@ def write_frames(
     if format == "usd":
         rest = Mesh(get(numbers[0]) if base is None else base, faces) if mesh is None else mesh
         return [write_usd(folder / "animation.usd", frames, rest, fps)]
+    fps = fps or 24.0
     if format == "glb":
         return [
             write_glb(
@@ -214,6 +218,7 @@ def read_frames(
     faces: np.ndarray | None = None,
     *,
     prim: str | None = None,
+    into: SceneConventions | None = None,
 ) -> Frames[np.ndarray]:
     """Read an animation: frame files (glob or list), one PC2 file or one NPZ file.
 
@@ -227,6 +232,7 @@ def read_frames(
     faces : (F, 3) int64, optional: the reference's faces, which frame files that carry
         faces must have (``MeshError`` names the file and the first face that differs)
     prim : USD only: the mesh prim's path (None: the stage's only mesh)
+    into : USD only: the conventions to bring the frames into (``read_usd_frames``)
 
     Returns
     -------
@@ -244,7 +250,7 @@ def read_frames(
     if stages and len(paths) != 1:
         raise ValueError(f"a USD stage ({stages[0]}) must be the only frame source")
     if stages:
-        return read_usd_frames(paths[0], prim, lazy=lazy, faces=faces)
+        return read_usd_frames(paths[0], prim, lazy=lazy, faces=faces, into=into)
     if prim is not None:
         raise ValueError(f"prim {prim!r} given, but only a USD stage has prims")
     caches = [p for p in paths if p.suffix.lower() in (".pc2", ".npz", ".glb")]

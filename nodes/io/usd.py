@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from ebdt.nodes.conventions import SceneConventions, frame_change
 from ebdt.nodes.io.files import (
     PathLike,
     as_frames,
@@ -51,6 +52,16 @@ from ebdt.nodes.io.files import (
     frame_access,
     frame_vertices,
     triangle_surface,
+)
+from ebdt.nodes.io.usd_scene import (
+    BLENDER_ANIMATION,
+    copy_look,
+    set_stage_conventions,
+    stage_conventions,
+    transform_times,
+    transformed,
+    world_matrix,
+    write_transforms,
 )
 from ebdt.nodes.types import Mesh, MeshError, Surface, require_finite
 from ebdt.runner.types import Frames
@@ -93,7 +104,7 @@ def _pxr() -> Any:
     """The ``pxr`` package, imported on first use (a fast CLI start without USD)."""
     try:
         import pxr
-        from pxr import Gf, Sdf, Usd, UsdGeom, Vt  # noqa: F401  (submodules of pxr)
+        from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt  # noqa: F401  (submodules of pxr)
     except ImportError as error:
         raise ImportError(
             f"USD files need usd-core ({error}): pip install 'ebdt[usd]' (or usd-core)"
@@ -108,9 +119,9 @@ def write_usd(
     path: PathLike,
     frames: Mapping[int, np.ndarray] | Sequence[np.ndarray] | np.ndarray | None,
     mesh: Mesh,
-    fps: float = 24.0,
+    fps: float | None = None,
     *,
-    meters_per_unit: float = 1.0,
+    conventions: SceneConventions | None = None,
 ) -> Path:
     """Write an animation of ``mesh`` as one USD stage: one mesh, points sampled per frame.
 
@@ -121,9 +132,14 @@ def write_usd(
         time), or a sequence / (N, V, 3) array (frames 0..N-1); None writes the mesh alone
         (no time samples)
     mesh : the target: its polygons (``mesh.surface``, else its triangles), UVs and rest
-        vertices (V, 3), which are the points' default value
+        vertices (V, 3), which are the points' default value; a target read from USD
+        (``mesh.name`` = ``file.usd:/prim``) is written at its prim path, with its
+        polygons, transforms, UV sets and material bindings (``usd_scene``), and the
+        frames (world space) through the inverse of its local-to-world
     fps : frames per second: ``timeCodesPerSecond`` and ``framesPerSecond`` of the stage
-    meters_per_unit : the stage's ``metersPerUnit`` (1: the vertices are metres)
+        (None: the conventions', else 24)
+    conventions : the stage's ``upAxis`` and ``metersPerUnit`` (the frame the vertices are
+        in); None: ``mesh.conventions``, else Y-up metres
 
     Returns
     -------
@@ -151,11 +167,15 @@ def write_usd(
     suffix = path.suffix.lower()
     if suffix not in USD_SUFFIXES:
         raise ValueError(f"cannot write {path}: not a USD suffix ({', '.join(USD_SUFFIXES)})")
+    conventions = conventions or mesh.conventions or SceneConventions()
+    fps = fps or conventions.fps or 24.0
     if not (fps > 0 and math.isfinite(fps)):
         raise ValueError(f"fps must be positive, got {fps}")
     numbers, get = frame_access(frames) if frames is not None else ([], None)
     surface = mesh.surface or triangle_surface(mesh.faces)
     prim_path = _output_prim(mesh.name)
+    artist = _artist_mesh(mesh.name, prim_path)  # held: it keeps the artist's stage
+    local = _LocalSpace(artist[1].GetPrim() if artist else None)
 
     with atomic_path(path, suffix=path.suffix) as temporary_path:  # it picks the format
         temporary = str(temporary_path)
@@ -166,10 +186,7 @@ def write_usd(
             raise OSError(f"cannot create a USD layer at {temporary}")
         crate = suffix != ".usda"
         stage = Usd.Stage.Open(layer)
-        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
-        UsdGeom.SetStageMetersPerUnit(stage, float(meters_per_unit))
-        stage.SetTimeCodesPerSecond(float(fps))
-        stage.SetFramesPerSecond(float(fps))
+        set_stage_conventions(stage, conventions, fps)
         if numbers:
             stage.SetStartTimeCode(float(numbers[0]))
             stage.SetEndTimeCode(float(numbers[-1]))
@@ -177,25 +194,31 @@ def write_usd(
             UsdGeom.Xform.Define(stage, ancestor)
         stage.SetDefaultPrim(stage.GetPrimAtPath(prim_path.GetPrefixes()[0]))
         usd_mesh = UsdGeom.Mesh.Define(stage, prim_path)
-        usd_mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(surface.counts.astype(np.int32)))
-        usd_mesh.CreateFaceVertexIndicesAttr(
-            Vt.IntArray.FromNumpy(surface.corners.astype(np.int32))
-        )
+        if artist is not None:  # its polygons as authored: its primvars index them
+            _write_artist_mesh(artist[1], usd_mesh, stage, prim_path)
+        else:
+            usd_mesh.CreateFaceVertexCountsAttr(
+                Vt.IntArray.FromNumpy(surface.counts.astype(np.int32))
+            )
+            usd_mesh.CreateFaceVertexIndicesAttr(
+                Vt.IntArray.FromNumpy(surface.corners.astype(np.int32))
+            )
+            usd_mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+            if surface.has_uvs:
+                _write_st(usd_mesh, surface, pxr)
+            _write_subsets(usd_mesh, surface, pxr)
         usd_mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-        usd_mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
         points = usd_mesh.CreatePointsAttr()
         extent = usd_mesh.CreateExtentAttr()
-        rest = mesh.vertices.astype(np.float32)
+        rest = local.points(mesh.vertices, None).astype(np.float32)
         points.Set(Vt.Vec3fArray.FromNumpy(rest))
         extent.Set(_extent(rest, Vt))
-        if surface.has_uvs:
-            _write_st(usd_mesh, surface, pxr)
-        _write_subsets(usd_mesh, surface, pxr)
         layer.Save()
         unsaved = 0
         for number in numbers:
             assert get is not None
-            V = frame_vertices(get(number), number, len(mesh.vertices)).astype(np.float32)
+            V = frame_vertices(get(number), number, len(mesh.vertices))
+            V = local.points(V, number).astype(np.float32)
             time = Usd.TimeCode(float(number))
             points.Set(Vt.Vec3fArray.FromNumpy(V), time)
             extent.Set(_extent(V, Vt), time)
@@ -206,6 +229,52 @@ def write_usd(
         layer.Save()
         del points, extent, usd_mesh, stage, layer  # release the layer before the rename
     return path
+
+
+class _LocalSpace:
+    """World points -> the local space of the artist's target prim (the inverse of its
+    local-to-world, at each frame's time code when it is animated); the points themselves
+    without a target prim."""
+
+    def __init__(self, prim: Any) -> None:
+        self.prim = prim
+        self.animated = bool(prim is not None and transform_times(prim))
+        self.rest = None if prim is None else np.linalg.inv(world_matrix(prim))
+
+    def points(self, V: np.ndarray, number: int | None) -> np.ndarray:
+        """(V, 3) world points of frame ``number`` (None: the rest) in the prim's space."""
+        if self.rest is None:
+            return V
+        if self.animated and number is not None:
+            return transformed(V, np.linalg.inv(world_matrix(self.prim, number)))
+        return transformed(V, self.rest)
+
+
+def _artist_mesh(name: str, prim_path: Any) -> tuple[Any, Any] | None:
+    """(stage, ``UsdGeom.Mesh``) of the target a mesh was read from (``name`` =
+    ``file.usd:/prim``, see ``read_usd_mesh``) when that file still holds that mesh."""
+    found = re.fullmatch(r"(.*\.usd[ac]?):/.*", name, flags=re.IGNORECASE)
+    if not found or not Path(found.group(1)).is_file():
+        return None
+    stage = _open_stage(Path(found.group(1)))
+    prim = stage.GetPrimAtPath(prim_path)
+    if not (prim and prim.IsA(_pxr().UsdGeom.Mesh)):
+        return None
+    return stage, _pxr().UsdGeom.Mesh(prim)
+
+
+def _write_artist_mesh(artist: Any, usd_mesh: Any, stage: Any, prim_path: Any) -> None:
+    """The artist's polygons (counts, indices, orientation as authored), transforms, UV
+    sets and material bindings on the mesh being written (``usd_scene``)."""
+    Usd = _pxr().Usd
+    for name in ("faceVertexCounts", "faceVertexIndices", "orientation"):
+        attribute = artist.GetPrim().GetAttribute(name)
+        samples = attribute.GetTimeSamples()
+        value = attribute.Get(Usd.TimeCode(samples[0]) if samples else Usd.TimeCode.Default())
+        if value is not None:
+            usd_mesh.GetPrim().GetAttribute(name).Set(value)
+    write_transforms(artist.GetPrim(), stage, prim_path)
+    copy_look(artist, usd_mesh)
 
 
 def _extent(V: np.ndarray, Vt: Any) -> Any:
@@ -498,6 +567,7 @@ def _mesh(usd_mesh: Any, where: str, rest_only: bool) -> Mesh:
     """The ``Mesh`` of a ``UsdGeom.Mesh`` (see ``read_usd_mesh``), its stage held by the
     caller; the one place that decides the rest points and the winding."""
     Usd = _pxr().Usd
+    prim = usd_mesh.GetPrim()
     points = usd_mesh.GetPointsAttr()
     value = points.Get(Usd.TimeCode.Default())
     if value is None:
@@ -511,7 +581,7 @@ def _mesh(usd_mesh: Any, where: str, rest_only: bool) -> Mesh:
             value = points.Get(Usd.TimeCode(samples[0]))
     if value is None:
         raise UsdError(f"{where}: the mesh has no points")
-    V = np.asarray(value, dtype=np.float64).reshape(-1, 3)
+    V = transformed(np.asarray(value, dtype=np.float64).reshape(-1, 3), world_matrix(prim))
     require_finite(V, where)
     counts, corners = _topology(usd_mesh, where)
     st = _st(usd_mesh, counts, corners, len(V), where)
@@ -524,24 +594,27 @@ def _mesh(usd_mesh: Any, where: str, rest_only: bool) -> Mesh:
         uv_corners = uv_corners[order]
     try:
         surface = Surface(counts, corners, uvs=uvs, uv_corners=uv_corners)
-        return Mesh.from_surface(V, surface, where)
+        conventions = stage_conventions(prim.GetStage())
+        return Mesh(V, surface.triangles(), where, surface, conventions)
     except MeshError as error:
         raise UsdError(f"{where}: {error}") from None
 
 
 class UsdPoints:
-    """The time samples of one mesh's points; ``load(number)`` reads frame ``number``.
+    """The time samples of one mesh's points; ``load(number)`` reads frame ``number``, in
+    world space (the prim's local-to-world at that time code applied), then through
+    ``change`` (a (3, 3) change of frame, ``conventions.frame_change``) if given.
 
     Picklable (the stage is opened again in each process, on first use), so lazy
     ``Frames`` built on it cross processes.
     """
 
-    def __init__(self, path: Path, prim: str, count: int) -> None:
-        self.path, self.prim, self.count = path, prim, count
+    def __init__(self, path: Path, prim: str, count: int, change: np.ndarray | None = None) -> None:
+        self.path, self.prim, self.count, self.change = path, prim, count, change
         self._points: Any = None
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"path": self.path, "prim": self.prim, "count": self.count}
+        return {"path": self.path, "prim": self.prim, "count": self.count, "change": self.change}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state, _points=None)
@@ -555,7 +628,8 @@ class UsdPoints:
             stage = _open_stage(self.path)  # held with the attribute: it keeps the stage
             self._points = (stage, _find_mesh(stage, self.path, self.prim).GetPointsAttr())
         where = f"{self.path}:{self.prim}"
-        value = self._points[1].Get(_pxr().Usd.TimeCode(float(number if time is None else time)))
+        code = float(number if time is None else time)
+        value = self._points[1].Get(_pxr().Usd.TimeCode(code))
         V = np.asarray(value, dtype=np.float64).reshape(-1, 3)
         if len(V) != self.count:
             raise UsdTopologyError(
@@ -563,7 +637,15 @@ class UsdPoints:
                 f"{self.count}: frames must share one connectivity"
             )
         require_finite(V, f"{where} (time code {number})")
-        return V
+        V = transformed(V, world_matrix(self._points[1].GetPrim(), code))
+        return V if self.change is None else V @ self.change.T
+
+
+def _skinned(usd_mesh: Any) -> bool:
+    """Whether the mesh is bound to a UsdSkel skeleton (its points come from a rig)."""
+    UsdSkel = _pxr().UsdSkel
+    binding = UsdSkel.BindingAPI(usd_mesh.GetPrim())
+    return bool(usd_mesh.GetPrim().HasAPI(UsdSkel.BindingAPI) and binding.GetSkeleton())
 
 
 def read_usd_frames(
@@ -571,8 +653,9 @@ def read_usd_frames(
     prim: str | None = None,
     lazy: bool = True,
     faces: np.ndarray | None = None,
+    into: SceneConventions | None = None,
 ) -> Frames[np.ndarray]:
-    """Read the animation of a mesh prim: the time samples of its points.
+    """Read the animation of a mesh prim: the time samples of its points and transforms.
 
     Parameters
     ----------
@@ -581,18 +664,21 @@ def read_usd_frames(
     lazy : read each frame on access (and not keep it)
     faces : (F, 3) int64, optional: the reference's faces, which the mesh's fan-triangulated
         polygons must be (``MeshError`` names the first face that differs)
+    into : the conventions to bring the frames into (``conventions.to_frame`` from the
+        stage's ``upAxis`` and ``metersPerUnit``); None: the stage's own
 
     Returns
     -------
-    Frames numbered by the time codes of the points' samples, values (V, 3) float64 (the
-    stored float32 values exactly), in the prim's own space (no transform applied).
+    Frames numbered by the time codes of the samples of the points and of the transforms
+    of the prim and its ancestors (the root motion), values (V, 3) float64 in world space
+    (the local-to-world at each time code applied to the stored float32 points).
 
     Raises
     ------
     FileNotFoundError : no such file.
     UsdPrimError : no mesh, several and no ``prim``, ``prim`` not found or not a mesh.
-    UsdTimeError : the points have no time samples, or a time code is not an integer
-        (within ``TIME_TOLERANCE``).
+    UsdTimeError : nothing is time-sampled, or a time code is not an integer (within
+        ``TIME_TOLERANCE``); the message names the exporter setting.
     UsdTopologyError : polygons that change over time, or a sample with another point
         count than the default points (the earliest sample without them; raised when the
         frame is read).
@@ -602,12 +688,20 @@ def read_usd_frames(
     path = Path(path)
     stage, usd_mesh, where = _open_mesh(path, prim)  # the stage kept: a prim does not
     prim_path = str(usd_mesh.GetPath())  # keep its stage alive
-    points = usd_mesh.GetPointsAttr()
-    samples = list(points.GetTimeSamples())
+    if _skinned(usd_mesh) and not usd_mesh.GetPointsAttr().GetTimeSamples():
+        # Hook for UsdSkel baking (engineer `skel`, nodes/io/usd_skel.py): replace this
+        # refusal by `return usd_skel.read_skinned_frames(path, prim_path, lazy, faces, into)`.
+        raise UsdTimeError(
+            f"{where}: the mesh is skinned (UsdSkel) and its points have no time samples; "
+            "USD export: turn Armatures off so that the points are written per frame"
+        )
+    samples = sorted(
+        set(usd_mesh.GetPointsAttr().GetTimeSamples()) | set(transform_times(usd_mesh.GetPrim()))
+    )
     if not samples:
         raise UsdTimeError(
-            f"{where}: the points have no time samples (a still mesh, not an animation; "
-            "read it with io.load_mesh)"
+            f"{where}: the points and transforms have no time samples (a still "
+            f"mesh, not an animation; read it with io.load_mesh); {BLENDER_ANIMATION}"
         )
     numbers: list[int] = []  # the frame of each sample (its time code, rounded)
     for time in samples:
@@ -615,7 +709,8 @@ def read_usd_frames(
         if abs(time - number) > TIME_TOLERANCE:
             raise UsdTimeError(
                 f"{where}: time code {time!r} is not an integer (frame numbers are the "
-                "time codes of the points' samples; retime the stage to whole frames)"
+                "time codes of the points' samples; retime the stage to whole frames: "
+                "USD export: Frame Step 1)"
             )
         if numbers and int(number) == numbers[-1]:
             raise UsdTimeError(f"{where}: time codes {numbers[-1]} and {time!r} are one frame")
@@ -623,7 +718,10 @@ def read_usd_frames(
     mesh = _mesh(usd_mesh, where, rest_only=False)  # the reference read_usd_mesh gives
     if faces is not None:
         check_faces(where, mesh.faces, faces, "the reference")
-    store = UsdPoints(path, prim_path, len(mesh.vertices))
+    change = None if into is None else frame_change(mesh.conventions or SceneConventions(), into)
+    if change is not None and np.array_equal(change, np.eye(3)):
+        change = None
+    store = UsdPoints(path, prim_path, len(mesh.vertices), change)
     return as_frames(
         {n: partial(store.load, n, t) for n, t in zip(numbers, samples, strict=True)}, lazy
     )
