@@ -264,8 +264,11 @@ def _scene_markers(values: Mapping[str, Any], folder: Path) -> list[str]:
     from ebdt.nodes.correspondence.marker_files import write_markers
     from ebdt.nodes.io.usd_scene import read_usd_vertex_groups, usd_marker_pairs
 
-    source = read_usd_vertex_groups(values["source_ref"], values["source_ref_prim"])
-    target = read_usd_vertex_groups(values["target"], values["target_prim"])
+    try:
+        source = read_usd_vertex_groups(values["source_ref"], values["source_ref_prim"])
+        target = read_usd_vertex_groups(values["target"], values["target_prim"])
+    except (OSError, ValueError) as error:
+        raise cli.UsageError(f"markers from the USD vertex groups: {error}") from None
     pairs, names = usd_marker_pairs(source, target)
     if not len(pairs):
         return []

@@ -379,12 +379,12 @@ def test_atomic_write_keeps_the_old_file_on_error(tmp_path):
 
 def test_nodes_are_registered_with_their_ports():
     load_frames = node_api.get("io.load_frames")
-    assert list(load_frames.params) == ["pattern", "files", "prim"]
+    assert list(load_frames.params) == ["pattern", "files", "prim", "up_axis", "meters_per_unit"]
     assert load_frames.outputs["out"].type_name == "Frames[Vertices]"
     write = node_api.get("io.write_frames")
     assert write.sink and list(write.inputs) == ["frames", "mesh"]
     assert write.inputs["frames"].type_name == "Frames[Vertices]"
-    assert {"folder", "format", "fps"} <= set(write.params)
+    assert {"folder", "format", "fps", "up_axis"} <= set(write.params)
     assert node_api.get("io.load_mesh").outputs["out"].type_name == "Mesh"
     assert node_api.get("io.write_metrics").sink
 

@@ -19,8 +19,8 @@ from ebdt_tools import require_module
 
 require_module("pxr", "usd")
 
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt  # noqa: E402
-from test_cli_transfer import cli  # noqa: E402
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt  # noqa: E402
+from test_usd import run as transfer  # noqa: E402  (its `files` are keyed as `scene`)
 
 from ebdt.nodes import io, synthetic  # noqa: E402
 from ebdt.nodes.conventions import SceneConventions, frame_change, to_frame  # noqa: E402
@@ -95,16 +95,6 @@ def scene(tmp_path_factory):
         "target": target,
         "size": size,
     }
-
-
-def transfer(scene, name: str, *args: str) -> Path:
-    out = scene["results"] / name
-    status, stdout, err = cli(
-        "transfer", "--method", "dt", *args, "--out", out, "--cache", out.with_suffix(".cache"),
-        "--backend", "sequential", "-q", cwd=scene["folder"],
-    )  # fmt: skip
-    assert status == 0, (stdout, err)
-    return out
 
 
 def obj_result(folder: Path, numbers) -> dict[int, np.ndarray]:
@@ -409,3 +399,22 @@ def test_uv_sets_bindings_and_layering_over_the_artists_stage(scene, plain):
     material = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()[0]
     assert material.GetPath() == "/World/Looks/Clay"
     assert composed.GetPrimAtPath("/World/Looks/Eyes").IsA(UsdShade.Material)
+
+
+# --------------------------------------------------------------------------- refusals
+
+
+def test_refusals_name_the_exporter_setting(tmp_path):
+    """A still stage, and a skinned one whose points are not baked, are refused with the
+    USD export setting that fixes them."""
+    faces = np.array([[0, 1, 2]])
+    mesh_stage(tmp_path / "still.usda", "/M", np.eye(3), faces)
+    with pytest.raises(io.UsdTimeError, match="USD export: turn Animation on"):
+        io.read_usd_frames(tmp_path / "still.usda")
+    stage = mesh_stage(tmp_path / "skinned.usda", "/Rig/M", np.eye(3), faces)
+    UsdSkel.Skeleton.Define(stage, "/Rig/Skel")
+    binding = UsdSkel.BindingAPI.Apply(stage.GetPrimAtPath("/Rig/M"))
+    binding.CreateSkeletonRel().SetTargets(["/Rig/Skel"])
+    stage.GetRootLayer().Save()
+    with pytest.raises(io.UsdTimeError, match="skinned .*USD export: turn Armatures off"):
+        io.read_usd_frames(tmp_path / "skinned.usda")

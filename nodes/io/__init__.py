@@ -80,6 +80,7 @@ from ebdt.nodes.io.usd import (
     usd_meshes,
     write_usd,
 )
+from ebdt.nodes.io.usd_scene import read_usd_vertex_groups, usd_marker_pairs, usd_pins
 from ebdt.nodes.types import Mesh, Vertices
 from ebdt.runner.stages import role, stage
 from ebdt.runner.types import Frames
@@ -133,9 +134,12 @@ __all__ = [
     "read_ply_vertices",
     "read_usd_frames",
     "read_usd_mesh",
+    "read_usd_vertex_groups",
     "read_vertices",
     "split_vertices",
+    "usd_marker_pairs",
     "usd_meshes",
+    "usd_pins",
     "write_frames",
     "write_frames_node",
     "write_glb",

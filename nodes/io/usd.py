@@ -12,10 +12,13 @@ Conventions
   stages have ``timeCodesPerSecond = framesPerSecond = fps`` and start / end time codes
   at the first / last frame. A time code within ``TIME_TOLERANCE`` of an integer is that
   integer; any other is refused (``UsdTimeError``): retime the stage first.
-- **Points as authored, no transforms.** Points are read and written in the prim's own
-  (local) space: the ``xformOp``s of the prim and its ancestors are not applied, neither
-  to a reference nor to the frames, so a result written back lines up with the prim it
-  came from when the artist puts it under the same transforms.
+- **World space.** Points are read with the prim's local-to-world transform (at each
+  frame's time code; a rest mesh at the earliest time), so a source's root motion is in
+  its frames. A result written onto a USD target gets the target's transforms and its
+  points in the target prim's own space (``usd_scene``), so it stands where the target
+  stands, opened alone or laid over the artist's stage.
+- **Scene conventions.** A stage's ``upAxis``, ``metersPerUnit`` and
+  ``timeCodesPerSecond`` are read as the mesh's ``conventions`` and written from them.
 - **Precision.** ``points`` are ``point3f[]`` (float32) as the schema has them; ebdt
   computes in float64, so a written frame is each coordinate rounded to the nearest
   float32 (relative error <= 2**-24), and reading gives those float32 values exactly
@@ -26,10 +29,12 @@ Conventions
 - **Layout written.** ``/Root`` (an ``Xform``, the stage's defaultPrim) holding the mesh
   ``/Root/<name>`` (``name`` from the file name of the target, as a valid identifier);
   a target read from USD is written at its own prim path instead, so the stage can be
-  sublayered over the artist's one. ``upAxis`` Y, ``metersPerUnit`` 1 (authored: without
-  it USD assumes centimetres), ``subdivisionScheme`` "none" (the polygons are the
-  surface; USD's fallback would subdivide them), ``orientation`` rightHanded (OBJ's
-  counter-clockwise winding).
+  sublayered over the artist's one, with its polygons, UV sets and material bindings.
+  ``upAxis``, ``metersPerUnit`` (always authored: without it USD assumes centimetres) and
+  ``timeCodesPerSecond`` are the target's (Y-up metres 24 fps when it says nothing),
+  ``subdivisionScheme`` "none" (the polygons are the surface; USD's fallback would
+  subdivide them), ``orientation`` rightHanded (OBJ's counter-clockwise winding) unless a
+  USD target's own polygons say otherwise.
 """
 
 from __future__ import annotations
@@ -190,8 +195,9 @@ def write_usd(
         if numbers:
             stage.SetStartTimeCode(float(numbers[0]))
             stage.SetEndTimeCode(float(numbers[-1]))
-        for ancestor in prim_path.GetPrefixes()[:-1]:
-            UsdGeom.Xform.Define(stage, ancestor)
+        for ancestor in prim_path.GetPrefixes()[:-1]:  # of the artist's types (Scope...)
+            kind = artist[0].GetPrimAtPath(ancestor).GetTypeName() if artist else ""
+            stage.DefinePrim(ancestor, kind or "Xform")
         stage.SetDefaultPrim(stage.GetPrimAtPath(prim_path.GetPrefixes()[0]))
         usd_mesh = UsdGeom.Mesh.Define(stage, prim_path)
         if artist is not None:  # its polygons as authored: its primvars index them
@@ -545,7 +551,8 @@ def read_usd_mesh(path: PathLike, prim: str | None = None, *, rest_only: bool = 
     Returns
     -------
     Mesh: vertices (V, 3) float64 = the points' default value (the earliest time sample
-    if they have only time samples), in the prim's own space (no transform applied);
+    if they have only time samples), in world space (the local-to-world at the earliest
+    time applied); ``conventions`` = the stage's;
     faces = the fan triangulation of the polygons; ``surface`` = the polygons (``counts``,
     ``corners``) and UVs (``uvs``, ``uv_corners``) of the ``st`` primvar; name =
     ``"<path>:<prim path>"``. A leftHanded mesh's polygons are reversed (first corner
@@ -709,8 +716,8 @@ def read_usd_frames(
         if abs(time - number) > TIME_TOLERANCE:
             raise UsdTimeError(
                 f"{where}: time code {time!r} is not an integer (frame numbers are the "
-                "time codes of the points' samples; retime the stage to whole frames: "
-                "USD export: Frame Step 1)"
+                "time codes of the samples; retime the stage to whole frames: in Blender, "
+                "Output properties > Frame Step 1)"
             )
         if numbers and int(number) == numbers[-1]:
             raise UsdTimeError(f"{where}: time codes {numbers[-1]} and {time!r} are one frame")
