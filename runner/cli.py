@@ -24,6 +24,7 @@ from ebdt.runner.types import Frames
 
 if TYPE_CHECKING:  # the rest is imported where it is used: `ebdt --help` stays quick
     from ebdt.runner import node as node_api
+    from ebdt.runner.cache import Cache
     from ebdt.runner.graph import Graph
     from ebdt.runner.results import RunResult
 
@@ -137,9 +138,22 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--png", metavar="PATH", help="also draw the DAG into a PNG file")
     p.set_defaults(handler=_cmd_show)
 
-    p = commands.add_parser("cache", help="inspect or clean the cache folder")
-    p.add_argument("action", choices=("info", "clear", "prune"))
-    p.add_argument("--cache", default=DEFAULT_CACHE, metavar="DIR", help="cache folder")
+    p = commands.add_parser("cache", help="inspect, verify or clean the cache folder")
+    p.add_argument("action", choices=("info", "clear", "prune", "verify"))
+    p.add_argument("folder", nargs="?", metavar="DIR", help="cache folder (or --cache DIR)")
+    p.add_argument("--cache", metavar="DIR", help=f"cache folder (default {DEFAULT_CACHE})")
+    p.add_argument(
+        "--sample",
+        type=_positive,
+        metavar="N",
+        help="verify: N entries at random (and, with --graph, N of its frames)",
+    )
+    p.add_argument(
+        "--graph",
+        metavar="GRAPH",
+        help="verify: also run GRAPH into a fresh folder and compare its results",
+    )
+    graph_options(p)
     p.add_argument("--older-than", type=float, metavar="DAYS", help="prune: unused for DAYS")
     p.add_argument(
         "--keep-runs",
@@ -228,6 +242,12 @@ def run_options(
             metavar="DIR",
             help=f"output folder, ${{OUT}} in graphs (default {out_default})",
         )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace files in the output folder that ebdt did not write (else the run "
+        "stops before writing anything and names them)",
+    )
     if with_report:
         p.add_argument(
             "--report",
@@ -270,6 +290,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         scheduler=args.scheduler,
         frames=frame_selection(args),
+        overwrite=args.overwrite,
     )
     axes = [sweep.parse_axis(text) for text in args.grid]
     index = write_sweep_report(out / "report", axes, points)
@@ -284,7 +305,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             print("  " + "  ".join(cells), file=sys.stderr)
     print(f"{len(points)} points: {out.resolve() / 'sweep.csv'}")
     print(f"report: {index.resolve()}")
-    return 0
+    failed = [point for point in points if point.error]
+    for point in failed:
+        print(f"point {point.number} failed: {point.error}", file=sys.stderr)
+    if failed:
+        print(f"{len(failed)} of {len(points)} points failed", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -339,10 +365,25 @@ def frame_selection(args: argparse.Namespace) -> list[int] | None:
         raise GraphError(f"--frames {args.frames}", None, str(error)) from None
 
 
-def execute(graph: Graph, args: argparse.Namespace) -> RunResult:
+def execute(graph: Graph, args: argparse.Namespace, *, report: str | None = None) -> RunResult:
+    """Run ``graph`` as the command's options say; print its summary and outputs.
+
+    ``report`` (default ``--report``) and ``--summary-json`` pass the write gate with the
+    graph's own outputs before any work (``write_gate.WriteRefusedError``, exit status 2).
+    """
+    from ebdt.runner import write_gate
+    from ebdt.runner.results import all_notes
     from ebdt.runner.scheduler import run
     from ebdt.runner.summary import format_summary
 
+    report = report if report is not None else getattr(args, "report", None)
+    targets = []
+    if report:
+        folder = write_gate.Target(Path(report), "--report", folder=True)
+        targets += [folder, write_gate.Target(Path(report) / "index.html", "--report")]
+    if getattr(args, "summary_json", None):
+        targets.append(write_gate.Target(Path(args.summary_json), "--summary-json"))
+    write_gate.check(targets, write_gate.graph_inputs(graph.nodes.values()))
     frames = frame_selection(args)
     result = run(
         graph,
@@ -353,13 +394,16 @@ def execute(graph: Graph, args: argparse.Namespace) -> RunResult:
         scheduler=args.scheduler,
         progress=False if args.quiet else None,
         adaptive=args.adaptive,
+        overwrite=args.overwrite,
     )
     if not args.quiet or args.explain:
         print(format_summary(result, explain=args.explain), file=sys.stderr)
+    else:  # what a node told the user is said even when quiet
+        for text in all_notes(result.summary):
+            print(f"note: {text}", file=sys.stderr)
     if args.summary_json:
-        path = Path(args.summary_json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(result.summary_json(), indent=1) + "\n")
+        with write_gate.atomic(Path(args.summary_json)) as handle:
+            handle.write((json.dumps(result.summary_json(), indent=1) + "\n").encode())
     for name, value in result.outputs.items():
         print(f"{name}: {_describe_value(value)}")
     return result
@@ -517,27 +561,23 @@ def _cmd_cache(args: argparse.Namespace) -> int:
     from ebdt.runner.cache import Cache
     from ebdt.runner.store import MARKER
 
-    cache = Cache(args.cache)
+    if args.folder and args.cache and Path(args.folder).resolve() != Path(args.cache).resolve():
+        raise UsageError(f"two cache folders given: {args.folder} and --cache {args.cache}")
+    cache = Cache(args.folder or args.cache or DEFAULT_CACHE)
     if args.older_than is not None and not args.older_than >= 0:  # NaN fails this too
         raise UsageError(f"--older-than must be a number of days >= 0, got {args.older_than}")
     if args.keep_runs is not None and args.keep_runs < 0:
         raise UsageError(f"--keep-runs must be >= 0, got {args.keep_runs}")
+    if (args.graph or args.set) and args.action != "verify":
+        raise UsageError(f"--graph and --set are options of verify, not of {args.action}")
     if not cache.is_cache():
         raise UsageError(
             f"{cache.folder} is not an ebdt cache (no {MARKER} in it); nothing was touched"
         )
     if args.action == "info":
-        info = cache.info()
-        if args.json:
-            print(json.dumps(info, indent=1))
-            return 0
-        print(
-            f"cache {info['folder']}: {info['entries']} entries, {_size(info['bytes'])}, "
-            f"{info['runs']} runs recorded"
-        )
-        for name, record in info["nodes"].items():
-            print(f"  {name:32s} {record['entries']:7d} entries  {_size(record['bytes']):>10s}")
-        return 0
+        return _cache_info(cache, args.json)
+    if args.action == "verify":
+        return _cache_verify(cache, args)
     if args.action == "clear":
         count = cache.clear()
         print(f"cleared {count} entries from {cache.folder}")
@@ -548,6 +588,39 @@ def _cmd_cache(args: argparse.Namespace) -> int:
     count = cache.prune(older_than_days=args.older_than, keep_runs=keep)
     print(f"pruned {count} entries from {cache.folder}")
     return 0
+
+
+def _cache_info(cache: Cache, as_json: bool) -> int:
+    info = cache.info()
+    if as_json:
+        print(json.dumps(info, indent=1))
+        return 0
+    print(
+        f"cache {info['folder']}: {info['entries']} entries, {_size(info['bytes'])}, "
+        f"{info['runs']} runs recorded"
+    )
+    for name, record in info["nodes"].items():
+        print(f"  {name:32s} {record['entries']:7d} entries  {_size(record['bytes']):>10s}")
+    return 0
+
+
+def _cache_verify(cache: Cache, args: argparse.Namespace) -> int:
+    """``ebdt cache verify``: exit 0 if nothing differs, 1 (each finding printed) if not."""
+    from ebdt.runner import plugins, verify
+
+    plugins.registry()  # the nodes' codecs, to decode their values
+    checked, findings = verify.verify_entries(cache, args.sample)
+    print(f"{checked} entries checked in {cache.folder}: {len(findings)} not as written")
+    if args.graph:
+        from ebdt.runner.graph import load_graph
+
+        graph = load_graph(args.graph, args.set)
+        compared, differing = verify.verify_results(cache, graph, args.sample)
+        print(f"{compared} results of {args.graph} recomputed: {len(differing)} differ")
+        findings += differing
+    for finding in findings:
+        print(f"  {finding}")
+    return 1 if findings else 0
 
 
 def _size(count: int) -> str:

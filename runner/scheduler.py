@@ -41,7 +41,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any, get_origin
 
-from ebdt.runner import forks
+from ebdt.runner import forks, notes
 from ebdt.runner import outputs as sink_files
 from ebdt.runner.backends import BACKENDS, DEFAULT_BACKEND, STARTUP_SECONDS
 from ebdt.runner.batches import (
@@ -113,6 +113,7 @@ def run(
     adaptive: bool = True,
     write: bool = True,
     keep_all: bool = False,
+    overwrite: bool = False,
 ) -> RunResult:
     """Run a graph; returns its outputs and per-node summary.
 
@@ -136,6 +137,9 @@ def run(
         (False: they stay in the cache only; ``RunResult.files`` is then empty)
     keep_all : keep the values of ``cache: recompute`` nodes in the cache folder too (to
         read them from the result: ``RunResult.value``)
+    overwrite : let the copy-out replace files in the output folder that ebdt did not
+        write (else the run is refused before any work, or before any file is written,
+        naming the first such file: ``write_gate.WriteRefusedError``)
     """
     if not isinstance(graph, Graph):
         from ebdt.runner.graph import load_graph
@@ -151,7 +155,7 @@ def run(
         )
     if scheduler:
         _check_scheduler(scheduler)
-    inputs = _check_outputs(graph) if write else []
+    inputs = sink_files.check_graph(graph, overwrite=overwrite) if write else []
     store: Store = Cache(cache) if cache is not None else MemoryStore()
     if isinstance(store, Cache):
         try:
@@ -175,8 +179,9 @@ def run(
         write=write,
         keep_all=keep_all,
     )
-    runner.inputs = inputs
-    return runner.run()
+    runner.inputs, runner.overwrite = inputs, overwrite
+    with store.session():  # what this run reads is not dropped by another run meanwhile
+        return runner.run()
 
 
 def _check_scheduler(address: str) -> None:
@@ -194,26 +199,6 @@ def _check_scheduler(address: str) -> None:
         raise GraphError(
             "--scheduler", None, f"no dask scheduler answers at {address!r}: {error}"
         ) from None
-
-
-def _check_outputs(graph: Graph) -> list[Path]:
-    """The graph's input files, once its outputs are known not to clobber them and to be
-    writable (``GraphError`` before any work otherwise)."""
-    destinations = [
-        Path(path)
-        for graph_node in graph.nodes.values()
-        if graph_node.spec.sink
-        for path in sink_files.output_params(graph_node.spec.params, graph_node.params).values()
-    ]
-    if not destinations:
-        return []
-    inputs = sink_files.input_files(graph.nodes.values())
-    folders = [graph.out, *(sink_files.output_folder(path) for path in destinations)]
-    try:
-        sink_files.check_destinations(folders, destinations, inputs)
-    except sink_files.OutputError as error:
-        raise GraphError("--out", None, str(error)) from None
-    return inputs
 
 
 class _Runner:
@@ -242,6 +227,7 @@ class _Runner:
         self.sinks: dict[str, dict[str, list[list[Any]]]] = {}  # node -> manifest files
         self.write = write
         self.inputs: list[Path] = []  # the graph's input files: never written over
+        self.overwrite = False  # the copy-out may replace files ebdt did not write
         self.pending: dict[str, Callable[[], None]] = {}  # node -> recompute its values
         self.dropped: set[str] = set()  # value keys of `cache: recompute` / `memory` nodes
         self._finished: set[str] = set()  # nodes that have run (for _release_held)
@@ -279,6 +265,7 @@ class _Runner:
                         raise
                     finally:
                         summary.seconds = time.perf_counter() - start
+                        summary.notes = notes.drain()
                     self._release_held(name)
         finally:
             self._release_pool()
@@ -313,7 +300,11 @@ class _Runner:
         items = [item for items in plan.values() for item in items]
         try:
             sink_files.materialize(
-                self.store, items, inputs=self.inputs, manifest_folder=self.graph.out
+                self.store,
+                items,
+                inputs=self.inputs,
+                manifest_folder=self.graph.out,
+                overwrite=self.overwrite,
             )
         except CacheMissError as error:
             raise RunError(
@@ -492,8 +483,7 @@ class _Runner:
         those a kept node's result shares."""
         if not isinstance(self.store, Cache) or self.keep_all:
             return
-        for key in self.dropped - self.kept:
-            self.store.discard(key)
+        self.store.drop(self.dropped - self.kept, keep=self.kept)
 
     def _compute_whole(
         self, key: str, graph_node: GraphNode, inputs: Mapping[str, Any]
@@ -504,7 +494,7 @@ class _Runner:
             params = dict(graph_node.params)
             root = None
             if spec.sink:
-                parent = self.store.folder / "staging" if isinstance(self.store, Cache) else None
+                parent = self.store.staging_folder() if isinstance(self.store, Cache) else None
                 root = stack.enter_context(sink_files.staging(parent))
                 outputs = sink_files.output_params(spec.params, params)
                 params.update(sink_files.stage(outputs, root))
@@ -933,6 +923,8 @@ class _Runner:
     def _failure_message(
         self, graph_node: GraphNode, frame: int | None, outcome: Outcome, *, loading: str = ""
     ) -> str:
+        if outcome.input_error:  # the input's own refusal says it all, on one line
+            return str(outcome.error)
         if loading:  # a whole node's lazy Frames output failed to produce a frame
             at = f" producing frame {frame} of its output {loading!r}"
         else:

@@ -19,6 +19,7 @@ SMALL = ["creature.params.frames=8"]
 BLEND_AND_DESCENDANTS = {
     "blend",
     "reconstruct",
+    "contacts",
     "evaluate_ebdt",
     "write",
     "write_metrics_ebdt",
@@ -73,7 +74,7 @@ def test_process_pool_is_bit_identical_to_sequential(warm, tmp_path):
     cache, out = warm
     sequential = run(
         "demo", overrides=SMALL, cache=cache, out=out, backend="sequential", progress=False
-    ).value("reconstruct")
+    ).value("contacts")
     pooled = run(
         "demo",
         overrides=SMALL,
@@ -83,7 +84,7 @@ def test_process_pool_is_bit_identical_to_sequential(warm, tmp_path):
         jobs=2,
         adaptive=False,
         progress=False,
-    ).value("reconstruct")
+    ).value("contacts")
     assert pooled.numbers == sequential.numbers
     for frame in sequential:
         assert pooled[frame].tobytes() == sequential[frame].tobytes()

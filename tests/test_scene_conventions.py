@@ -405,8 +405,8 @@ def test_uv_sets_bindings_and_layering_over_the_artists_stage(scene, plain):
 
 
 def test_refusals_name_the_exporter_setting(tmp_path):
-    """A still stage, and a skinned one whose points are not baked, are refused with the
-    USD export setting that fixes them."""
+    """A still stage, and a skinned one that pxr cannot bake (no SkelRoot), are refused with
+    the USD export setting that fixes them (the rig's refusal is usd_skel's)."""
     faces = np.array([[0, 1, 2]])
     mesh_stage(tmp_path / "still.usda", "/M", np.eye(3), faces)
     with pytest.raises(io.UsdTimeError, match="USD export: turn Animation on"):
@@ -416,5 +416,5 @@ def test_refusals_name_the_exporter_setting(tmp_path):
     binding = UsdSkel.BindingAPI.Apply(stage.GetPrimAtPath("/Rig/M"))
     binding.CreateSkeletonRel().SetTargets(["/Rig/Skel"])
     stage.GetRootLayer().Save()
-    with pytest.raises(io.UsdTimeError, match="skinned .*USD export: turn Armatures off"):
+    with pytest.raises(io.UsdError, match="under no SkelRoot.*USD export: keep Armatures on"):
         io.read_usd_frames(tmp_path / "skinned.usda")

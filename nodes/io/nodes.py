@@ -3,15 +3,21 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from functools import partial
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 
 from ebdt.nodes.conventions import SceneConventions, UpAxis, frame_change, to_frame
 from ebdt.nodes.io.meshes import read_mesh, write_mesh
 from ebdt.nodes.io.metrics import write_metrics
-from ebdt.nodes.io.sequences import read_frames, read_numbered_frames, write_frames
+from ebdt.nodes.io.sequences import (
+    frame_file_pattern,
+    read_frames,
+    read_numbered_frames,
+    write_frames,
+)
 from ebdt.nodes.types import Mesh, MeshError, Metrics, Vertices
 from ebdt.runner.node import node
 from ebdt.runner.types import Frames, InputFile, InputGlob, OutputPath
@@ -109,7 +115,12 @@ def _is_usd_pattern(pattern: InputGlob) -> bool:
     return len(paths) == 1 and str(paths[0]).lower().endswith(USD_SUFFIXES)
 
 
-@node("io.write_frames", version=3, sink=True, outputs={"files": list[str]})
+def _frame_files(params: Mapping[str, Any]) -> dict[str, list[str]]:
+    """The names ``io.write_frames`` may write into its folder (``write_frames``)."""
+    return {"folder": [frame_file_pattern(params.get("format", "obj"))]}
+
+
+@node("io.write_frames", version=3, sink=True, writes=_frame_files, outputs={"files": list[str]})
 def write_frames_node(
     frames: Frames[Vertices],
     mesh: Mesh,

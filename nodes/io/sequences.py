@@ -24,11 +24,20 @@ from ebdt.nodes.io.files import (
     as_frames,
     frame_access,
     frame_vertices,
+    require_coordinates,
 )
 from ebdt.nodes.io.glb import read_glb_frames, write_glb
-from ebdt.nodes.io.meshes import check_faces, read_faces, read_vertices, write_obj, write_ply
+from ebdt.nodes.io.meshes import (
+    SAME_EXPORT,
+    check_faces,
+    read_faces,
+    read_vertices,
+    write_obj,
+    write_ply,
+)
 from ebdt.nodes.io.usd import USD_SUFFIXES, read_usd_frames, write_usd
-from ebdt.nodes.types import Mesh, MeshError, require_finite
+from ebdt.nodes.io.usd_skel import skin_hint
+from ebdt.nodes.types import Mesh, MeshError
 from ebdt.runner.types import Frames
 
 FRAME_SUFFIXES = (".obj", ".ply", ".off")
@@ -36,6 +45,20 @@ FRAME_SUFFIXES = (".obj", ".ply", ".off")
 
 FORMATS = ("obj", "ply", "npz", "pc2", "glb", "usd")
 """Output formats of ``write_frames``."""
+
+_ONE_FILE = {
+    "npz": "frames.npz",
+    "pc2": "frames.pc2",
+    "glb": "animation.glb",
+    "usd": "animation.usd",
+}
+"""The file ``write_frames`` writes a whole animation into, for the one-file formats."""
+
+
+def frame_file_pattern(format: str) -> str:
+    """The glob of the names ``write_frames`` writes in ``format``: ``frame_*.obj``, or the
+    one file of a one-file format (``animation.glb``)."""
+    return _ONE_FILE.get(format, f"frame_*.{format}")
 
 
 def write_frames(
@@ -83,17 +106,17 @@ def write_frames(
     if mesh is not None and surface is not None and not np.array_equal(faces, mesh.faces):
         raise MeshError(f"write_frames: the faces are not those of {mesh.name or 'the mesh'}")
     if format == "npz":
-        return [write_npz(folder / "frames.npz", frames, faces)]
+        return [write_npz(folder / _ONE_FILE["npz"], frames, faces)]
     if format == "pc2":
-        return [write_pc2(folder / "frames.pc2", frames)]
+        return [write_pc2(folder / _ONE_FILE["pc2"], frames)]
     if format == "usd":
         rest = Mesh(get(numbers[0]) if base is None else base, faces) if mesh is None else mesh
-        return [write_usd(folder / "animation.usd", frames, rest, fps)]
+        return [write_usd(folder / _ONE_FILE["usd"], frames, rest, fps)]
     fps = fps or 24.0
     if format == "glb":
         return [
             write_glb(
-                folder / "animation.glb",
+                folder / _ONE_FILE["glb"],
                 frames,
                 faces,
                 fps=fps,
@@ -199,7 +222,7 @@ class FileSequence:
         """(V, 3) float64 positions of frame ``number``; MeshError names file and frame."""
         path = self.files[number]
         V = read_vertices(path)
-        require_finite(V, str(path))
+        require_coordinates(V, str(path))
         if self.faces is not None:
             check_faces(path, read_faces(path), self.faces, "the reference")
         if len(V) != self.vertex_count:
@@ -207,7 +230,7 @@ class FileSequence:
             raise MeshError(
                 f"{path} (frame {number}) has {len(V)} vertices, but {first} "
                 f"(frame {first_number}) has {self.vertex_count}: frames must share "
-                "one connectivity"
+                f"one connectivity {SAME_EXPORT}"
             )
         return V
 
@@ -261,7 +284,8 @@ def read_frames(
         return reader[paths[0].suffix.lower()](paths[0], lazy=lazy)
     unknown = [p for p in paths if p.suffix.lower() not in FRAME_SUFFIXES]
     if unknown:
-        raise MeshError(f"cannot read frames from {unknown[0]}: not one of {FRAME_SUFFIXES}")
+        hint = skin_hint(unknown[0])  # a rig's format: the export setting that writes points
+        raise MeshError(f"cannot read frames from {unknown[0]}: not one of {FRAME_SUFFIXES}{hint}")
     sequence = FileSequence(frame_numbers(paths), faces)
     loaders = {n: partial(sequence.load, n) for n in sequence.files}
     return as_frames(loaders, lazy)

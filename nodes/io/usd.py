@@ -613,46 +613,48 @@ class UsdPoints:
     ``change`` (a (3, 3) change of frame, ``conventions.frame_change``) if given.
 
     Picklable (the stage is opened again in each process, on first use), so lazy
-    ``Frames`` built on it cross processes.
+    ``Frames`` built on it cross processes. Subclasses (``usd_skel.SkinnedPoints``) change
+    where the points in the prim's own space come from (``_open``, ``_local``).
     """
 
     def __init__(self, path: Path, prim: str, count: int, change: np.ndarray | None = None) -> None:
         self.path, self.prim, self.count, self.change = path, prim, count, change
-        self._points: Any = None
+        self._source: Any = None
 
     def __getstate__(self) -> dict[str, Any]:
         return {"path": self.path, "prim": self.prim, "count": self.count, "change": self.change}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state, _points=None)
+        self.__dict__.update(state, _source=None)
+
+    def _open(self, stage: Any, usd_mesh: Any) -> Any:
+        """What ``_local`` reads from, built once per process: the points attribute."""
+        return usd_mesh.GetPointsAttr()
+
+    def _local(self, source: Any, code: float) -> np.ndarray:
+        """(V, 3) float64 points at time code ``code`` in the prim's own space."""
+        return np.asarray(source.Get(_pxr().Usd.TimeCode(code)), dtype=np.float64).reshape(-1, 3)
 
     def load(self, number: int, time: float | None = None) -> np.ndarray:
         """(V, 3) float64 points of frame ``number``, the sample at time code ``time``
         (default ``number``: the stored sample's own time, so that a time code within
         ``TIME_TOLERANCE`` of a whole frame is read as written, not interpolated);
         ``UsdTopologyError`` names the time code when their count is not the reference's."""
-        if self._points is None:
-            stage = _open_stage(self.path)  # held with the attribute: it keeps the stage
-            self._points = (stage, _find_mesh(stage, self.path, self.prim).GetPointsAttr())
+        if self._source is None:
+            stage = _open_stage(self.path)  # held with the source: it keeps the stage
+            usd_mesh = _find_mesh(stage, self.path, self.prim)
+            self._source = (stage, usd_mesh.GetPrim(), self._open(stage, usd_mesh))
         where = f"{self.path}:{self.prim}"
         code = float(number if time is None else time)
-        value = self._points[1].Get(_pxr().Usd.TimeCode(code))
-        V = np.asarray(value, dtype=np.float64).reshape(-1, 3)
+        V = self._local(self._source[2], code)
         if len(V) != self.count:
             raise UsdTopologyError(
                 f"{where}: time code {number} has {len(V)} points, but the mesh has "
                 f"{self.count}: frames must share one connectivity"
             )
         require_finite(V, f"{where} (time code {number})")
-        V = transformed(V, world_matrix(self._points[1].GetPrim(), code))
+        V = transformed(V, world_matrix(self._source[1], code))
         return V if self.change is None else V @ self.change.T
-
-
-def _skinned(usd_mesh: Any) -> bool:
-    """Whether the mesh is bound to a UsdSkel skeleton (its points come from a rig)."""
-    UsdSkel = _pxr().UsdSkel
-    binding = UsdSkel.BindingAPI(usd_mesh.GetPrim())
-    return bool(usd_mesh.GetPrim().HasAPI(UsdSkel.BindingAPI) and binding.GetSkeleton())
 
 
 def read_usd_frames(
@@ -678,7 +680,10 @@ def read_usd_frames(
     -------
     Frames numbered by the time codes of the samples of the points and of the transforms
     of the prim and its ancestors (the root motion), values (V, 3) float64 in world space
-    (the local-to-world at each time code applied to the stored float32 points).
+    (the local-to-world at each time code applied to the stored float32 points). A
+    UsdSkel-skinned mesh is baked per frame by pxr (``usd_skel``: its animation's times
+    and those of the transforms), its skinned points in the prim's own space, then moved
+    to the world alike.
 
     Raises
     ------
@@ -690,21 +695,18 @@ def read_usd_frames(
         count than the default points (the earliest sample without them; raised when the
         frame is read).
     """
+    from ebdt.nodes.io import usd_skel  # it imports this module
     from ebdt.nodes.io.meshes import check_faces  # meshes imports this module
 
     path = Path(path)
     stage, usd_mesh, where = _open_mesh(path, prim)  # the stage kept: a prim does not
     prim_path = str(usd_mesh.GetPath())  # keep its stage alive
-    if _skinned(usd_mesh) and not usd_mesh.GetPointsAttr().GetTimeSamples():
-        # Hook for UsdSkel baking (engineer `skel`, nodes/io/usd_skel.py): replace this
-        # refusal by `return usd_skel.read_skinned_frames(path, prim_path, lazy, faces, into)`.
-        raise UsdTimeError(
-            f"{where}: the mesh is skinned (UsdSkel) and its points have no time samples; "
-            "USD export: turn Armatures off so that the points are written per frame"
-        )
-    samples = sorted(
-        set(usd_mesh.GetPointsAttr().GetTimeSamples()) | set(transform_times(usd_mesh.GetPrim()))
-    )
+    points = usd_mesh.GetPointsAttr()
+    own = list(points.GetTimeSamples())
+    skinned = not own and usd_skel.is_skinned(usd_mesh)  # a rig: baked by pxr's UsdSkel
+    if skinned:
+        own = usd_skel.skinned_times(stage, usd_mesh, where)
+    samples = sorted(set(own) | set(transform_times(usd_mesh.GetPrim())))
     if not samples:
         raise UsdTimeError(
             f"{where}: the points and transforms have no time samples (a still "
@@ -728,7 +730,8 @@ def read_usd_frames(
     change = None if into is None else frame_change(mesh.conventions or SceneConventions(), into)
     if change is not None and np.array_equal(change, np.eye(3)):
         change = None
-    store = UsdPoints(path, prim_path, len(mesh.vertices), change)
+    kind = usd_skel.SkinnedPoints if skinned else UsdPoints
+    store = kind(path, prim_path, len(mesh.vertices), change)
     return as_frames(
         {n: partial(store.load, n, t) for n, t in zip(numbers, samples, strict=True)}, lazy
     )
