@@ -252,6 +252,7 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
             overrides.append(template.format(text) if "{}" in template else template)
     with tempfile.TemporaryDirectory(prefix="ebdt-markers-") as folder:
         overrides += _scene_markers(values, Path(folder))
+        overrides += _scene_pins(values)
         graph = load_graph(method, [*overrides, *args.set], out=args.out)
         result = cli.execute(graph, args)
     cli.report(result, args.report, quiet=args.quiet, title=f"ebdt transfer --method {method}")
@@ -283,6 +284,23 @@ def _scene_markers(values: Mapping[str, Any], folder: Path) -> list[str]:
     written = write_markers(folder / "markers.txt", pairs, names, origin="ebdt_marker_ groups")
     path = json.dumps(str(written))
     return [t.replace("{}", path) for t in TRANSFER_OVERRIDES["markers"]]
+
+
+def _scene_pins(values: Mapping[str, Any]) -> list[str]:
+    """The override of the contacts stage's ``pins`` for the ``ebdt_pin`` vertex group of a
+    USD target (``usd_scene.usd_pins``: its vertices of weight > 0.5, pinned for the whole
+    shot) when no ``--pin`` is given; none when the target has no such group."""
+    if values["pin"] is not None or not _is_usd(values["target"]):
+        return []
+    from ebdt.nodes.io.usd_scene import read_usd_vertex_groups, usd_pins
+
+    try:
+        pins = usd_pins(read_usd_vertex_groups(values["target"], values["target_prim"]))
+    except (OSError, ValueError) as error:
+        raise cli.UsageError(f"pins from the USD vertex group ebdt_pin: {error}") from None
+    if not len(pins):
+        return []
+    return [f"contacts.params.pins={json.dumps([str(v) for v in pins.tolist()])}"]
 
 
 def _is_usd(path: str | None) -> bool:

@@ -38,6 +38,10 @@ TOLERANCE = 1e-6
 """Of the target's diagonal: float32 storage of points (the solver agrees to 1e-12)."""
 
 
+DRIFT = 1e-3
+"""A pinned vertex's spread over the shot, of the target's diagonal (as test_contacts)."""
+
+
 def f32(V) -> np.ndarray:
     return np.asarray(V, np.float32).astype(np.float64)
 
@@ -348,6 +352,33 @@ def test_markers_from_primvars_equal_the_marker_file(scene):
     identity = obj_result(transfer(scene, "no-markers", "--source", "source-y.usda", "--target",
                                    "target.obj"), numbers)  # fmt: skip
     assert any(not np.allclose(scene_markers[n], identity[n]) for n in numbers)
+
+
+def test_pins_from_the_targets_ebdt_pin_group(scene, plain):
+    """A USD target with an ``ebdt_pin`` vertex group: its vertex stays still over the
+    shot (the contacts stage gets the group's pins) where it moves without the group;
+    ``--pin FILE`` replaces the group (its vertex is then still, the group's moves).
+    Still: within test_contacts' DRIFT (1e-3 of the diagonal; the contacts solve is
+    smooth over the shot; measured 2e-6)."""
+    target, numbers = scene["target"], sorted(scene["frames"])
+    travel = np.ptp(np.stack([plain[n] for n in numbers]), axis=0).max(axis=1)  # (V,)
+    pinned, other = (int(v) for v in np.argsort(-travel)[:2])
+    assert travel[pinned] > 0.05 * scene["size"]  # it moves in the unpinned result
+    lion = mesh_stage(scene["folder"] / "pinned-lion.usda", "/Lion", target.vertices,
+                      target.faces)  # fmt: skip
+    add_groups(lion, "/Lion", {"ebdt_pin": [pinned]}, len(target.vertices))
+
+    def spread(found: dict[int, np.ndarray], vertex: int) -> float:
+        return float(np.ptp(np.stack([found[n][vertex] for n in numbers]), axis=0).max())
+
+    found = obj_result(transfer(scene, "usd-pins", "--source", "source-y.usda", "--target",
+                                "pinned-lion.usda"), numbers)  # fmt: skip
+    assert spread(found, pinned) <= DRIFT * scene["size"]
+    (scene["folder"] / "pins.txt").write_text(f"{other}\n")
+    chosen = obj_result(transfer(scene, "file-pins", "--source", "source-y.usda", "--target",
+                                 "pinned-lion.usda", "--pin", "pins.txt"), numbers)  # fmt: skip
+    assert spread(chosen, other) <= DRIFT * scene["size"]
+    assert spread(chosen, pinned) > 0.01 * scene["size"]  # the group's pin is not used
 
 
 # --------------------------------------------------------------------------- look, layering
