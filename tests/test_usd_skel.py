@@ -393,3 +393,47 @@ def test_rigid_skinning_equals_the_baked_transform(tmp_path):
         truth = rest @ M[:3, :3] + M[3, :3]
         assert np.abs(frames[number] - truth).max() <= TOLERANCE * diagonal(), number
     assert np.abs(frames[TIMES[-1]] - rest).max() > 1.0
+
+
+def test_z_up_rig_onto_a_y_up_target_gives_the_y_up_rigs_result(tmp_path):
+    """A Z-up rig (Blender's default) onto a Y-up OBJ target: the result of the same rig in
+    a Y-up stage, turned there by its SkelRoot's own transform (-90 degrees about X, what
+    the scene conventions do to the Z-up points), to 1e-6 of the target's diagonal."""
+    inputs, results = tmp_path / "inputs", tmp_path / "results"
+    inputs.mkdir()
+    rig_z = build_rig(inputs / "rig-z.usda")
+    rig_y = inputs / "rig-y.usda"
+    shutil.copyfile(rig_z, rig_y)
+    stage = Usd.Stage.Open(str(rig_y))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    root = UsdGeom.Xformable(stage.GetPrimAtPath("/Rig"))
+    moves = root.GetOrderedXformOps()
+    turn = root.AddRotateXOp(opSuffix="up")
+    turn.Set(-90.0)
+    root.SetXformOpOrder([turn, *moves])  # the turn outermost: about the world's origin
+    stage.GetRootLayer().Save()
+    z_to_y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # (x, z, -y)
+    P, _ = tube()
+    reshaped = (P * [1.5, 0.8, 0.7] + 0.05 * np.sin(P[:, [2, 0, 1]])) @ z_to_y.T
+    surface = io.read_usd_mesh(rig_z).surface
+    io.write_mesh(inputs / "target.obj", Mesh.from_surface(reshaped, surface, "target.obj"))
+    assert (
+        np.abs(io.read_usd_mesh(rig_y).vertices @ z_to_y - io.read_usd_mesh(rig_z).vertices).max()
+        <= TOLERANCE * diagonal()
+    )  # fmt: skip (the Y-up rig is the Z-up one)
+
+    def transfer(source: str) -> dict[int, np.ndarray]:
+        out = results / source
+        status, stdout, err = cli(
+            "transfer", "--method", "dt", "--source", source, "--target", "target.obj",
+            "--out", out, "--cache", results / f"{source}.cache", "--backend", "sequential",
+            "-q", cwd=inputs,
+        )  # fmt: skip
+        assert status == 0, (stdout, err)
+        return {n: io.read_obj_vertices(out / f"frame_{n:03d}.obj") for n in TIMES}
+
+    found, expected = transfer("rig-z.usda"), transfer("rig-y.usda")
+    size = float(np.linalg.norm(np.ptp(reshaped, axis=0)))
+    for number in TIMES:
+        assert np.abs(found[number] - expected[number]).max() <= TOLERANCE * size, number
+    assert np.abs(found[TIMES[-1]] - found[TIMES[0]]).max() > 0.1 * size  # it moves
