@@ -7,7 +7,6 @@ Registered with the runner's command line through the ``ebdt.commands`` entry po
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import tempfile
 from collections.abc import Iterable, Mapping, Sequence
@@ -22,7 +21,8 @@ if TYPE_CHECKING:  # the graph machinery is imported on use: `ebdt --help` stays
     from ebdt.runner.graph import Graph
 
 # How `ebdt transfer` options become `--set` overrides of the packaged graph
-# `<method>.yaml`. `{}` is replaced by the option's value as YAML (JSON-quoted).
+# `<method>.yaml`. `{}` is replaced by the option's value as YAML that the graph reads
+# back exactly (`yaml12.format_value`: floats by repr, strings double-quoted).
 # `--example N=PATH` (repeatable) becomes one mapping {N: PATH, ...} for io.load_frames'
 # `files` parameter, so the files may have any names. A USD `--source` without
 # `--source-ref` is its own reference (load_source_ref reads the stage's rest points), and
@@ -239,17 +239,7 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
         values["example"] = examples
     _check_transfer(values, examples, method, cli.frame_selection(args))
     _check_pins(values)
-    overrides = []
-    for option, templates in TRANSFER_OVERRIDES.items():
-        value = values.get(option)
-        if value is None:
-            continue
-        if isinstance(value, dict):  # a YAML flow mapping with integer keys
-            text = "{" + ", ".join(f"{k}: {json.dumps(v)}" for k, v in value.items()) + "}"
-        else:
-            text = json.dumps(value)
-        for template in templates:
-            overrides.append(template.format(text) if "{}" in template else template)
+    overrides = transfer_overrides(values)
     with tempfile.TemporaryDirectory(prefix="ebdt-markers-") as folder:
         overrides += _scene_markers(values, Path(folder))
         overrides += _scene_pins(values)
@@ -260,6 +250,22 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
     for line in cli.file_listing(cli.written(result)):
         print(f"  {line}")
     return 0
+
+
+def transfer_overrides(values: Mapping[str, Any]) -> list[str]:
+    """``--set`` strings of the options given (``TRANSFER_OVERRIDES``; None: not given),
+    each value written as YAML the graph reads back exactly (``--fps 1e-5`` stays 1e-5,
+    ``--example`` a mapping with integer keys)."""
+    from ebdt.runner.yaml12 import format_value
+
+    overrides = []
+    for option, templates in TRANSFER_OVERRIDES.items():
+        value = values.get(option)
+        if value is None:
+            continue
+        text = format_value(value)
+        overrides += [t.replace("{}", text) for t in templates]
+    return overrides
 
 
 def _scene_markers(values: Mapping[str, Any], folder: Path) -> list[str]:
@@ -282,7 +288,9 @@ def _scene_markers(values: Mapping[str, Any], folder: Path) -> list[str]:
     if not len(pairs):
         return []
     written = write_markers(folder / "markers.txt", pairs, names, origin="ebdt_marker_ groups")
-    path = json.dumps(str(written))
+    from ebdt.runner.yaml12 import format_value
+
+    path = format_value(str(written))
     return [t.replace("{}", path) for t in TRANSFER_OVERRIDES["markers"]]
 
 
@@ -293,6 +301,7 @@ def _scene_pins(values: Mapping[str, Any]) -> list[str]:
     if values["pin"] is not None or not _is_usd(values["target"]):
         return []
     from ebdt.nodes.io.usd_scene import read_usd_vertex_groups, usd_pins
+    from ebdt.runner.yaml12 import format_value
 
     try:
         pins = usd_pins(read_usd_vertex_groups(values["target"], values["target_prim"]))
@@ -300,7 +309,7 @@ def _scene_pins(values: Mapping[str, Any]) -> list[str]:
         raise cli.UsageError(f"pins from the USD vertex group ebdt_pin: {error}") from None
     if not len(pins):
         return []
-    return [f"contacts.params.pins={json.dumps([str(v) for v in pins.tolist()])}"]
+    return [f"contacts.params.pins={format_value([str(v) for v in pins.tolist()])}"]
 
 
 def _is_usd(path: str | None) -> bool:
@@ -339,7 +348,7 @@ def _check_transfer(
     values: Mapping[str, Any],
     examples: Mapping[int, str],
     method: str,
-    selection: list[int] | None,
+    selection: Sequence[int] | None,
 ) -> None:
     """Check ``ebdt transfer``'s files before running; ``cli.UsageError`` names file and frame.
 
@@ -402,7 +411,7 @@ def _check_transfer(
         if selection is not None and number not in selection:
             raise cli.UsageError(
                 f"example {path} is for frame {number}, which --frames does not select "
-                f"(selected: {_span(selection)}); key frames must be transferred"
+                f"(selected: {selection}); key frames must be transferred"
             )
     try:  # an OBJ's v lines alone (the fast parser), not its faces
         count = target_count or len(io.read_vertices(values["target"]))

@@ -83,7 +83,10 @@ class Point:
 
 
 def parse_axis(text: str) -> Axis:
-    """``KEY=V1,V2,...`` as an ``Axis``; ``GraphError`` naming the key when malformed."""
+    """``KEY=V1,V2,...`` as an ``Axis``; ``GraphError`` naming the key when malformed.
+    Values are read as ``--set`` reads them (``yaml12.parse_value``)."""
+    from ebdt.runner.yaml12 import YamlError, parse_value
+
     key, sep, values = text.partition("=")
     key = key.strip()
     where = f"--grid {text}"
@@ -95,9 +98,10 @@ def parse_axis(text: str) -> Axis:
     parsed = []
     for item in texts:
         try:
-            parsed.append(yaml.safe_load(item))
-        except yaml.YAMLError as error:
-            raise GraphError(where, None, f"{key}: cannot read value {item!r}: {error}") from None
+            parsed.append(parse_value(item))
+        except YamlError as error:
+            shown = item if len(item) <= 40 else item[:37] + "..."
+            raise GraphError(where, None, f"{key}: cannot read value {shown!r}: {error}") from None
     return Axis(key, texts, tuple(parsed))
 
 
