@@ -272,6 +272,18 @@ def test_rigs_that_cannot_be_baked(tmp_path, flags, words):
 # --------------------------------------------------------------------------- ebdt transfer
 
 
+def transfer_frames(inputs: Path, source: Path | str, out: Path) -> dict[int, np.ndarray]:
+    """The frames of ``ebdt transfer --method dt --source SOURCE --target target.obj`` run
+    in ``inputs`` into ``out`` (its cache beside it), by time code."""
+    status, stdout, err = cli(
+        "transfer", "--method", "dt", "--source", source, "--target", "target.obj",
+        "--out", out, "--cache", out.with_suffix(".cache"), "--backend", "sequential",
+        "-q", cwd=inputs,
+    )  # fmt: skip
+    assert status == 0, (stdout, err)
+    return {n: io.read_obj_vertices(out / f"frame_{n:03d}.obj") for n in TIMES}
+
+
 def test_transfer_of_a_rig_equals_that_of_its_baked_points(tmp_path):
     """``ebdt transfer --source rigged.usda --target target.obj`` end to end: the frames
     equal the transfer of the stage baked beforehand (the existing path for time-sampled
@@ -288,17 +300,8 @@ def test_transfer_of_a_rig_equals_that_of_its_baked_points(tmp_path):
     target = io.read_usd_mesh(rig)
     io.write_mesh(inputs / "target.obj", Mesh.from_surface(reshaped, target.surface, "target.obj"))
 
-    def transfer(source: Path, name: str) -> dict[int, np.ndarray]:
-        out = results / name
-        status, stdout, err = cli(
-            "transfer", "--method", "dt", "--source", source, "--target", "target.obj",
-            "--out", out, "--cache", results / f"{name}.cache", "--backend", "sequential",
-            "-q", cwd=inputs,
-        )  # fmt: skip
-        assert status == 0, (stdout, err)
-        return {n: io.read_obj_vertices(out / f"frame_{n:03d}.obj") for n in TIMES}
-
-    found, expected = transfer(rig, "rig-out"), transfer(baked, "baked-out")
+    found = transfer_frames(inputs, rig, results / "rig-out")
+    expected = transfer_frames(inputs, baked, results / "baked-out")
     size = float(np.linalg.norm(np.ptp(reshaped, axis=0)))
     for number in TIMES:
         assert np.abs(found[number] - expected[number]).max() <= 1e-9 * size, number
@@ -422,17 +425,8 @@ def test_z_up_rig_onto_a_y_up_target_gives_the_y_up_rigs_result(tmp_path):
         <= TOLERANCE * diagonal()
     )  # fmt: skip (the Y-up rig is the Z-up one)
 
-    def transfer(source: str) -> dict[int, np.ndarray]:
-        out = results / source
-        status, stdout, err = cli(
-            "transfer", "--method", "dt", "--source", source, "--target", "target.obj",
-            "--out", out, "--cache", results / f"{source}.cache", "--backend", "sequential",
-            "-q", cwd=inputs,
-        )  # fmt: skip
-        assert status == 0, (stdout, err)
-        return {n: io.read_obj_vertices(out / f"frame_{n:03d}.obj") for n in TIMES}
-
-    found, expected = transfer("rig-z.usda"), transfer("rig-y.usda")
+    found = transfer_frames(inputs, "rig-z.usda", results / "rig-z")
+    expected = transfer_frames(inputs, "rig-y.usda", results / "rig-y")
     size = float(np.linalg.norm(np.ptp(reshaped, axis=0)))
     for number in TIMES:
         assert np.abs(found[number] - expected[number]).max() <= TOLERANCE * size, number
