@@ -155,11 +155,12 @@ def baked_beforehand(rig: Path, out: Path) -> Path:
     return out
 
 
-def numpy_skinning(k: int, root_move, mesh_move) -> np.ndarray:
-    """(V, 3) linear-blend skinning of the tube at the k-th time code, computed here with
-    column-vector 4x4 matrices: joint j's skeleton-space transform is the chain of its
-    ancestors' (translate @ rotate); skinned = sum_j w_j J_j(t) B_j^-1 G p; then from the
-    skeleton's space into the mesh's (the root move cancels, the mesh's move is undone)."""
+def numpy_skinning(k: int, root_move) -> np.ndarray:
+    """(V, 3) linear-blend skinning of the tube at the k-th time code, in world space,
+    computed here with column-vector 4x4 matrices: joint j's skeleton-space transform is
+    the chain of its ancestors' (translate @ rotate); skinned = sum_j w_j J_j(t) B_j^-1 G p;
+    then from the skeleton's space into the world (the root move; the mesh's own move
+    does not move its skin, which is in the skeleton's space)."""
 
     def translate(v) -> np.ndarray:
         M = np.eye(4)
@@ -186,7 +187,7 @@ def numpy_skinning(k: int, root_move, mesh_move) -> np.ndarray:
     H = np.concatenate([bound, np.ones((len(bound), 1))], axis=1)
     S = np.stack(skinning)  # (J, 4, 4)
     moved = np.einsum("vk,vkij,vj->vi", weight, S[index], H)[:, :3]
-    return moved - (np.asarray(mesh_move) if mesh_move is not None else 0.0)
+    return moved + (np.asarray(root_move) if root_move is not None else 0.0)
 
 
 def diagonal() -> float:
@@ -211,11 +212,13 @@ def test_rig_equals_the_stage_baked_beforehand(tmp_path, root_move, mesh_move):
         V = frames[number]
         assert V.shape == (SEGMENTS * RINGS, 3) and V.dtype == np.float64
         assert np.abs(V - expected[number]).max() <= TOLERANCE * size, number
-        truth = numpy_skinning(k, root_move, mesh_move)
+        truth = numpy_skinning(k, root_move)
         assert np.abs(V - truth).max() <= TOLERANCE * size, number
     assert np.abs(frames[TIMES[-1]] - frames[TIMES[0]]).max() > 0.5  # it moves
-    rest = io.read_usd_mesh(rig).vertices  # the reference: the points as authored
-    assert np.array_equal(rest, (tube()[0] + [0, 0, BIND_OFFSET]).astype(np.float32))
+    rest = io.read_usd_mesh(rig).vertices  # the reference: the points as authored, moved
+    authored = (tube()[0] + [0, 0, BIND_OFFSET]).astype(np.float32).astype(np.float64)
+    world = authored + sum(np.asarray(m) for m in (root_move, mesh_move) if m is not None)
+    assert np.abs(rest - world).max() <= 1e-12 * size
 
 
 def test_bake_skinned_points_and_is_skinned(tmp_path):
@@ -225,14 +228,15 @@ def test_bake_skinned_points_and_is_skinned(tmp_path):
     assert usd_skel.is_skinned(mesh)
     points = usd_skel.bake_skinned_points(stage, mesh, [float(t) for t in TIMES[::-1]])
     assert points.shape == (len(TIMES), SEGMENTS * RINGS, 3) and points.dtype == np.float64
-    frames = io.read_usd_frames(rig, lazy=False)
+    frames = io.read_usd_frames(rig, lazy=False)  # in the world: moved by the root's move
     for k, number in enumerate(TIMES[::-1]):
-        assert np.array_equal(points[k], frames[number])
+        world = points[k] + [0.5, -0.25, 0.0]
+        assert np.abs(world - frames[number]).max() <= 1e-12 * diagonal(), number
     still = tmp_path / "still.usda"
     io.write_usd(still, None, io.read_usd_mesh(rig))
     plain = Usd.Stage.Open(str(still))
     assert not usd_skel.is_skinned(UsdGeom.Mesh(plain.GetPrimAtPath("/Rig/Tube")))
-    with pytest.raises(UsdError, match=r"no time samples .*turn Animation on \(export_animation\)"):
+    with pytest.raises(UsdError, match=r"no time samples .*USD export: turn Animation on"):
         io.read_usd_frames(still)  # a still mesh: the setting that writes its motion
 
 
@@ -268,6 +272,18 @@ def test_rigs_that_cannot_be_baked(tmp_path, flags, words):
 # --------------------------------------------------------------------------- ebdt transfer
 
 
+def transfer_frames(inputs: Path, source: Path | str, out: Path) -> dict[int, np.ndarray]:
+    """The frames of ``ebdt transfer --method dt --source SOURCE --target target.obj`` run
+    in ``inputs`` into ``out`` (its cache beside it), by time code."""
+    status, stdout, err = cli(
+        "transfer", "--method", "dt", "--source", source, "--target", "target.obj",
+        "--out", out, "--cache", out.with_suffix(".cache"), "--backend", "sequential",
+        "-q", cwd=inputs,
+    )  # fmt: skip
+    assert status == 0, (stdout, err)
+    return {n: io.read_obj_vertices(out / f"frame_{n:03d}.obj") for n in TIMES}
+
+
 def test_transfer_of_a_rig_equals_that_of_its_baked_points(tmp_path):
     """``ebdt transfer --source rigged.usda --target target.obj`` end to end: the frames
     equal the transfer of the stage baked beforehand (the existing path for time-sampled
@@ -284,17 +300,8 @@ def test_transfer_of_a_rig_equals_that_of_its_baked_points(tmp_path):
     target = io.read_usd_mesh(rig)
     io.write_mesh(inputs / "target.obj", Mesh.from_surface(reshaped, target.surface, "target.obj"))
 
-    def transfer(source: Path, name: str) -> dict[int, np.ndarray]:
-        out = results / name
-        status, stdout, err = cli(
-            "transfer", "--method", "dt", "--source", source, "--target", "target.obj",
-            "--out", out, "--cache", results / f"{name}.cache", "--backend", "sequential",
-            "-q", cwd=inputs,
-        )  # fmt: skip
-        assert status == 0, (stdout, err)
-        return {n: io.read_obj_vertices(out / f"frame_{n:03d}.obj") for n in TIMES}
-
-    found, expected = transfer(rig, "rig-out"), transfer(baked, "baked-out")
+    found = transfer_frames(inputs, rig, results / "rig-out")
+    expected = transfer_frames(inputs, baked, results / "baked-out")
     size = float(np.linalg.norm(np.ptp(reshaped, axis=0)))
     for number in TIMES:
         assert np.abs(found[number] - expected[number]).max() <= 1e-9 * size, number
@@ -327,7 +334,7 @@ def test_blend_shapes_with_the_joints(tmp_path):
     size = diagonal()
     for k, number in enumerate(TIMES):
         assert np.abs(frames[number] - baked[number]).max() <= TOLERANCE * size, number
-        joints_only = numpy_skinning(k, (0.5, -0.25, 0.0), None)
+        joints_only = numpy_skinning(k, (0.5, -0.25, 0.0))
         moved = np.abs(frames[number] - joints_only).max()
         if k:  # the bulge is there, rotated with the joints
             assert moved > 0.02 * k, (number, moved)
@@ -359,7 +366,7 @@ def test_skeleton_motion_moves_the_skin(tmp_path):
     assert list(frames) == TIMES == list(baked)
     for k, number in enumerate(TIMES):
         assert np.abs(frames[number] - baked[number]).max() <= TOLERANCE * diagonal(), number
-        still = numpy_skinning(k, None, (0.1, 0, 0))
+        still = numpy_skinning(k, None)
         if k:  # the walk moves the skin in the mesh's space
             assert np.abs(frames[number] - still).max() > 0.1
 
@@ -367,7 +374,7 @@ def test_skeleton_motion_moves_the_skin(tmp_path):
 def test_rigid_skinning_equals_the_baked_transform(tmp_path):
     """Constant joint influences (a prop held by one joint): pxr bakes them into the
     mesh's transform, not its points; ebdt's frames are the rest points moved by that
-    baked transform, seen from the mesh's own (unbaked) space."""
+    baked transform into the world."""
     rig = build_rig(tmp_path / "rig.usda", weights=False, mesh_move=(0.1, 0, 0))
     stage = Usd.Stage.Open(str(rig))
     binding = UsdSkel.BindingAPI(stage.GetPrimAtPath("/Rig/Tube"))
@@ -379,13 +386,48 @@ def test_rigid_skinning_equals_the_baked_transform(tmp_path):
     baked = Usd.Stage.Open(str(baked_path))
     assert UsdSkel.BakeSkinning(UsdSkel.Root(baked.GetPrimAtPath("/Rig")), Gf.Interval(3, 7))
     frames = io.read_usd_frames(rig)
-    rest = io.read_usd_mesh(rig).vertices
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Rig/Tube"))
+    rest = np.asarray(mesh.GetPointsAttr().Get(), np.float64)  # in the mesh's own space
     for number in TIMES:
         moved = UsdGeom.XformCache(number).GetLocalToWorldTransform(
             baked.GetPrimAtPath("/Rig/Tube")
         )
-        own = UsdGeom.XformCache(number).GetLocalToWorldTransform(stage.GetPrimAtPath("/Rig/Tube"))
-        M = np.array(moved) @ np.linalg.inv(np.array(own))
+        M = np.array(moved)
         truth = rest @ M[:3, :3] + M[3, :3]
         assert np.abs(frames[number] - truth).max() <= TOLERANCE * diagonal(), number
     assert np.abs(frames[TIMES[-1]] - rest).max() > 1.0
+
+
+def test_z_up_rig_onto_a_y_up_target_gives_the_y_up_rigs_result(tmp_path):
+    """A Z-up rig (Blender's default) onto a Y-up OBJ target: the result of the same rig in
+    a Y-up stage, turned there by its SkelRoot's own transform (-90 degrees about X, what
+    the scene conventions do to the Z-up points), to 1e-6 of the target's diagonal."""
+    inputs, results = tmp_path / "inputs", tmp_path / "results"
+    inputs.mkdir()
+    rig_z = build_rig(inputs / "rig-z.usda")
+    rig_y = inputs / "rig-y.usda"
+    shutil.copyfile(rig_z, rig_y)
+    stage = Usd.Stage.Open(str(rig_y))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    root = UsdGeom.Xformable(stage.GetPrimAtPath("/Rig"))
+    moves = root.GetOrderedXformOps()
+    turn = root.AddRotateXOp(opSuffix="up")
+    turn.Set(-90.0)
+    root.SetXformOpOrder([turn, *moves])  # the turn outermost: about the world's origin
+    stage.GetRootLayer().Save()
+    z_to_y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # (x, z, -y)
+    P, _ = tube()
+    reshaped = (P * [1.5, 0.8, 0.7] + 0.05 * np.sin(P[:, [2, 0, 1]])) @ z_to_y.T
+    surface = io.read_usd_mesh(rig_z).surface
+    io.write_mesh(inputs / "target.obj", Mesh.from_surface(reshaped, surface, "target.obj"))
+    assert (
+        np.abs(io.read_usd_mesh(rig_y).vertices @ z_to_y - io.read_usd_mesh(rig_z).vertices).max()
+        <= TOLERANCE * diagonal()
+    )  # fmt: skip (the Y-up rig is the Z-up one)
+
+    found = transfer_frames(inputs, "rig-z.usda", results / "rig-z")
+    expected = transfer_frames(inputs, "rig-y.usda", results / "rig-y")
+    size = float(np.linalg.norm(np.ptp(reshaped, axis=0)))
+    for number in TIMES:
+        assert np.abs(found[number] - expected[number]).max() <= TOLERANCE * size, number
+    assert np.abs(found[TIMES[-1]] - found[TIMES[0]]).max() > 0.1 * size  # it moves

@@ -17,7 +17,8 @@ Conventions
   maps that into the mesh prim's space with ``skeleton local-to-world(t) @ inverse(mesh
   local-to-world(t))``. The result is what ``UsdSkel.BakeSkinning`` writes into the
   points of the same stage (tested), so a rig read here and its stage baked beforehand
-  give the same frames, and the mesh's transforms apply to both alike.
+  give the same frames: ``SkinnedPoints`` then applies the mesh's local-to-world and the
+  change of scene conventions exactly as ``usd.UsdPoints`` does for authored points.
 - **The rest pose** stays the points' authored value (the bind pose, in the mesh's space).
 - **Rigid skinning** (constant joint influences, a prop held by a joint) is baked into
   the points too, where ``BakeSkinning`` moves the prim's transform instead: the same
@@ -32,8 +33,8 @@ from typing import Any
 import numpy as np
 
 from ebdt.nodes.io.files import PathLike
-from ebdt.nodes.io.usd import UsdError, _find_mesh, _open_stage, _pxr
-from ebdt.nodes.types import MeshError, require_finite
+from ebdt.nodes.io.usd import UsdError, UsdPoints, _pxr
+from ebdt.nodes.types import MeshError
 
 USD_RIG_SETTINGS = (
     "USD export: keep Armatures on and turn Animation on (ebdt bakes UsdSkel), or turn "
@@ -195,33 +196,18 @@ def skinned_times(stage: Any, usd_mesh: Any, where: str) -> list[float]:
     return Skinning(stage, usd_mesh, where).times()
 
 
-class SkinnedPoints:
+class SkinnedPoints(UsdPoints):
     """The baked frames of one skinned mesh; ``load(number, time)`` skins frame ``number``
-    (as ``usd.UsdPoints``: picklable, the stage opened again in each process)."""
+    in the mesh's own space, then applies its world transform and ``change`` as
+    ``usd.UsdPoints`` does for authored points (picklable, the stage opened again in each
+    process)."""
 
-    def __init__(self, path: Path, prim: str, count: int) -> None:
-        self.path, self.prim, self.count = path, prim, count
-        self._skinning: tuple[Any, Skinning] | None = None
+    def _open(self, stage: Any, usd_mesh: Any) -> Skinning:
+        return Skinning(stage, usd_mesh, f"{self.path}:{self.prim}")
 
-    def __getstate__(self) -> dict[str, Any]:
-        return {"path": self.path, "prim": self.prim, "count": self.count}
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state, _skinning=None)
-
-    def load(self, number: int, time: float | None = None) -> np.ndarray:
-        """(V, 3) float64 skinned points of frame ``number`` (at time code ``time``,
-        default ``number``)."""
-        where = f"{self.path}:{self.prim}"
-        if self._skinning is None:
-            stage = _open_stage(self.path)  # held with the queries: they need it
-            self._skinning = (
-                stage,
-                Skinning(stage, _find_mesh(stage, self.path, self.prim), where),
-            )
-        V = self._skinning[1].points(float(number if time is None else time))
-        require_finite(V, f"{where} (time code {number})")
-        return V
+    def _local(self, source: Any, code: float) -> np.ndarray:
+        points: np.ndarray = source.points(code)
+        return points
 
 
 def refuse_skinned_gltf(gltf: Any, path: PathLike) -> None:
