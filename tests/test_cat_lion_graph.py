@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import pytest
+
 from ebdt.runner import run
+
+pytestmark = pytest.mark.slow  # end-to-end runs: env C (the lowest versions) leaves them to env A
 
 
 def test_cat_lion_graph_reproduces_sumner_and_caches_the_correspondence(

@@ -21,6 +21,8 @@ from ebdt_tools import TOOLS, require_module
 
 from ebdt.nodes import io, synthetic
 
+pytestmark = pytest.mark.slow  # end-to-end runs: env C (the lowest versions) leaves them to env A
+
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 FRAMES = 6

@@ -277,6 +277,7 @@ def test_nodes_on_the_moved_copy(tmp_path: Path, moved_copy: dict, function) -> 
 # --------------------------------------------------------------------------- cat -> lion
 
 
+@pytest.mark.slow
 def test_cat_to_lion_reproduces_sumner(sumner) -> None:
     from ebdt.nodes.evaluate import truth_error
     from ebdt.nodes.io import read_mesh, read_obj_vertices

@@ -14,6 +14,8 @@ import pytest
 
 from ebdt.runner import run
 
+pytestmark = pytest.mark.slow  # end-to-end runs: env C (the lowest versions) leaves them to env A
+
 SMALL = ["creature.params.frames=8"]
 
 BLEND_AND_DESCENDANTS = {

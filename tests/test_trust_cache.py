@@ -356,6 +356,7 @@ def test_clear_and_prune_wait_for_no_run(tmp_path):
     assert cache.clear() == 1
 
 
+@pytest.mark.slow
 def test_runs_sharing_a_folder_all_succeed(creature, tmp_path):
     """Four mixed runs (dt, ebdt, pyun, ebdt) at once on one folder: every run succeeds
     (on main: a round of four failed 3 times in 3, CacheMissError or "a cached output file

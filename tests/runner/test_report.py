@@ -61,6 +61,7 @@ def loaded_images(page: Path, profile: Path) -> tuple[int, int]:
     return int(loaded.group(1)), int(total.group(1))
 
 
+@pytest.mark.slow
 def test_demo_report_opens_with_every_picture(tmp_path, cli):
     out, cache = tmp_path / "demo", tmp_path / "cache"
     status, stdout, err = cli("demo", "--out", out, "--cache", cache, *SMALL_DEMO, cwd=tmp_path)

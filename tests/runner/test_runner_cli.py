@@ -220,6 +220,7 @@ def test_show_prints_the_dag_and_draws_it(write_graph, cli, tmp_path):
     assert (tmp_path / "dag.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_demo_end_to_end(tmp_path):
     """The one end-to-end run of real nodes: `ebdt demo`, twice."""
     env = toy_environment(plugins="")
