@@ -88,12 +88,15 @@ def contact_translations(
             detected[contact.frames] += min(contact.weight, STILLEST)
         else:
             pinned[contact.frames] = True
+    spans = [np.asarray(c.frames, dtype=np.int64) for c in contacts]
+    spans = [s[~pinned[s]] if c.detected else s for c, s in zip(contacts, spans, strict=True)]
+    kept = [j for j, s in enumerate(spans) if len(s)]  # a detected contact a pin overrides
+    contacts, spans = [contacts[j] for j in kept], [spans[j] for j in kept]  # everywhere: gone
+    J = len(contacts)
     rows, cols, vals, rhs = [], [], [], []
     row = 0
-    for j, contact in enumerate(contacts):  # w (d_t − p_j) = −w Y_t(v)
-        v, span = contact.vertex, np.asarray(contact.frames, dtype=np.int64)
-        if contact.detected:
-            span = span[~pinned[span]]
+    for j, (contact, span) in enumerate(zip(contacts, spans, strict=True)):  # w (d_t − p_j)
+        v = contact.vertex  # = −w Y_t(v)
         weight = np.full(len(span), min(contact.weight, STILLEST))
         if contact.detected:
             weight /= np.maximum(detected[span], 1.0)

@@ -51,6 +51,15 @@ def evaluated_local(obj, frame: int) -> np.ndarray:
     return V.reshape(-1, 3)
 
 
+def evaluated_world(obj, frame: int) -> np.ndarray:
+    """(V, 3) float64 vertices of ``obj`` evaluated at ``frame``, in world space: where
+    ebdt reads a USD mesh (its local-to-world applied), Blender's export being Blender's
+    world (Z-up, as the stage says)."""
+    V = evaluated_local(obj, frame)
+    M = np.array(obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).matrix_world)
+    return V @ M[:3, :3].T + M[:3, 3]
+
+
 def test_default_export_names_the_animation_setting(scene, tmp_path):
     """Blender's defaults write the rig but no animation: one line naming the prim and
     the exporter settings (Animation on; Armatures on, or off for points)."""
@@ -76,7 +85,7 @@ def test_usdskel_export_equals_blenders_evaluated_mesh(scene, tmp_path):
     rest = io.read_usd_mesh(path).vertices
     size = float(np.linalg.norm(np.ptp(rest, axis=0)))
     for number in FRAMES:
-        truth = evaluated_local(source, number)
+        truth = evaluated_world(source, number)
         assert np.abs(frames[number] - truth).max() <= TOLERANCE * size, number
     assert np.abs(frames[FRAMES[-1]] - frames[FRAMES[0]]).max() > 0.2 * size  # it bends
 
@@ -93,7 +102,7 @@ def test_armatures_off_writes_points_ebdt_reads(scene, tmp_path):
     frames = io.read_usd_frames(path)
     size = float(np.linalg.norm(np.ptp(io.read_usd_mesh(path).vertices, axis=0)))
     for number in FRAMES:
-        assert np.abs(frames[number] - evaluated_local(source, number)).max() <= TOLERANCE * size
+        assert np.abs(frames[number] - evaluated_world(source, number)).max() <= TOLERANCE * size
 
 
 @pytest.mark.parametrize("suffix", [".glb", ".fbx"])
