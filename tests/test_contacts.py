@@ -282,3 +282,18 @@ def test_each_piece_takes_its_examples_offset_between_key_frames() -> None:
     diagonal = bbox_diagonal(target.vertices)
     worst = max(np.abs(out[k] - truth[k]).max() for k in truth) / diagonal
     assert worst < 1e-12, worst
+
+
+def test_a_pin_over_a_detected_contact_holds_and_the_solve_is_well_posed():
+    """A detected contact whose every frame an explicit pin overrides drops out; the pin
+    holds its vertex exactly still; permuting nothing but round-off gives the same answer
+    (the free direction of the solve is fixed, not left to a vanishing term)."""
+    rng = np.random.default_rng(7)
+    Y = np.cumsum(rng.normal(size=(12, 5, 3)), axis=0)  # a wandering 5-vertex "mesh"
+    frames = np.arange(12)
+    contacts = [Contact(0, frames, 50.0, detected=True), Contact(3, frames)]
+    d = contact_translations(Y, contacts)
+    moved = Y[:, 3] + d
+    assert np.abs(moved - moved[0]).max() <= 1e-6 * np.ptp(Y)
+    again = contact_translations(Y * (1 + 1e-15), contacts)
+    assert np.abs(again - d).max() <= 1e-9 * np.ptp(Y)
