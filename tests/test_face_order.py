@@ -10,18 +10,16 @@ the unpermuted run's vertices, with the permuted file's own ``f`` / ``usemtl`` /
 
 from __future__ import annotations
 
-import contextlib
-import io as text_io
 from pathlib import Path
 
 import numpy as np
 import pytest
+from test_cli_transfer import cli as cli_with_output
 
 from ebdt.nodes import io, synthetic
 from ebdt.nodes.correspondence import CorrespondenceError, correspondence_identity
 from ebdt.nodes.correspondence.face_order import match_faces, match_rows, same_connectivity
 from ebdt.nodes.types import Mesh, Surface
-from ebdt.runner.cli import main as ebdt_main
 
 FRAMES = 4
 MATERIALS = ("Skin", "Cloth", "Eyes")
@@ -60,18 +58,8 @@ def face_lines(path: Path) -> list[str]:
 
 def cli(*args: str | Path, cwd: Path) -> tuple[int, str]:
     """``ebdt ARGS`` in-process: (exit status, stderr)."""
-    err = text_io.StringIO()
-    with (
-        contextlib.redirect_stdout(text_io.StringIO()),
-        contextlib.redirect_stderr(err),
-        contextlib.chdir(cwd),
-    ):
-        try:
-            ebdt_main([str(a) for a in args])
-            status = 0
-        except SystemExit as exit:
-            status = exit.code if isinstance(exit.code, int) else 1
-    return status, err.getvalue()
+    status, _, err = cli_with_output(*args, cwd=cwd)
+    return status, err
 
 
 def transfer(folder: Path, target: str, out: str, *more: str) -> tuple[int, str]:

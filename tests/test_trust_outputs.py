@@ -8,8 +8,6 @@ read back with plain text parsing.
 
 from __future__ import annotations
 
-import contextlib
-import io as text_io
 import os
 import stat
 import subprocess
@@ -19,9 +17,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from test_cli_transfer import cli as cli_with_output
 
 from ebdt.nodes import io, synthetic
-from ebdt.runner.cli import main as ebdt_main
 
 # A graph of real nodes: read a mesh (the source's reference), write it into ${OUT}.
 COPY_GRAPH = """
@@ -33,18 +31,8 @@ nodes:
 
 def cli(*args: str | Path, cwd: Path) -> tuple[int, str]:
     """``ebdt ARGS`` in-process: (exit status, stderr)."""
-    err = text_io.StringIO()
-    with (
-        contextlib.redirect_stdout(text_io.StringIO()),
-        contextlib.redirect_stderr(err),
-        contextlib.chdir(cwd),
-    ):
-        try:
-            ebdt_main([str(a) for a in args])
-            status = 0
-        except SystemExit as exit:
-            status = exit.code if isinstance(exit.code, int) else 1
-    return status, err.getvalue()
+    status, _, err = cli_with_output(*args, cwd=cwd)
+    return status, err
 
 
 def vertex_lines(path: Path) -> int:
