@@ -15,10 +15,13 @@ import yaml
 
 from ebdt.nodes.types import Mesh, excerpt
 from ebdt.runner.errors import InputError
+from ebdt.runner.jsonfile import depth_over
 
 MIN_MARKERS = 3
 """Fewest marker pairs accepted: fewer cannot fix a rotation of the source."""
 
+MAX_NESTING = 16
+"""Deepest nesting of lists and mappings a YAML / JSON marker file may have (its own is 3)."""
 MAX_MARKER_BYTES = 64 * 2**20
 """Largest marker file read (64 MiB: a pair per line for millions of vertices)."""
 
@@ -143,7 +146,13 @@ def _parse_text(text: str, path: Path) -> list[tuple[int, int, int]]:
 
 def _parse_structured(text: str, path: Path) -> list[tuple[int, int, int]]:
     """(source, target, line) per marker of a YAML / JSON marker file."""
-    try:  # libyaml: fast, and it refuses nesting deeper than 1000 (PyYAML's own is slow)
+    deep = depth_over(text.encode(), MAX_NESTING)  # before libyaml: the lowest PyYAML's
+    if deep is not None:  # crashes (a segmentation fault) on flow nesting 10^5 deep
+        raise MarkerError(
+            f"{path}:1: not valid YAML/JSON (nested {deep} levels: the maximum nesting depth "
+            f"of a marker file is {MAX_NESTING})"
+        )
+    try:  # libyaml: fast (PyYAML's own is slow)
         root = yaml.compose(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except RecursionError:
         raise MarkerError(f"{path}: nested too deeply for a list of markers") from None
