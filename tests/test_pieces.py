@@ -16,6 +16,7 @@ import functools
 
 import numpy as np
 import pytest
+from ebdt_tools import require_module
 from test_cli_transfer import cli  # ``ebdt ARGS`` in-process
 
 from ebdt.nodes import io
@@ -159,6 +160,8 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict:
     ],
 )
 def test_cli_every_path_and_format(files: dict, method: str, format: str, pattern: str) -> None:
+    if format == "usd":
+        require_module("pxr", "usd")  # usd-core: skip without it, fail where required
     c, out = files["case"], files["out"] / f"{method}-{format}"
     examples = ["--examples", "examples"] if method != "dt" else []
     status, _, err = cli(
