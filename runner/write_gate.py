@@ -170,8 +170,14 @@ def _foreign(path: Path, owned: Owned) -> bool:
 
 
 def temporary(folder: Path, name: str) -> tuple[int, str]:
-    """A new temporary file for ``folder/name``: (open descriptor, its path)."""
-    return tempfile.mkstemp(dir=folder, prefix=f".{name}-{os.getpid()}-", suffix=TEMP_SUFFIX)
+    """A new temporary file for ``folder/name``: (open descriptor, its path), with the
+    mode ``open()`` would give it (the user's umask; ``mkstemp`` alone makes 0600, so a
+    colleague or a render farm could not read the outputs renamed from it)."""
+    descriptor, path = tempfile.mkstemp(
+        dir=folder, prefix=f".{name}-{os.getpid()}-", suffix=TEMP_SUFFIX
+    )
+    os.fchmod(descriptor, 0o666 & ~_UMASK)
+    return descriptor, path
 
 
 @contextlib.contextmanager
@@ -188,7 +194,6 @@ def atomic(path: Path) -> Iterator[IO[bytes]]:
     try:
         with os.fdopen(descriptor, "wb") as handle:
             yield handle
-        os.chmod(name, 0o666 & ~_UMASK)
         os.replace(name, path)
     except BaseException:
         Path(name).unlink(missing_ok=True)

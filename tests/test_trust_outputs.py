@@ -20,6 +20,7 @@ import pytest
 from test_cli_transfer import cli as cli_with_output
 
 from ebdt.nodes import io, synthetic
+from ebdt.runner import write_gate
 
 # A graph of real nodes: read a mesh (the source's reference), write it into ${OUT}.
 COPY_GRAPH = """
@@ -249,3 +250,21 @@ def test_a_cache_folder_that_holds_an_input_is_refused_before_work(shot, tmp_pat
     assert sorted(p.name for p in shot["source"].iterdir()) == sorted(
         p.name for p in shot["bytes"] if p.parent == shot["source"]
     )
+
+
+def test_outputs_get_the_users_umask(shot, tmp_path):
+    """Frames, the manifest and the summary are readable as the umask says (mkstemp alone
+    made them 0600)."""
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    summary = tmp_path / "summary.json"
+    old = os.umask(0o022)
+    try:
+        args = transfer(shot, out, "--cache", str(cache), "--summary-json", str(summary))
+        status, err = cli(*args, cwd=tmp_path)
+    finally:
+        os.umask(old)
+    assert status == 0, err
+    written = [*out.glob("frame_*.obj"), out / ".ebdt-outputs.json", summary]
+    assert len(written) == 5
+    for path in written:  # the umask the module saw at import is this session's: 0o022
+        assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~write_gate._UMASK, path
