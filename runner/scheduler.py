@@ -158,20 +158,7 @@ def run(
     if scheduler:
         _check_scheduler(scheduler)
     inputs = sink_files.check_graph(graph, overwrite=overwrite) if write else []
-    if cache is not None:  # the cache folder goes through the same gate as the outputs
-        cache_target = write_gate.Target(Path(cache), "--cache", folder=True)
-        write_gate.check([cache_target], inputs or write_gate.graph_inputs(graph.nodes.values()))
-    store: Store = Cache(cache) if cache is not None else MemoryStore()
-    if isinstance(store, Cache):
-        try:
-            store.create()
-        except NotACacheError as error:
-            raise RunError(str(error), node="-") from None
-        except OSError as error:
-            raise RunError(
-                f"cannot use the cache folder {store.folder}: {error.strerror or error}",
-                node="-",
-            ) from None
+    store = _open_store(cache, graph, inputs)
     runner = _Runner(
         graph,
         store,
@@ -187,6 +174,28 @@ def run(
     runner.inputs, runner.overwrite = inputs, overwrite
     with store.session():  # what this run reads is not dropped by another run meanwhile
         return runner.run()
+
+
+def _open_store(
+    cache: str | os.PathLike[str] | None, graph: Graph, inputs: Sequence[Path]
+) -> Store:
+    """The run's store: the cache folder (through the write gate against the graph's
+    input files, ``inputs`` when the outputs' check found them, made a cache if new) or,
+    without one, memory. ``RunError`` (before any work) for a folder that cannot be one."""
+    if cache is None:
+        return MemoryStore()
+    inputs = inputs or write_gate.graph_inputs(graph.nodes.values())
+    write_gate.check([write_gate.Target(Path(cache), "--cache", folder=True)], inputs)
+    store = Cache(cache)
+    try:
+        store.create()
+    except NotACacheError as error:
+        raise RunError(str(error), node="-") from None
+    except OSError as error:
+        raise RunError(
+            f"cannot use the cache folder {store.folder}: {error.strerror or error}", node="-"
+        ) from None
+    return store
 
 
 def _check_scheduler(address: str) -> None:
