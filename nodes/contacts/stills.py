@@ -74,13 +74,13 @@ def vertex_map(source_ref: Mesh, target: Mesh, pairs: np.ndarray) -> np.ndarray:
     unit_s = _unit(source_ref.vertices)
     unit_t = _unit(target.vertices)
     mapped = np.full(Vt, -1, dtype=np.int64)
-    for v in np.flatnonzero(np.diff(votes.indptr)):
-        lo, hi = votes.indptr[v], votes.indptr[v + 1]
-        candidates, counts = votes.indices[lo:hi], votes.data[lo:hi]
-        best = candidates[counts == counts.max()]
-        if len(best) > 1:
-            best = best[[np.argmin(np.linalg.norm(unit_s[best] - unit_t[v], axis=1))]]
-        mapped[v] = best[0]
+    if not votes.nnz:
+        return mapped
+    target_of = np.repeat(np.arange(Vt), np.diff(votes.indptr))  # each vote's target
+    distance = np.linalg.norm(unit_s[votes.indices] - unit_t[target_of], axis=1)
+    order = np.lexsort((distance, -votes.data, target_of))  # most votes, then nearest
+    first = order[np.r_[True, target_of[order][1:] != target_of[order][:-1]]]
+    mapped[target_of[first]] = votes.indices[first]
     return mapped
 
 
